@@ -1,0 +1,109 @@
+"""The one Agent interface every GridHVAC controller implements.
+
+An agent is batched over homes: it receives every home's observation at once and returns
+every home's on/off action. It never owns, subclasses or reads the environment; what it
+may know about a home besides its observation is the home's public nameplate
+(:class:`HomeInfo`), which the environment hands out through ``env.agent_metadata()``.
+
+Two forms are supported:
+
+* PettingZoo (dict) form — ``act({"s890_07": obs, ...}) -> {"s890_07": 0 or 1, ...}``
+* Gymnasium (array) form — ``act_array(obs (n_agents, obs_dim)) -> actions (n_agents,)``
+  and an SB3-style ``predict(obs, state, episode_start, deterministic)``.
+
+Subclasses implement only :meth:`BatchAgent.act_array`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class HomeInfo:
+    """Public nameplate of one simulated home (what a real controller would be told)."""
+
+    agent: str          # agent id, e.g. "s890_07"
+    load: str           # feeder load the home feeds, e.g. "S890"
+    bus: str            # feeder bus of that load, e.g. "890"
+    archetype: int      # building-model archetype index, 0..17
+    weight: float       # number of real homes this instance represents
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """What `gridhvac simulate`, `compare` and the leaderboard call."""
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode (clear internal state; seed any randomness)."""
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, int]:
+        """PettingZoo form: one observation per agent id -> one action (0 off, 1 on)."""
+
+
+class BatchAgent:
+    """Base class: agents over a fixed, ordered set of homes.
+
+    Parameters
+    ----------
+    homes:
+        The homes in the order of the environment's ``possible_agents`` (and of the rows of
+        the Gymnasium observation array).
+    """
+
+    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...]):
+        self.homes: tuple[HomeInfo, ...] = tuple(homes)
+        self.agent_ids: tuple[str, ...] = tuple(h.agent for h in self.homes)
+        self._index = {a: i for i, a in enumerate(self.agent_ids)}
+
+    # -- to implement ---------------------------------------------------------------
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        """Actions (n_agents,) int in {0, 1} from observations (n_agents, obs_dim) float32."""
+        raise NotImplementedError
+
+    # -- provided -------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode. Stateless agents need not override it."""
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, int]:
+        """PettingZoo dict form of :meth:`act_array` (agents may be a subset of the homes)."""
+        unknown = [a for a in observations if a not in self._index]
+        if unknown:
+            raise ValueError(f"unknown agent ids for this controller: {unknown[:5]}")
+        ids = list(observations)
+        batch = np.stack([np.asarray(observations[a], dtype=np.float32) for a in ids])
+        rows = np.array([self._index[a] for a in ids])
+        full = np.zeros((len(self.agent_ids), batch.shape[1]), dtype=np.float32)
+        full[rows] = batch
+        actions = np.asarray(self.act_array(full))
+        return {a: int(actions[r]) for a, r in zip(ids, rows)}
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: object = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Stable-Baselines3 ``PolicyPredictor`` form over the Gymnasium array observation.
+
+        Accepts (n_agents, obs_dim) or a vectorized batch (n_envs, n_agents, obs_dim).
+        """
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.ndim == 3:
+            return np.stack([self.act_array(o) for o in obs]).astype(np.int64), None
+        return np.asarray(self.act_array(obs)).astype(np.int64), None
+
+
+def as_array_policy(agent: Agent, agent_ids: tuple[str, ...]):
+    """Adapt any dict-form :class:`Agent` to a function obs (n, d) -> actions (n,) for the
+    Gymnasium form, with rows in the order `agent_ids`."""
+
+    def policy(observations: np.ndarray) -> np.ndarray:
+        acts = agent.act({a: observations[i] for i, a in enumerate(agent_ids)})
+        return np.array([acts[a] for a in agent_ids], dtype=np.int64)
+
+    return policy
