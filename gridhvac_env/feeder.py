@@ -1,0 +1,276 @@
+"""The OpenDSS bridge of GridHVAC: arrays in, arrays out (owned by the feeder area).
+
+`Feeder` holds one IEEE 34-bus circuit in its own OpenDSS context (``DSS.NewContext()``), so many
+feeders can live in one process. Each `step` sets the residential kW of the 14 Table IV loads and
+the kW of the 18 PV systems in bulk (DSS C-API batch setters on pre-resolved element pointers),
+solves one 1-minute time step in daily mode with ``ControlMode=TIME`` and caches the readings
+(node voltages, regulator taps, substation power, losses) read in bulk. No text command and no
+name lookup happens per step. OpenDSS errors raise `FeederError` naming the cause and the step;
+a failed step leaves the feeder as it was before the step (time, injections, cached readings).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from dss import DSS as _DSS_PRIME
+from dss import DSSException
+
+from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
+from gridhvac_env.feeder_build import (
+    FeederTables,
+    circuit_commands,
+    load_feeder_tables,
+    read_network,
+)
+
+__all__ = ["Feeder", "FeederError", "FeederTables", "load_feeder_tables"]
+
+SOURCE_BUS = "sourcebus"
+TAP_STEP_PU = 0.00625          # 5/8 % per regulator step
+DEFAULT_MAX_CONTROL_ITER = 100
+
+
+class FeederError(RuntimeError):
+    """OpenDSS failed (non-convergence, max control iterations, ...) at a given step."""
+
+    def __init__(self, cause: str, step: int | None = None):
+        self.cause = cause
+        self.step = step
+        where = f" at step {step} (minute {step * STEP_MINUTES})" if step is not None else ""
+        super().__init__(f"OpenDSS failed{where}: {cause}")
+
+
+class _Batch:
+    """A DSS C-API batch of elements of one class, in a fixed order, with one float property."""
+
+    def __init__(self, ctx, class_name: str, element_names: tuple[str, ...], prop: str):
+        api = ctx._api_util  # noqa: SLF001 - dss-python exposes the C-API only through it
+        self._lib, self._ffi = api.lib, api.ffi
+        circuit = ctx.ActiveCircuit
+        circuit.SetActiveClass(class_name)
+        all_names = [n.lower() for n in circuit.ActiveClass.AllNames]
+        missing = [n for n in element_names if n.lower() not in all_names]
+        if missing:
+            raise ValueError(f"{class_name} elements not in the circuit: {missing}")
+        index = np.array([all_names.index(n.lower()) + 1 for n in element_names], dtype=np.int32)
+        class_id = list(ctx.Classes).index(class_name) + 1
+        ptr, dims = self._ffi.new("void***"), self._ffi.new("int32_t[4]")
+        self._lib.Batch_CreateByIndex(ptr, dims, class_id, self._ffi.from_buffer("int32_t[]", index), len(index))
+        self.ptr, self.n = ptr[0], int(dims[0])
+        if self.n != len(element_names):
+            raise ValueError(f"could not batch {class_name} elements {element_names}")
+        circuit.ActiveClass.Name = element_names[0] if element_names else ""
+        props = [p.lower() for p in circuit.ActiveCktElement.AllPropertyNames] if element_names else []
+        self.prop_index = props.index(prop.lower()) + 1 if element_names else 0
+        self.values = np.zeros(self.n)                       # (n,) staging buffer
+        self._values_c = self._ffi.from_buffer("double[]", self.values)
+
+    def set(self, values: np.ndarray) -> None:
+        """Set the property of every element from `values` (copied into the staging buffer)."""
+        np.copyto(self.values, values)
+        self._lib.Batch_Float64Array(self.ptr, self.n, self.prop_index, 0, self._values_c, 0)
+
+    def get_int(self, prop_index: int) -> np.ndarray:
+        out, dims = self._ffi.new("int32_t**"), self._ffi.new("int32_t[4]")
+        self._lib.Batch_GetInt32(out, dims, self.ptr, self.n, prop_index)
+        res = np.frombuffer(self._ffi.buffer(out[0], dims[0] * 4), dtype=np.int32).copy()
+        self._lib.DSS_Dispose_PInteger(out)
+        return res
+
+    def dispose(self) -> None:
+        if self.ptr is not None:
+            self._lib.Batch_Dispose(self.ptr)
+            self.ptr = None
+
+
+class Feeder:
+    """One IEEE 34-bus feeder in its own OpenDSS context, stepped one minute at a time.
+
+    Arguments: `name` of the feeder tables (``"ieee34"``); `modified` builds the paper's feeder
+    (Table IV residential loads and PV) instead of the unmodified IEEE one (which has no residential
+    loads or PV: `step` then takes arrays of length 0); `max_control_iter` bounds OpenDSS control
+    iterations per step. Input order: ``tables.load_names`` (kW per residential load, pf 0.9) and
+    ``tables.pv_names`` (kW per PV system, unity pf).
+    """
+
+    def __init__(self, name: str = "ieee34", *, modified: bool = True,
+                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER):
+        self.name, self.modified = name, modified
+        self.tables: FeederTables = load_feeder_tables(name)
+        self._dss = _DSS_PRIME.NewContext()
+        self._dss.AllowForms = False
+        self._dss.Text.Commands(circuit_commands(name, modified=modified))
+        self._circuit = self._dss.ActiveCircuit
+        self._solution = self._circuit.Solution
+        self._solution.MaxControlIterations = int(max_control_iter)
+        self._lib = self._dss._api_util.lib  # noqa: SLF001
+
+        self.node_names: tuple[str, ...] = tuple(n.lower() for n in self._circuit.AllNodeNames)
+        self.bus_names: tuple[str, ...] = tuple(dict.fromkeys(n.split(".")[0] for n in self.node_names))
+        self.node_bus_index = np.array([self.bus_names.index(n.split(".")[0]) for n in self.node_names])
+        self.customer_node_mask = np.array([n.split(".")[0] != SOURCE_BUS for n in self.node_names])
+
+        net = read_network(name)
+        regs = net.regulators
+        self.regulator_names: tuple[str, ...] = tuple(
+            f"{b}.{'ABC'[int(n) - 1]}" for b, n in zip(regs["bank"], regs["node"]))
+        self._regulator_elements = tuple(f"c{r}".lower() for r in regs["regulator"])
+        self.capacitor_names: tuple[str, ...] = tuple(net.capacitors["capacitor"])
+
+        n_load = len(self.tables.load_names) if modified else 0
+        n_pv = len(self.tables.pv_names) if modified else 0
+        self._loads = _Batch(self._dss, "Load", self.tables.load_names[:n_load], "kW")
+        self._pvs = _Batch(self._dss, "Generator", self.tables.pv_names[:n_pv], "kW")
+        self._regs = _Batch(self._dss, "RegControl", self._regulator_elements, "TapNum")
+        self._load_node_weights = self._load_node_matrix(n_load)          # (14, n_nodes)
+
+        self._v_pu = np.zeros(len(self.node_names))                        # (n_nodes,)
+        self._taps = np.zeros(len(self.regulator_names), dtype=np.int64)   # (6,)
+        self._caps = np.zeros(len(self.capacitor_names), dtype=np.int64)
+        self._power = (0.0, 0.0)
+        self._losses_kw = 0.0
+        self.step_count = 0
+        self.reset()
+
+    # --- construction helpers ---------------------------------------------------------------
+    def _load_node_matrix(self, n_load: int) -> np.ndarray:
+        """Averaging weights: load voltage = mean p.u. magnitude of the nodes the load touches."""
+        w = np.zeros((n_load, len(self.node_names)))
+        for i, load in enumerate(self.tables.load_names[:n_load]):
+            self._circuit.Loads.Name = load
+            bus, *nodes = self._circuit.ActiveCktElement.BusNames[0].lower().split(".")
+            nodes = nodes or ["1", "2", "3"]
+            for nd in nodes:
+                w[i, self.node_names.index(f"{bus}.{nd}")] = 1.0 / len(nodes)
+        return w
+
+    def _read_state(self) -> None:
+        c = self._circuit
+        self._v_pu = c.AllBusVmagPu
+        self._taps = self._regs.get_int(self._regs.prop_index).astype(np.int64)
+        p = c.TotalPower                                   # kW, kvar flowing *into* the source: negative
+        self._power = (-float(p[0]), -float(p[1]))
+        self._losses_kw = float(c.Losses[0]) / 1000.0
+
+    # --- public API ---------------------------------------------------------------------------
+    @property
+    def minute(self) -> int:
+        """Minutes since midnight of the next step."""
+        return self.step_count * STEP_MINUTES
+
+    def reset(self, residential_kw: np.ndarray | None = None, pv_kw: np.ndarray | None = None) -> None:
+        """Back to minute 0: taps to neutral, STATIC solve (regulators settle), then TIME mode.
+
+        Optional `residential_kw` (14,) and `pv_kw` (18,) set the injections the regulators settle
+        on (default zeros); the non-residential loads sit at their default-shape value of midnight.
+        """
+        res = self._check(residential_kw, self._loads.n, "residential_kw", default=0.0)
+        pv = self._check(pv_kw, self._pvs.n, "pv_kw", default=0.0)
+        self._loads.set(res)
+        self._pvs.set(pv)
+        sol = self._solution
+        for i in range(len(self._regulator_elements)):   # taps to neutral so every reset is identical
+            self._circuit.RegControls.idx = i + 1
+            self._circuit.RegControls.TapNumber = 0
+        self._dss.Text.Command = "set mode=snapshot controlmode=static"
+        sol.dblHour = 0.0
+        self._solve(step=None)
+        self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=time"
+        self._dss.ActiveCircuit.CtrlQueue.ClearQueue()
+        self._set_clock(0)
+        self.step_count = 0
+        self._read_state()
+        self._caps = self._read_capacitors()
+
+    def step(self, residential_kw: np.ndarray, pv_kw: np.ndarray) -> None:
+        """Solve the next 1-minute step with residential kW (14,) and PV kW (18,) (both >= 0)."""
+        res = self._check(residential_kw, self._loads.n, "residential_kw")
+        pv = self._check(pv_kw, self._pvs.n, "pv_kw")
+        prev_res, prev_pv = self._loads.values.copy(), self._pvs.values.copy()
+        self._loads.set(res)
+        self._pvs.set(pv)
+        try:
+            self._solve(self.step_count)
+        except FeederError:
+            self._loads.set(prev_res)            # restore the pre-step state
+            self._pvs.set(prev_pv)
+            self._set_clock(self.step_count)
+            raise
+        self.step_count += 1
+        self._read_state()
+
+    def voltages_pu(self) -> np.ndarray:
+        """(n_nodes,) line-to-neutral voltage magnitude of every node (p.u.), `node_names` order."""
+        return self._v_pu.copy()
+
+    def load_voltages_pu(self) -> np.ndarray:
+        """(14,) voltage at each residential load: mean p.u. magnitude over the load's nodes."""
+        return self._load_node_weights @ self._v_pu
+
+    def tap_positions(self) -> np.ndarray:
+        """(6,) regulator tap positions (steps of 0.625 %, -16..16), `regulator_names` order."""
+        return self._taps.copy()
+
+    def capacitor_states(self) -> np.ndarray:
+        """(n_caps,) 1 = bank in service, 0 = out (the IEEE caps are fixed: always 1)."""
+        return self._caps.copy()
+
+    def substation_power(self) -> tuple[float, float]:
+        """(p_kw, q_kvar) delivered by the source into the feeder at the last solved step."""
+        return self._power
+
+    def losses_kw(self) -> float:
+        """Total active losses of the circuit at the last solved step (kW)."""
+        return self._losses_kw
+
+    def close(self) -> None:
+        """Release the C-API batches (the context itself is freed with the object)."""
+        for b in (self._loads, self._pvs, self._regs):
+            b.dispose()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+    # --- internals ------------------------------------------------------------------------------
+    @staticmethod
+    def _check(values, n: int, what: str, default: float | None = None) -> np.ndarray:
+        if values is None:
+            if default is None:
+                raise ValueError(f"{what} is required")
+            return np.full(n, default)
+        arr = np.asarray(values, dtype=np.float64)
+        if arr.shape != (n,):
+            raise ValueError(f"{what} must have shape ({n},), got {arr.shape}")
+        if not np.isfinite(arr).all() or (arr < 0.0).any():
+            raise ValueError(f"{what} must be finite and >= 0 kW, got {arr}")
+        return arr
+
+    def _set_clock(self, step: int) -> None:
+        """Place OpenDSS time so that the next Solve (which first adds one step) lands on `step`."""
+        seconds = (step - 1) * STEP_MINUTES * 60
+        self._solution.Hour = int(seconds // 3600)
+        self._solution.Seconds = float(seconds % 3600)
+
+    def _read_capacitors(self) -> np.ndarray:
+        caps = self._circuit.Capacitors
+        out = np.zeros(len(self.capacitor_names), dtype=np.int64)
+        for i, name in enumerate(self.capacitor_names):
+            caps.Name = name
+            out[i] = int(np.all(np.asarray(caps.States) > 0))
+        return out
+
+    def _solve(self, step: int | None) -> None:
+        try:
+            self._solution.Solve()
+        except DSSException as exc:
+            raise FeederError(str(exc), step) from exc
+        if not self._solution.Converged:
+            raise FeederError("power flow did not converge", step)
+
+
+def day_minutes() -> np.ndarray:
+    """(1440,) minute of day of each step of one episode."""
+    return np.arange(STEPS_PER_DAY) * STEP_MINUTES
