@@ -28,6 +28,8 @@ __all__ = ["Feeder", "FeederError", "FeederTables", "load_feeder_tables"]
 SOURCE_BUS = "sourcebus"
 TAP_STEP_PU = 0.00625          # 5/8 % per regulator step
 DEFAULT_MAX_CONTROL_ITER = 100
+DEFAULT_MAX_ITERATIONS = 30          # power-flow iterations per solution
+RESET_MAX_CONTROL_ITER = 100         # the STATIC settling solve of reset() may need many
 
 
 class FeederError(RuntimeError):
@@ -89,12 +91,13 @@ class Feeder:
     Arguments: `name` of the feeder tables (``"ieee34"``); `modified` builds the paper's feeder
     (Table IV residential loads and PV) instead of the unmodified IEEE one (which has no residential
     loads or PV: `step` then takes arrays of length 0); `max_control_iter` bounds OpenDSS control
-    iterations per step. Input order: ``tables.load_names`` (kW per residential load, pf 0.9) and
+    iterations per step (TIME mode needs 2 when a tap moves), `max_iterations` the power-flow
+    iterations per solution; exceeding either raises `FeederError`. Input order: ``tables.load_names`` (kW per residential load, pf 0.9) and
     ``tables.pv_names`` (kW per PV system, unity pf).
     """
 
     def __init__(self, name: str = "ieee34", *, modified: bool = True,
-                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER):
+                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER, max_iterations: int = DEFAULT_MAX_ITERATIONS):
         self.name, self.modified = name, modified
         self.tables: FeederTables = load_feeder_tables(name)
         self._dss = _DSS_PRIME.NewContext()
@@ -102,7 +105,10 @@ class Feeder:
         self._dss.Text.Commands(circuit_commands(name, modified=modified))
         self._circuit = self._dss.ActiveCircuit
         self._solution = self._circuit.Solution
-        self._solution.MaxControlIterations = int(max_control_iter)
+        if max_control_iter < 1 or max_iterations < 1:
+            raise ValueError("max_control_iter and max_iterations must be >= 1")
+        self._max_control_iter = int(max_control_iter)
+        self._solution.MaxIterations = int(max_iterations)
         self._lib = self._dss._api_util.lib  # noqa: SLF001
 
         self.node_names: tuple[str, ...] = tuple(n.lower() for n in self._circuit.AllNodeNames)
@@ -169,14 +175,13 @@ class Feeder:
         self._loads.set(res)
         self._pvs.set(pv)
         sol = self._solution
-        for i in range(len(self._regulator_elements)):   # taps to neutral so every reset is identical
-            self._circuit.RegControls.idx = i + 1
-            self._circuit.RegControls.TapNumber = 0
+        self._set_taps(np.zeros(len(self._regulator_elements), dtype=np.int64))  # identical resets
         self._dss.Text.Command = "set mode=snapshot controlmode=static"
+        sol.MaxControlIterations = RESET_MAX_CONTROL_ITER
         sol.dblHour = 0.0
         self._solve(step=None)
-        self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=time"
-        self._dss.ActiveCircuit.CtrlQueue.ClearQueue()
+        sol.MaxControlIterations = self._max_control_iter
+        self._time_mode()
         self._set_clock(0)
         self.step_count = 0
         self._read_state()
@@ -192,9 +197,7 @@ class Feeder:
         try:
             self._solve(self.step_count)
         except FeederError:
-            self._loads.set(prev_res)            # restore the pre-step state
-            self._pvs.set(prev_pv)
-            self._set_clock(self.step_count)
+            self._recover(prev_res, prev_pv)
             raise
         self.step_count += 1
         self._read_state()
@@ -247,6 +250,28 @@ class Feeder:
         if not np.isfinite(arr).all() or (arr < 0.0).any():
             raise ValueError(f"{what} must be finite and >= 0 kW, got {arr}")
         return arr
+
+    def _time_mode(self) -> None:
+        """Daily solution mode, one step of STEP_MINUTES per Solve, controls in TIME mode."""
+        self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=time"
+        self._circuit.CtrlQueue.ClearQueue()
+
+    def _set_taps(self, taps: np.ndarray) -> None:
+        regs = self._circuit.RegControls
+        for i, tap in enumerate(taps):        # not on the per-step path (reset / failure only)
+            regs.idx = i + 1
+            regs.TapNumber = int(tap)
+
+    def _recover(self, prev_res: np.ndarray, prev_pv: np.ndarray) -> None:
+        """After a failed step: clear OpenDSS's abort state, restore injections, taps and clock.
+
+        Pending control actions are dropped; the regulators re-sample at the next step.
+        """
+        self._time_mode()                     # re-setting the mode clears OpenDSS's abort flag
+        self._loads.set(prev_res)
+        self._pvs.set(prev_pv)
+        self._set_taps(self._taps)
+        self._set_clock(self.step_count)
 
     def _set_clock(self, step: int) -> None:
         """Place OpenDSS time so that the next Solve (which first adds one step) lands on `step`."""

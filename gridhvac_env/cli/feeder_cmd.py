@@ -1,0 +1,74 @@
+"""`gridhvac feeder validate|day`: check the IEEE 34-bus feeder and simulate a day of it."""
+
+from __future__ import annotations
+
+import argparse
+
+from gridhvac_env.cli._common import print_json
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from gridhvac_env.feeder_validate import validate
+
+    result = validate(args.feeder)
+    if args.summary:
+        result = {k: v for k, v in result.items() if k != "nodes"}
+    print_json(result)
+    return 0 if result["meets_bound"] else 1
+
+
+def _day(args: argparse.Namespace) -> int:
+    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.feeder_day import day_metrics, day_profiles, plot_day, run_day
+
+    feeder = Feeder(args.feeder)
+    profiles = day_profiles(feeder, day=args.day, steps=args.steps, pv_scale=args.pv_scale)
+    record = run_day(feeder, profiles, progress=not args.no_progress)
+    out = day_metrics(feeder, profiles, record)
+    out.update({
+        "day": args.day,
+        "pv_scale": args.pv_scale,
+        "peak_substation_kw": float(record.substation_kw.max()),
+        "wall_s": round(record.wall_s, 3),
+        "step_us": round(record.wall_s / profiles.residential_kw.shape[0] * 1e6, 1),
+    })
+    if args.plot:
+        plot_day(feeder, record, args.plot)
+        out["plot"] = args.plot
+    print_json(out)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("feeder", help="validate the IEEE 34-bus feeder; simulate a day of the modified feeder",
+                       description="The IEEE 34-bus feeder on OpenDSS (dss-python).")
+    fsub = p.add_subparsers(dest="feeder_command", metavar="ACTION", required=True)
+
+    v = fsub.add_parser(
+        "validate", help="compare the unmodified feeder with the IEEE published voltages",
+        description="Solve the unmodified IEEE 34-bus feeder as a snapshot with the regulator taps fixed "
+                    "at the published positions (RG10 12/5/5, RG11 13/11/12) and compare every node of "
+                    "the IEEE voltage profile (except the internal transformer node XF10). Prints JSON "
+                    "(max/mean magnitude error in p.u., max angle error in degrees, per-node values, and "
+                    "the taps the regulators settle on when their controls run free). Exit code 1 if "
+                    "max_abs_err_pu exceeds 0.001.")
+    v.add_argument("feeder", nargs="?", default="ieee34", help="feeder name (default: ieee34)")
+    v.add_argument("--json", action="store_true", help="print JSON (the only output format)")
+    v.add_argument("--summary", action="store_true", help="leave out the per-node list")
+    v.set_defaults(func=_validate)
+
+    d = fsub.add_parser(
+        "day", help="simulate 1440 one-minute steps of the modified feeder and print grid metrics",
+        description="Drive the paper's modified feeder (Table IV residential loads and PV) for a day with a "
+                    "smooth residential load shape scaled to each load's peak and a pvlib clear-sky PV "
+                    "profile, through the Feeder API, and print the episode metrics as JSON "
+                    "(tap_changes_total, tap_changes_by_regulator, vfi_mean, violations, net energy, ...).")
+    d.add_argument("feeder", nargs="?", default="ieee34", help="feeder name (default: ieee34)")
+    d.add_argument("--day", default="2023-07-15", help="date of the clear-sky PV day (default: 2023-07-15)")
+    d.add_argument("--steps", type=int, default=1440, help="number of 1-minute steps (default: 1440)")
+    d.add_argument("--pv-scale", type=float, default=1.0,
+                   help="multiplier on every PV rating (default: 1.0 = Table IV sizes)")
+    d.add_argument("--plot", metavar="PNG", default=None, help="also write voltages and taps to this PNG")
+    d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d.add_argument("--json", action="store_true", help="print JSON (the only output format)")
+    d.set_defaults(func=_day)
