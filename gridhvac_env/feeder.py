@@ -11,6 +11,8 @@ a failed step leaves the feeder as it was before the step (time, injections, cac
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from dss import DSS as _DSS_PRIME
 from dss import DSSException
@@ -66,16 +68,19 @@ class _Batch:
         self.prop_index = props.index(prop.lower()) + 1 if element_names else 0
         self.values = np.zeros(self.n)                       # (n,) staging buffer
         self._values_c = self._ffi.from_buffer("double[]", self.values)
+        self.previous = np.zeros(self.n)                     # (n,) values before the last set
 
     def set(self, values: np.ndarray) -> None:
         """Set the property of every element from `values` (copied into the staging buffer)."""
+        np.copyto(self.previous, self.values)
         np.copyto(self.values, values)
         self._lib.Batch_Float64Array(self.ptr, self.n, self.prop_index, 0, self._values_c, 0)
 
     def get_int(self, prop_index: int) -> np.ndarray:
+        """(n,) int64 value of an integer property of every element."""
         out, dims = self._ffi.new("int32_t**"), self._ffi.new("int32_t[4]")
         self._lib.Batch_GetInt32(out, dims, self.ptr, self.n, prop_index)
-        res = np.frombuffer(self._ffi.buffer(out[0], dims[0] * 4), dtype=np.int32).copy()
+        res = np.frombuffer(self._ffi.buffer(out[0], dims[0] * 4), dtype=np.int32).astype(np.int64)
         self._lib.DSS_Dispose_PInteger(out)
         return res
 
@@ -153,7 +158,7 @@ class Feeder:
     def _read_state(self) -> None:
         c = self._circuit
         self._v_pu = c.AllBusVmagPu
-        self._taps = self._regs.get_int(self._regs.prop_index).astype(np.int64)
+        self._taps = self._regs.get_int(self._regs.prop_index)
         p = c.TotalPower                                   # kW, kvar flowing *into* the source: negative
         self._power = (-float(p[0]), -float(p[1]))
         self._losses_kw = float(c.Losses[0]) / 1000.0
@@ -191,13 +196,12 @@ class Feeder:
         """Solve the next 1-minute step with residential kW (14,) and PV kW (18,) (both >= 0)."""
         res = self._check(residential_kw, self._loads.n, "residential_kw")
         pv = self._check(pv_kw, self._pvs.n, "pv_kw")
-        prev_res, prev_pv = self._loads.values.copy(), self._pvs.values.copy()
         self._loads.set(res)
         self._pvs.set(pv)
         try:
             self._solve(self.step_count)
         except FeederError:
-            self._recover(prev_res, prev_pv)
+            self._recover(self._loads.previous.copy(), self._pvs.previous.copy())
             raise
         self.step_count += 1
         self._read_state()
@@ -247,7 +251,7 @@ class Feeder:
         arr = np.asarray(values, dtype=np.float64)
         if arr.shape != (n,):
             raise ValueError(f"{what} must have shape ({n},), got {arr.shape}")
-        if not np.isfinite(arr).all() or (arr < 0.0).any():
+        if n and not (arr.min() >= 0.0 and math.isfinite(arr.sum())):  # NaN fails the first test
             raise ValueError(f"{what} must be finite and >= 0 kW, got {arr}")
         return arr
 
