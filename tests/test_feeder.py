@@ -1,0 +1,178 @@
+"""The IEEE 34-bus feeder on OpenDSS: validation, the Feeder API, errors, contexts, determinism."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gridhvac_env.cli._common import to_jsonable
+from gridhvac_env.feeder import Feeder, FeederError, load_feeder_tables
+from gridhvac_env.feeder_day import day_metrics, day_profiles, run_day
+from gridhvac_env.feeder_validate import published_voltages, validate
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+@pytest.fixture(scope="module")
+def feeder() -> Feeder:
+    return Feeder()
+
+
+@pytest.fixture(scope="module")
+def validation() -> dict:
+    return validate("ieee34")
+
+
+def test_validation_meets_published_bound(validation):
+    assert validation["max_abs_err_pu"] <= 0.001
+    assert validation["mean_abs_err_pu"] <= validation["max_abs_err_pu"]
+    assert validation["max_angle_err_deg"] < 0.2
+    assert validation["meets_bound"] is True
+
+
+def test_validation_covers_every_published_node_but_xf10(validation):
+    ref = published_voltages()
+    expected = {(r.node, r.phase) for r in ref.itertuples() if r.node != "XF10"}
+    got = {(n["bus"], n["phase"]) for n in validation["nodes"]}
+    assert got == expected and validation["n_nodes"] == len(expected) == 92
+    assert set(validation["nodes"][0]) >= {"bus", "phase", "vmag_pu", "vang_deg"}
+
+
+def test_validation_reports_free_running_taps_near_published(validation):
+    free, pub = validation["free_running_taps"], validation["published_taps"]
+    assert pub == {"RG10.A": 12, "RG10.B": 5, "RG10.C": 5, "RG11.A": 13, "RG11.B": 11, "RG11.C": 12}
+    assert set(free) == set(pub)
+    assert all(abs(free[k] - pub[k]) <= 2 for k in pub)
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason="../shared (reference files) not present")
+def test_transcribed_reference_matches_shared_csv():
+    src = SHARED / "reference" / "ieee34" / "IEEE34_published_voltage_profile.csv"
+    with src.open() as fh:
+        rows = [(r["node"], r["phase"], float(r["vmag_pu"]), float(r["vang_deg"])) for r in csv.DictReader(fh)]
+    ours = published_voltages()
+    assert [(r.node, r.phase, r.vmag_pu, r.vang_deg) for r in ours.itertuples()] == rows
+
+
+def test_tables_follow_table_iv():
+    t = load_feeder_tables()
+    assert len(t.load_names) == 14 and len(t.pv_names) == 18
+    assert t.load_names[0] == "S860" and t.load_names[-1] == "D863_838b"
+    i844 = t.load_names.index("S844")
+    on_844 = t.pv_load_index == i844
+    assert on_844.sum() == 3 and t.pv_kw_rated[on_844].sum() == pytest.approx(175.0)
+    assert t.pv_kw_rated.sum() == pytest.approx(27 + 15 + 175 + 35 + 155 + 12 + 11 + 16 + 56 + 21 + 32 + 12 + 18 + 10)
+
+
+def test_feeder_shapes_and_names(feeder):
+    assert len(feeder.regulator_names) == 6 and feeder.regulator_names[0] == "RG10.A"
+    assert feeder.voltages_pu().shape == (len(feeder.node_names),)
+    assert feeder.load_voltages_pu().shape == (14,)
+    assert feeder.tap_positions().dtype.kind == "i" and feeder.tap_positions().shape == (6,)
+    assert feeder.capacitor_states().tolist() == [1, 1]
+    assert not feeder.customer_node_mask[feeder.node_names.index("sourcebus.1")]
+    assert feeder.customer_node_mask.sum() == len(feeder.node_names) - 3
+    assert feeder.bus_names[feeder.node_bus_index[feeder.node_names.index("890.2")]] == "890"
+
+
+def test_residential_and_pv_power_reach_opendss():
+    f = Feeder()
+    t = f.tables
+    f.step(np.zeros(14), np.zeros(18))
+    p0, _ = f.substation_power()
+    f.step(t.max_load_kw, np.zeros(18))
+    p1, _ = f.substation_power()
+    f.step(t.max_load_kw, t.pv_kw_rated)
+    p2, _ = f.substation_power()
+    # more load, more import (losses make it larger than the load itself); PV offsets it plus
+    # some of the losses it saves
+    assert p1 - p0 > 0.9 * t.max_load_kw.sum()
+    assert 0.95 * t.pv_kw_rated.sum() < p1 - p2 < 1.2 * t.pv_kw_rated.sum()
+    assert f.losses_kw() > 0
+    assert f.minute == 3
+
+
+def test_step_rejects_bad_input_and_keeps_state(feeder):
+    feeder.reset()
+    before = feeder.voltages_pu()
+    for res, pv, msg in [(np.zeros(13), np.zeros(18), "shape"), (np.full(14, np.nan), np.zeros(18), "finite"),
+                         (np.zeros(14), -np.ones(18), ">= 0"), (np.zeros(14), np.full(18, np.inf), "finite")]:
+        with pytest.raises(ValueError, match=msg):
+            feeder.step(res, pv)
+    assert feeder.step_count == 0
+    np.testing.assert_array_equal(feeder.voltages_pu(), before)
+
+
+def test_feeder_error_names_step_and_state_stays_consistent():
+    # one control iteration per step cannot settle a time step: OpenDSS reports max control iterations
+    f = Feeder(max_control_iter=1)
+    with pytest.raises(FeederError) as info:
+        f.step(f.tables.max_load_kw, np.zeros(18))
+    err = info.value
+    assert err.step == 0 and "control iterations" in err.cause.lower()
+    assert "step 0" in str(err)
+    assert f.step_count == 0 and f.minute == 0
+    with pytest.raises(FeederError):     # the feeder is still usable and fails the same way
+        f.step(f.tables.max_load_kw, np.zeros(18))
+    assert f.step_count == 0
+
+
+def test_nonconvergence_raises_feeder_error():
+    with pytest.raises(FeederError, match="did not converge"):
+        Feeder(max_iterations=1)
+
+
+def test_reset_is_repeatable(feeder):
+    feeder.reset()
+    v0, t0 = feeder.voltages_pu(), feeder.tap_positions()
+    feeder.step(feeder.tables.max_load_kw, np.zeros(18))
+    feeder.reset()
+    np.testing.assert_array_equal(feeder.voltages_pu(), v0)
+    np.testing.assert_array_equal(feeder.tap_positions(), t0)
+    assert feeder.step_count == 0
+
+
+def test_two_contexts_step_independently():
+    a, b, ref = Feeder(), Feeder(), Feeder()
+    t = a.tables
+    heavy, none = t.max_load_kw, np.zeros(18)
+    for _ in range(5):                       # interleaved: a heavy, b light
+        a.step(heavy, none)
+        b.step(0.1 * heavy, t.pv_kw_rated)
+    for _ in range(5):
+        ref.step(heavy, none)
+    np.testing.assert_array_equal(a.voltages_pu(), ref.voltages_pu())
+    assert not np.allclose(a.voltages_pu(), b.voltages_pu())
+    assert a.substation_power()[0] > b.substation_power()[0]
+
+
+def _same(a: dict, b: dict) -> bool:
+    return json.dumps(to_jsonable(a), sort_keys=True) == json.dumps(to_jsonable(b), sort_keys=True)
+
+
+def _window(steps: int) -> tuple[np.ndarray, np.ndarray, dict]:
+    f = Feeder()
+    prof = day_profiles(f, steps=steps)
+    rec = run_day(f, prof)
+    return rec.voltages_pu, rec.taps, day_metrics(f, prof, rec)
+
+
+def test_day_window_is_deterministic():
+    v1, t1, m1 = _window(90)
+    v2, t2, m2 = _window(90)
+    np.testing.assert_array_equal(v1, v2)
+    np.testing.assert_array_equal(t1, t2)
+    assert _same(m1, m2)
+
+
+@pytest.mark.slow
+def test_full_day_is_deterministic_and_moves_taps():
+    v1, t1, m1 = _window(1440)
+    v2, t2, m2 = _window(1440)
+    np.testing.assert_array_equal(v1, v2)
+    assert _same(m1, m2)
+    assert m1["steps"] == 1440 and m1["tap_changes_total"] > 0 and m1["vfi_mean"] > 0
