@@ -169,26 +169,33 @@ class Feeder:
         """Minutes since midnight of the next step."""
         return self.step_count * STEP_MINUTES
 
-    def reset(self, residential_kw: np.ndarray | None = None, pv_kw: np.ndarray | None = None) -> None:
-        """Back to minute 0: taps to neutral, STATIC solve (regulators settle), then TIME mode.
+    def reset(self, residential_kw: np.ndarray | None = None, pv_kw: np.ndarray | None = None,
+              *, start_minute: int = 0) -> None:
+        """Back to `start_minute` (default 0): taps to neutral, STATIC solve, then TIME mode.
 
-        Optional `residential_kw` (14,) and `pv_kw` (18,) set the injections the regulators settle
-        on (default zeros); the non-residential loads sit at their default-shape value of midnight.
+        The settling solve is a daily-mode solution at `start_minute` with ``ControlMode=STATIC``
+        (regulators move as far as needed), so the non-residential loads sit at their default-shape
+        value of that minute. Optional `residential_kw` (14,) and `pv_kw` (18,) are the injections
+        the regulators settle on (default zeros). The next `step` then solves `start_minute`.
         """
+        if not 0 <= int(start_minute) < STEPS_PER_DAY * STEP_MINUTES or int(start_minute) % STEP_MINUTES:
+            raise ValueError(f"start_minute must be a multiple of {STEP_MINUTES} in [0, 1440), got {start_minute}")
         res = self._check(residential_kw, self._loads.n, "residential_kw", default=0.0)
         pv = self._check(pv_kw, self._pvs.n, "pv_kw", default=0.0)
         self._loads.set(res)
         self._pvs.set(pv)
         sol = self._solution
+        start_step = int(start_minute) // STEP_MINUTES
         self._set_taps(np.zeros(len(self._regulator_elements), dtype=np.int64))  # identical resets
-        self._dss.Text.Command = "set mode=snapshot controlmode=static"
+        self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=static"
+        self._circuit.CtrlQueue.ClearQueue()
         sol.MaxControlIterations = RESET_MAX_CONTROL_ITER
-        sol.dblHour = 0.0
+        self._set_clock(start_step)
         self._solve(step=None)
         sol.MaxControlIterations = self._max_control_iter
         self._time_mode()
-        self._set_clock(0)
-        self.step_count = 0
+        self._set_clock(start_step)
+        self.step_count = start_step
         self._read_state()
         self._caps = self._read_capacitors()
 

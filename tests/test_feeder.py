@@ -176,3 +176,17 @@ def test_full_day_is_deterministic_and_moves_taps():
     np.testing.assert_array_equal(v1, v2)
     assert _same(m1, m2)
     assert m1["steps"] == 1440 and m1["tap_changes_total"] > 0 and m1["vfi_mean"] > 0
+
+
+def test_reset_settles_regulators_for_the_start_minute(feeder):
+    t = feeder.tables
+    res, pv = 0.6 * t.max_load_kw, 0.5 * t.pv_kw_rated
+    feeder.reset(res, pv, start_minute=600)
+    assert feeder.minute == 600
+    v0, taps0 = feeder.voltages_pu(), feeder.tap_positions()
+    feeder.step(res, pv)          # same injections at the same minute: nothing left to settle
+    np.testing.assert_array_equal(feeder.tap_positions(), taps0)
+    assert np.abs(feeder.voltages_pu() - v0).max() < 1e-3
+    assert feeder.minute == 601
+    with pytest.raises(ValueError, match="start_minute"):
+        feeder.reset(start_minute=1440)
