@@ -44,6 +44,11 @@ class CompressorLockout:
         self.min_off_min = int(min_off_min)
         self.step_minutes = int(step_minutes)
 
+    @property
+    def free_after_min(self) -> int:
+        """Minutes in state after which neither switch direction is locked (max of the two)."""
+        return max(self.min_on_min, self.min_off_min)
+
     def locked(self, ac_on: np.ndarray, minutes_in_state: np.ndarray) -> np.ndarray:
         """(n,) bool: the AC may not change state this step."""
         need = np.where(ac_on, self.min_on_min, self.min_off_min)

@@ -56,7 +56,8 @@ class CloudModelParams:
     kc_sun_sd: float              # its minute-to-minute spread (stationary s.d.)
     kc_shade: float               # mean clear-sky index under a cloud
     kc_shade_sd: float
-    noise_ar1: float              # lag-1 autocorrelation of the within-state fluctuation
+    noise_ar1_sun: float          # lag-1 autocorrelation of the fluctuation in sun
+    noise_ar1_shade: float        # ... and under a cloud
     switch_timescale_min: float   # tau: P(sun->shade) = (1-p)/tau, P(shade->sun) = p/tau
     edge_smoothing: float         # fraction of the gap to a new level closed per minute (0..1]
 
@@ -164,20 +165,25 @@ def clear_sky_index_1min(
 ) -> np.ndarray:
     """1-minute clear-sky index whose hourly means follow `hourly_kc` (n_hours,) -> (60 n_hours,).
 
-    Model: a two-state Markov chain (sun / shade). In each minute the share of sun ``p`` is
-    set so that ``p kc_sun + (1 - p) kc_shade`` equals the hourly index interpolated to that
-    minute; the chain switches sun->shade with probability (1-p)/tau and shade->sun with p/tau
+    Model: a two-state Markov chain (sun / shade). In each hour the share of sun ``p`` is
+    set so that ``p kc_sun + (1 - p) kc_shade`` equals the hour's index (an hour darker than
+    ``kc_shade`` is all shade at its own level); the chain switches sun->shade with probability (1-p)/tau and shade->sun with p/tau
     (stationary share p, mean cycle set by tau). Each state adds an AR(1) fluctuation, and a
     first-order filter (``edge_smoothing``) spreads a cloud edge over a few minutes.
     """
     pr = params or load_cloud_model()
     n = 60 * len(hourly_kc)
-    target = np.interp(np.arange(n) + 0.5, 60.0 * (np.arange(len(hourly_kc)) + 0.5), hourly_kc)
-    p_sun = np.clip((target - pr.kc_shade) / (pr.kc_sun - pr.kc_shade), 0.0, 1.0)
+    target = np.repeat(np.asarray(hourly_kc, dtype=np.float64), 60)
+    # overcast hours darker than a typical cloud (or brighter than clear sun) move that level
+    shade_level = np.minimum(pr.kc_shade, target)
+    shade_sd = pr.kc_shade_sd * shade_level / pr.kc_shade
+    sun_level = np.maximum(pr.kc_sun, target)
+    p_sun = np.clip((target - shade_level) / (sun_level - shade_level), 0.0, 1.0)
     u_switch = rng.random(n)
     z_sun = rng.standard_normal(n)
     z_shade = rng.standard_normal(n)
-    innov = np.sqrt(1.0 - pr.noise_ar1**2)
+    innov_sun = np.sqrt(1.0 - pr.noise_ar1_sun**2)
+    innov_shade = np.sqrt(1.0 - pr.noise_ar1_shade**2)
     kc = np.empty(n)
     sun = rng.random() < p_sun[0]
     e_sun = e_shade = 0.0
@@ -189,9 +195,9 @@ def clear_sky_index_1min(
             sun = not (u_switch[t] < (1.0 - p) / tau or p == 0.0)
         else:
             sun = u_switch[t] < p / tau or p == 1.0
-        e_sun = pr.noise_ar1 * e_sun + innov * z_sun[t]
-        e_shade = pr.noise_ar1 * e_shade + innov * z_shade[t]
-        goal = pr.kc_sun + pr.kc_sun_sd * e_sun if sun else pr.kc_shade + pr.kc_shade_sd * e_shade
+        e_sun = pr.noise_ar1_sun * e_sun + innov_sun * z_sun[t]
+        e_shade = pr.noise_ar1_shade * e_shade + innov_shade * z_shade[t]
+        goal = sun_level[t] + pr.kc_sun_sd * e_sun if sun else shade_level[t] + shade_sd[t] * e_shade
         level += pr.edge_smoothing * (goal - level)
         kc[t] = level
     return np.clip(kc, 0.0, 1.5)
@@ -224,7 +230,7 @@ def day_weather(
     else:
         kc = np.repeat(kc_hour, 60)
     ghi = ghi_clear * kc
-    doy = times.dayofyear.to_numpy()
+    doy = times.day_of_year.to_numpy()
     erbs = pvlib.irradiance.erbs(ghi, zenith, doy)
     dni = np.nan_to_num(np.asarray(erbs["dni"], float))
     dhi = np.nan_to_num(np.asarray(erbs["dhi"], float))
