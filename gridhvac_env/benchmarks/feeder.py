@@ -4,7 +4,9 @@ Both run the same day (smooth residential load + clear-sky PV, `gridhvac_env.fee
 modified circuit in their own OpenDSS contexts and do the same work per step: set 14 load kW and
 18 PV kW in bulk (C-API batch), one time-step solve, read all node voltages, the 6 taps, substation
 power and losses. The bare loop has none of the Feeder's checks, copies or bookkeeping. Each run is
-timed as a whole day; the result is the median over `--repeats` runs (interleaved).
+timed as a whole day; the result is the median over `--repeats` runs (interleaved). Both settle
+the same way before the day (as `Feeder.reset`), and the JSON says whether they ended on
+bit-identical voltages.
 """
 
 from __future__ import annotations
@@ -38,13 +40,21 @@ class _BareLoop:
         self.pvs = _Batch(self.ctx, "Generator", feeder.tables.pv_names, "kW")
         self.regs = _Batch(self.ctx, "RegControl", feeder._regulator_elements, "TapNum")  # noqa: SLF001
 
-    def run(self, res: np.ndarray, pv: np.ndarray) -> float:
+    def run(self, res: np.ndarray, pv: np.ndarray) -> tuple[float, np.ndarray]:
+        """Same settling as Feeder.reset, then the timed day; (seconds, last node voltages)."""
         ctx, c, sol = self.ctx, self.circuit, self.sol
         self.loads.set(res[0])
         self.pvs.set(pv[0])
-        ctx.Text.Command = "set mode=snapshot controlmode=static"
+        for i in range(self.regs.n):
+            c.RegControls.idx = i + 1
+            c.RegControls.TapNumber = 0
+        ctx.Text.Command = "set mode=daily stepsize=1m number=1 controlmode=static"
+        c.CtrlQueue.ClearQueue()
+        sol.MaxControlIterations = 100
+        sol.Hour, sol.Seconds = -1, 3540.0
         sol.Solve()
         ctx.Text.Command = "set mode=daily stepsize=1m number=1 controlmode=time"
+        c.CtrlQueue.ClearQueue()
         sol.Hour, sol.Seconds = -1, 3540.0
         tap_prop = self.regs.prop_index
         t0 = time.perf_counter()
@@ -52,23 +62,23 @@ class _BareLoop:
             self.loads.set(res[k])
             self.pvs.set(pv[k])
             sol.Solve()
-            _v = c.AllBusVmagPu
+            v = c.AllBusVmagPu
             _t = self.regs.get_int(tap_prop)
             _p = c.TotalPower
             _l = c.Losses
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, v
 
 
-def _feeder_run(feeder: Feeder, res: np.ndarray, pv: np.ndarray) -> float:
+def _feeder_run(feeder: Feeder, res: np.ndarray, pv: np.ndarray) -> tuple[float, np.ndarray]:
     feeder.reset(res[0], pv[0])
     t0 = time.perf_counter()
     for k in range(res.shape[0]):
         feeder.step(res[k], pv[k])
-        _v = feeder.voltages_pu()
+        v = feeder.voltages_pu()
         _t = feeder.tap_positions()
         _p = feeder.substation_power()
         _l = feeder.losses_kw()
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, v
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -79,15 +89,19 @@ def run(args: argparse.Namespace) -> dict:
     feeder = Feeder()
     prof = day_profiles(feeder, steps=steps)
     bare = _BareLoop(feeder)
-    t_feeder, t_bare = [], []
+    t_feeder, t_bare, same = [], [], True
     for _ in range(repeats):
-        t_bare.append(bare.run(prof.residential_kw, prof.pv_kw) / steps)
-        t_feeder.append(_feeder_run(feeder, prof.residential_kw, prof.pv_kw) / steps)
+        tb, vb = bare.run(prof.residential_kw, prof.pv_kw)
+        tf, vf = _feeder_run(feeder, prof.residential_kw, prof.pv_kw)
+        t_bare.append(tb / steps)
+        t_feeder.append(tf / steps)
+        same = same and bool(np.array_equal(vb, vf))
     f_us, b_us = float(np.median(t_feeder)) * 1e6, float(np.median(t_bare)) * 1e6
     return {
         "feeder_step_us": round(f_us, 2),
         "bare_opendss_step_us": round(b_us, 2),
         "overhead_ratio": round(f_us / b_us, 4),
+        "same_voltages": same,     # both loops ended on bit-identical node voltages
         "steps": steps,
         "repeats": repeats,
     }
