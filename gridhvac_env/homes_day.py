@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from tqdm import tqdm
 
 from gridhvac_env.baseload import BaseloadDay, daily_baseload
 from gridhvac_env.constants import STEPS_PER_DAY
@@ -44,11 +45,13 @@ def simulate_homes_day(
     ac_available: np.ndarray | None = None,
     baseload: BaseloadDay | None = None,
     lockout: CompressorLockout | None = None,
+    progress: bool = False,
 ) -> HomesDayTrace:
     """Simulate `n_steps` minutes of all homes under the deadband thermostat (seeded).
 
     `setpoint_c` / `deadband_c`: (n,) or (n_steps, n) schedules (default: the population's);
     `ac_available` (n,) bool: homes whose AC stays off all day (training days without HVAC).
+    `progress` shows a tqdm bar on stderr.
     """
     n = population.n
     if n_steps < 1 or n_steps > weather.n_minutes:
@@ -70,7 +73,7 @@ def simulate_homes_day(
     out_mass = np.empty((n_steps, n))
     out_on = np.empty((n_steps, n), dtype=bool)
     out_kw = np.empty((n_steps, n))
-    for t in range(n_steps):
+    for t in tqdm(range(n_steps), desc="homes day", unit="min", disable=not progress, leave=False):
         request = deadband_request(t_air, low[t], high[t], ac_on) & avail
         ac_on, _, minutes = lock.apply(request, ac_on, minutes)
         out_air[t], out_mass[t], out_on[t] = t_air, t_mass, ac_on
