@@ -1,0 +1,394 @@
+"""The co-simulation core: one minute of every home and the feeder, over arrays.
+
+:class:`CoSimulation` owns the state of one episode (homes as ``(n_homes,)`` arrays, the
+OpenDSS feeder, the day's exogenous inputs) and advances it one minute at a time:
+
+requested AC on/off -> compressor lockout -> exact thermal step of every home ->
+residential kW per feeder load (sum over its homes x weight, plus their base load) and PV
+kW per PV system -> one OpenDSS solve -> voltages, taps, capacitors -> rewards and the next
+observation (written in place into a preallocated ``(n_homes, OBS_DIM)`` float32 array).
+
+Nothing here loops over homes in Python; the only external call per step is the feeder
+solve (plus its bulk reads). The PettingZoo and Gymnasium facades (``envs/``) add only
+input checking and the dict/array packaging.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gridhvac_env import observation as ob
+from gridhvac_env.constants import (HORIZON_STEPS, PV_THRESHOLD_FRACTION, STEP_MINUTES,
+                                    STEPS_PER_DAY)
+from gridhvac_env.baseload import daily_baseload
+from gridhvac_env.days import DEFAULT_DAY, parse_day
+from gridhvac_env.feeder import Feeder, FeederError, FeederTables
+from gridhvac_env.homes import (HomePopulation, HomeThermalModel, initial_state, load_archetypes,
+                                make_population)
+from gridhvac_env.pv import scenario_pv_kw
+from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
+from gridhvac_env.scenarios import Scenario, check_layout, get_scenario
+from gridhvac_env.thermostat import CompressorLockout
+from gridhvac_env.weather import day_weather
+
+H = HORIZON_STEPS
+T_DAY = STEPS_PER_DAY
+MIN_EPISODE_MINUTES = 2
+"""Shortest episode: the VFI metric compares consecutive minutes."""
+NO_LOCKOUT_MIN = 10**6
+"""minutes_in_state given at reset: long since the last switch, so no lockout is pending."""
+
+
+@dataclass(frozen=True)
+class DayData:
+    """Exogenous inputs of one day, time-major, minute of day 0 .. T + H - 1 (the last H
+    minutes are the next day's start, so a 30-minute forecast exists at minute 1439)."""
+
+    day: str
+    t_out_c: np.ndarray                  # (T + H,) outdoor temperature, °C
+    ghi_w_m2: np.ndarray                 # (T + H,) irradiance used for solar gains, W/m²
+    internal_w: np.ndarray               # (T + H, n_homes) internal sensible gains, W
+    baseload_kw: np.ndarray              # (T + H, n_homes) non-HVAC load of one home, kW
+    pv_kw: np.ndarray                    # (T + H, n_pv) PV AC power per PV system, kW
+    pv_fraction_home_major: np.ndarray   # (n_homes, T + H) load's PV / its rated kW, 0..1
+    pv_signal_home_major: np.ndarray     # (n_homes, T + H) 0/1: PV >= 80 % of the day's peak
+
+
+def pv_signal(pv_fraction: np.ndarray) -> np.ndarray:
+    """The paper's binary PV signal per load: 1 where PV >= 80 % of that load's peak over
+    the day (minutes 0 .. T - 1); `pv_fraction` (T + H, n_loads)."""
+    peak = pv_fraction[:T_DAY].max(axis=0)
+    return ((pv_fraction >= PV_THRESHOLD_FRACTION * peak) & (peak > 0)).astype(np.float64)
+
+
+def _day_seed(home_seed: int, day: str) -> int:
+    """Seed of the day's base load: differs by day and by population seed."""
+    return int(np.random.SeedSequence([home_seed, *parse_day(day)]).generate_state(1)[0])
+
+
+_DAY_CACHE: dict[tuple, DayData] = {}
+_DAY_CACHE_SIZE = 6
+
+
+def cached_day_data(scenario: Scenario, layout: str, population: HomePopulation,
+                    tables: FeederTables, home_seed: int, day: str) -> DayData:
+    """:func:`load_day_data`, memoized on (scenario, layout, home seed, day): the inputs are
+    deterministic in those, and read-only, so environments of one process share them."""
+    key = (scenario, layout, home_seed, day)
+    data = _DAY_CACHE.get(key)
+    if data is None:
+        data = load_day_data(scenario, population, tables, home_seed, day)
+        if len(_DAY_CACHE) >= _DAY_CACHE_SIZE:
+            _DAY_CACHE.pop(next(iter(_DAY_CACHE)))
+        _DAY_CACHE[key] = data
+    return data
+
+
+def load_day_data(scenario: Scenario, population: HomePopulation, tables: FeederTables,
+                  home_seed: int, day: str) -> DayData:
+    """Weather (TMY3 + generated clouds, seeded by the scenario), pvlib PV of every PV
+    system with the scenario's offsets, and every home's base load and gains for `day`."""
+    parse_day(day)
+    wx = day_weather(day, seed=scenario.weather_seed, pad_minutes=H)
+    pv_kw = scenario_pv_kw(scenario.pv_offsets, tables.pv_kw_rated, tables.pv_nosync_offset_min,
+                           day=day, weather=wx, horizon=H)
+    n_loads = len(tables.load_names)
+    rated_load_kw = np.bincount(tables.pv_load_index, weights=tables.pv_kw_rated, minlength=n_loads)
+    pv_load_kw = np.zeros((T_DAY + H, n_loads))
+    np.add.at(pv_load_kw.T, tables.pv_load_index, pv_kw.T)
+    pv_fraction = np.clip(pv_load_kw / rated_load_kw, 0.0, 1.0)
+    double_wide = load_archetypes()["width"].to_numpy()[population.archetype] == "double"
+    base = daily_baseload(population.params.floor_area_m2, double_wide,
+                          seed=_day_seed(home_seed, day), n_minutes=T_DAY + H)
+    li = population.load_index
+    data = DayData(
+        day=day,
+        t_out_c=np.ascontiguousarray(wx.t_out_c[:T_DAY + H]),
+        ghi_w_m2=np.ascontiguousarray(wx.ghi_w_m2[:T_DAY + H]),
+        internal_w=np.ascontiguousarray(base.internal_gain_w),
+        baseload_kw=np.ascontiguousarray(base.electric_kw),
+        pv_kw=np.ascontiguousarray(pv_kw),
+        pv_fraction_home_major=np.ascontiguousarray(pv_fraction.T[li]),
+        pv_signal_home_major=np.ascontiguousarray(pv_signal(pv_fraction).T[li]),
+    )
+    for arr in (data.t_out_c, data.ghi_w_m2, data.internal_w, data.baseload_kw, data.pv_kw,
+                data.pv_fraction_home_major, data.pv_signal_home_major):
+        arr.flags.writeable = False
+    return data
+
+
+def check_episode_window(start_minute: int, episode_minutes: int | None) -> tuple[int, int]:
+    """Validate the episode window (minutes of day); returns (start_minute, episode_minutes)."""
+    if isinstance(start_minute, bool) or not isinstance(start_minute, (int, np.integer)):
+        raise ValueError(f"start_minute must be an int, got {start_minute!r}")
+    start_minute = int(start_minute)
+    if not 0 <= start_minute < STEPS_PER_DAY:
+        raise ValueError(f"start_minute must be in [0, {STEPS_PER_DAY - 1}], got {start_minute}")
+    longest = STEPS_PER_DAY - start_minute
+    if episode_minutes is None:
+        return start_minute, longest
+    if isinstance(episode_minutes, bool) or not isinstance(episode_minutes, (int, np.integer)):
+        raise ValueError(f"episode_minutes must be an int or None, got {episode_minutes!r}")
+    episode_minutes = int(episode_minutes)
+    if not MIN_EPISODE_MINUTES <= episode_minutes <= longest:
+        raise ValueError(
+            f"episode_minutes must be in [{MIN_EPISODE_MINUTES}, {longest}] for "
+            f"start_minute={start_minute}, got {episode_minutes}"
+        )
+    return start_minute, episode_minutes
+
+
+@dataclass(frozen=True)
+class ThermalDay:
+    """The thermal step of every home for every minute of a day, precomputed from
+    :meth:`HomeThermalModel.step` (affine in the state, ``x' = A x + c(u)``): per minute and
+    home the offsets ``c`` for AC off and on and the HVAC power when on. Selecting with the
+    applied AC state reproduces ``HomeThermalModel.step`` bit for bit (tested)."""
+
+    c_air_off: np.ndarray     # (T + H, n) °C
+    c_air_on: np.ndarray      # (T + H, n) °C
+    c_mass_off: np.ndarray    # (T + H, n) °C
+    c_mass_on: np.ndarray     # (T + H, n) °C
+    hvac_on_kw: np.ndarray    # (T + H, n) kW electrical while on
+
+    @classmethod
+    def build(cls, thermal: HomeThermalModel, data: DayData) -> ThermalDay:
+        n = thermal.n
+        zero = np.zeros(n)
+        t_out, ghi = data.t_out_c[:, None], data.ghi_w_m2[:, None]
+        c_air_off, c_mass_off, _ = thermal.step(zero, zero, np.zeros(n), t_out, ghi, data.internal_w)
+        c_air_on, c_mass_on, hvac_on = thermal.step(zero, zero, np.ones(n), t_out, ghi, data.internal_w)
+        return cls(c_air_off, c_air_on, c_mass_off, c_mass_on, hvac_on)
+
+
+@dataclass
+class EpisodeRecord:
+    """Per-minute arrays of the episode so far (row k = k-th step); preallocated."""
+
+    minute: np.ndarray             # (T,) int minute of day of each step
+    node_v_pu: np.ndarray          # (T, n_nodes) node voltages after the solve, p.u.
+    residential_kw: np.ndarray     # (T, n_loads) residential load sent to each feeder load, kW
+    tap_positions: np.ndarray      # (T + 1, n_regulators) int, row 0 = before the first step
+    capacitor_states: np.ndarray   # (T, n_caps) int 0/1
+    t_air_c: np.ndarray            # (T, n_homes) indoor air temperature after the step, °C
+    ac_on: np.ndarray              # (T, n_homes) bool applied AC state
+    hvac_kw: np.ndarray            # (T, n_homes) HVAC electrical power of one home, kW
+    overridden: np.ndarray         # (T, n_homes) bool: lockout overrode the request
+    reward_mean: np.ndarray        # (T,) mean reward over homes
+
+    @classmethod
+    def allocate(cls, steps: int, n_nodes: int, n_loads: int, n_regs: int, n_caps: int,
+                 n_homes: int) -> EpisodeRecord:
+        return cls(
+            minute=np.zeros(steps, np.int64),
+            node_v_pu=np.zeros((steps, n_nodes)),
+            residential_kw=np.zeros((steps, n_loads)),
+            tap_positions=np.zeros((steps + 1, n_regs), np.int64),
+            capacitor_states=np.zeros((steps, n_caps), np.int64),
+            t_air_c=np.zeros((steps, n_homes)),
+            ac_on=np.zeros((steps, n_homes), bool),
+            hvac_kw=np.zeros((steps, n_homes)),
+            overridden=np.zeros((steps, n_homes), bool),
+            reward_mean=np.zeros(steps),
+        )
+
+
+class CoSimulation:
+    """Homes + feeder + one day, stepped one minute at a time (see module docstring).
+
+    Parameters are those of the environments (``scenario``, ``layout``, ``home_seed``,
+    ``reward``, ``start_minute``, ``episode_minutes``); see ``envs/gym.py``.
+    """
+
+    def __init__(
+        self,
+        *,
+        scenario: str = "nosync",
+        layout: str = "paper",
+        home_seed: int | None = None,
+        reward: str | RewardFn = "dpc",
+        start_minute: int = 0,
+        episode_minutes: int | None = None,
+    ) -> None:
+        self.scenario: Scenario = get_scenario(scenario)
+        self.layout: str = check_layout(layout)
+        self.start_minute, self.episode_minutes = check_episode_window(start_minute, episode_minutes)
+        if home_seed is None:
+            home_seed = self.scenario.home_seed
+        if isinstance(home_seed, bool) or not isinstance(home_seed, (int, np.integer)):
+            raise ValueError(f"home_seed must be an int or None, got {home_seed!r}")
+        self.home_seed = int(home_seed)
+        self.reward_fn: RewardFn = resolve_reward(reward)
+
+        self.feeder = Feeder(self.scenario.feeder)
+        self.tables = self.feeder.tables
+        t = self.tables
+        self.population: HomePopulation = make_population(
+            self.layout, t.load_names, t.n_models, t.scaling, self.home_seed
+        )
+        self.thermal = HomeThermalModel(self.population.params, STEP_MINUTES)
+        self.lockout = CompressorLockout()
+        pop = self.population
+        self.n_homes = len(pop.names)
+        self.n_loads = len(t.load_names)
+        self.load_index = np.asarray(pop.load_index, dtype=np.int64)      # (n,)
+        self.weight = np.asarray(pop.weight, dtype=np.float64)            # (n,)
+        self.comfort_low_c = pop.comfort_low_c                            # (n,) °C
+        self.comfort_high_c = pop.comfort_high_c                          # (n,) °C
+        tm = self.thermal
+        self._a = (tm.a[:, 0, 0].copy(), tm.a[:, 0, 1].copy(), tm.a[:, 1, 0].copy(),
+                   tm.a[:, 1, 1].copy())                                  # 4 x (n,)
+        self._thermal_day: ThermalDay | None = None
+
+        n = self.n_homes
+        self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)            # (n, 155)
+        self.rewards = np.zeros(n)                                        # (n,)
+        self.comfort_violation_c = np.zeros(n)                            # (n,)
+        self.overridden = np.zeros(n, dtype=bool)                         # (n,)
+        self.reward_inputs = RewardInputs(*(np.zeros(n) for _ in range(7)), np.ones(n))
+        self.reward_mean = 0.0
+        self._t_span = ob.T_MAX_C - ob.T_MIN_C       # same arithmetic as observation.py
+        self._v_span = ob.V_MAX_PU - ob.V_MIN_PU
+        self.day: str = DEFAULT_DAY
+        self.data: DayData | None = None
+        self.record: EpisodeRecord | None = None
+        self.steps_done = 0
+        self.minute = self.start_minute
+
+    # -- episode ------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        """True once the episode's last minute was simulated."""
+        return self.steps_done >= self.episode_minutes
+
+    def reset(self, rng: np.random.Generator, day: str) -> None:
+        """Start an episode on `day` ("MM-DD") with initial home states drawn from `rng`."""
+        if self.data is None or self.data.day != day:
+            self.data = cached_day_data(self.scenario, self.layout, self.population,
+                                        self.tables, self.home_seed, day)
+            self._thermal_day = ThermalDay.build(self.thermal, self.data)
+        self.day = day
+        d = self.data
+        n = self.n_homes
+        m0 = self.start_minute
+        # Initial state (homes.initial_state): air uniform in the comfort band, mass at the
+        # air temperature, AC off, no lockout pending; seeded from `rng`.
+        t_air, t_mass, ac_on = initial_state(self.population, seed=int(rng.integers(2**63)))
+        self.t_air_c, self.t_mass_c = t_air, t_mass
+        self.ac_on = np.asarray(ac_on, dtype=bool)
+        self.minutes_in_state = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
+        # The regulators settle (static solve) on the homes' load of the start minute.
+        _, _, hvac0 = self.thermal.step(t_air, t_mass, self.ac_on, d.t_out_c[m0],
+                                        d.ghi_w_m2[m0], d.internal_w[m0])
+        res0 = np.bincount(self.load_index, weights=(hvac0 + d.baseload_kw[m0]) * self.weight,
+                           minlength=self.n_loads)
+        self.feeder.reset(res0, d.pv_kw[m0])
+        if m0:
+            _seek_feeder(self.feeder, m0)
+        self.v_home_pu = self.feeder.load_voltages_pu()[self.load_index]
+        self.steps_done = 0
+        self.minute = m0
+        self.comfort_violation_c = np.zeros(n)
+        self.overridden = np.zeros(n, dtype=bool)
+        self.rewards = np.zeros(n)
+        self.reward_mean = 0.0
+        self.reward_inputs.ac_on = self.ac_on.astype(np.float64)
+        self.record = EpisodeRecord.allocate(
+            self.episode_minutes, len(self.feeder.node_names), self.n_loads,
+            len(self.feeder.regulator_names), len(self.feeder.capacitor_names), n,
+        )
+        self.record.tap_positions[0] = self.feeder.tap_positions()
+        # Static observation fields: the comfort band is constant over the day.
+        self.obs[:, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, None]
+        self.obs[:, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, None]
+        self._pvf_home = d.pv_fraction_home_major                         # (n, T + H)
+        self._pvs_home = d.pv_signal_home_major                           # (n, T + H)
+        self._t_out_norm = ob.normalize_temperature(d.t_out_c).astype(np.float32)
+        self._write_observation()
+
+    def locked(self) -> np.ndarray:
+        """(n,) bool: the lockout would override a change of AC state right now."""
+        return self.lockout.locked(self.ac_on, self.minutes_in_state)
+
+    def _write_observation(self) -> None:
+        m = self.minute
+        obs = self.obs
+        obs[:, ob.T_IN] = np.clip((self.t_air_c - ob.T_MIN_C) / self._t_span, 0.0, 1.0)
+        obs[:, ob.T_OUT] = self._t_out_norm[m:m + H]
+        obs[:, ob.PV_FRACTION] = self._pvf_home[:, m:m + H]
+        obs[:, ob.PV_SIGNAL] = self._pvs_home[:, m:m + H]
+        obs[:, ob.TIME_OF_DAY] = m / STEPS_PER_DAY
+        obs[:, ob.AC_ON] = self.ac_on
+        obs[:, ob.LOCKED] = self.lockout.locked(self.ac_on, self.minutes_in_state)
+        obs[:, ob.V_BUS] = np.clip((self.v_home_pu - ob.V_MIN_PU) / self._v_span, 0.0, 1.0)
+
+    def step(self, requested_on: np.ndarray) -> None:
+        """Simulate one minute with the requested AC states (n,) bool.
+
+        On a :class:`FeederError` the homes are left as before the step (the error names
+        the step and the cause) and the episode can be retried or reset.
+        """
+        d, th, (a00, a01, a10, a11) = self.data, self._thermal_day, self._a
+        m = self.minute
+        k = self.steps_done
+        ac_prev = self.ac_on
+        applied, overridden, minutes_in_state = self.lockout.apply(
+            requested_on, ac_prev, self.minutes_in_state)
+        # == HomeThermalModel.step(t_air, t_mass, applied, t_out[m], ghi[m], internal[m])
+        t_air = a00 * self.t_air_c + a01 * self.t_mass_c + np.where(applied, th.c_air_on[m], th.c_air_off[m])
+        t_mass = a10 * self.t_air_c + a11 * self.t_mass_c + np.where(applied, th.c_mass_on[m], th.c_mass_off[m])
+        hvac_kw = np.where(applied, th.hvac_on_kw[m], 0.0)
+        residential_kw = np.bincount(self.load_index, weights=(hvac_kw + d.baseload_kw[m]) * self.weight,
+                                     minlength=self.n_loads)
+        feeder = self.feeder
+        try:
+            feeder.step(residential_kw, d.pv_kw[m])
+        except FeederError as exc:
+            raise FeederError(f"{exc.cause} (day {self.day}, episode step {k}; the homes were "
+                              "not advanced)", step=m) from exc
+        # commit the new state
+        self.t_air_c, self.t_mass_c = t_air, t_mass
+        self.ac_on = applied
+        self.minutes_in_state = minutes_in_state
+        self.overridden = overridden
+        viol = np.maximum(self.comfort_low_c - t_air, 0.0)
+        viol += np.maximum(t_air - self.comfort_high_c, 0.0)
+        self.comfort_violation_c = viol
+        self.v_home_pu = feeder.load_voltages_pu()[self.load_index]
+        ri = self.reward_inputs
+        ri.ac_on_prev = ri.ac_on
+        ri.ac_on = applied.astype(np.float64)
+        prev = m - 1 if m > 0 else 0
+        ri.pv_fraction = self._pvf_home[:, m]
+        ri.pv_fraction_prev = self._pvf_home[:, prev]
+        ri.pv_signal = self._pvs_home[:, m]
+        ri.pv_signal_prev = self._pvs_home[:, prev]
+        ri.comfort_violation_c = viol
+        ri.v_bus_pu = self.v_home_pu
+        self.rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
+        self.reward_mean = float(self.rewards.sum()) / self.n_homes
+
+        rec = self.record
+        rec.minute[k] = m
+        rec.node_v_pu[k] = feeder.voltages_pu()
+        rec.tap_positions[k + 1] = feeder.tap_positions()
+        rec.capacitor_states[k] = feeder.capacitor_states()
+        rec.residential_kw[k] = residential_kw
+        rec.t_air_c[k] = t_air
+        rec.ac_on[k] = applied
+        rec.hvac_kw[k] = hvac_kw
+        rec.overridden[k] = overridden
+        rec.reward_mean[k] = self.reward_mean
+
+        self.steps_done = k + 1
+        self.minute = m + 1
+        self._write_observation()
+
+
+def _seek_feeder(feeder: Feeder, minute: int) -> None:
+    """Place the feeder's clock at `minute` of day after a reset (the Feeder API resets to
+    minute 0 only; this uses its clock helper, a documented workaround)."""
+    feeder.step_count = minute // STEP_MINUTES
+    feeder._set_clock(feeder.step_count)  # noqa: SLF001

@@ -1,0 +1,139 @@
+"""The Gymnasium form: one centrally controlled env over all homes, and the GridHVAC-* ids."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from gridhvac_env.envs._base import GridHVACBase, check_binary_values
+from gridhvac_env.observation import OBS_DIM
+from gridhvac_env.rewards import RewardFn
+
+
+class GridHVACEnv(GridHVACBase, gymnasium.Env):
+    """Residential air conditioners on the IEEE 34-bus feeder, all homes controlled at once.
+
+    ## Description
+    Every minute each simulated home's AC is switched on or off; the homes' thermal state
+    advances (exact ETP step), their load (HVAC + base load, times the number of homes an
+    instance represents) and the rooftop PV are set on the feeder's residential loads, and
+    OpenDSS solves the feeder with its regulators and capacitors under their own controls
+    (Salter et al., Sections III-IV). One episode is one day (1440 one-minute steps).
+
+    ## Action Space
+    ``MultiBinary(n_agents)``: row ``i`` is home ``possible_agents[i]``; 0 = AC off, 1 = on
+    for the next minute. The compressor lockout may override a request (``info["overridden"]``).
+    Values must be 0 or 1 (bool, int or float); anything else raises ``ValueError``.
+
+    ## Observation Space
+    ``Box(0, 1, (n_agents, 155), float32)``; row ``i`` is home ``possible_agents[i]``:
+
+    | index   | field          | unit (raw)                    | normalization            |
+    |---------|----------------|-------------------------------|--------------------------|
+    | 0       | t_in           | indoor air temperature, °C    | (x - 0) / (50 - 0)       |
+    | 1-30    | comfort_low    | lower comfort bound, °C       | as t_in                  |
+    | 31-60   | comfort_high   | upper comfort bound, °C       | as t_in                  |
+    | 61-90   | t_out          | outdoor temperature t..t+29   | as t_in                  |
+    | 91-120  | pv_fraction    | load's PV / rated kW, t..t+29 | as is (0..1)             |
+    | 121-150 | pv_signal      | 1 if PV >= 80 % of day's peak | as is (0/1)              |
+    | 151     | time_of_day    | minute of day                 | minute / 1440            |
+    | 152     | ac_on          | AC state now                  | 0/1                      |
+    | 153     | locked         | compressor lockout active     | 0/1                      |
+    | 154     | v_bus          | home's load voltage, p.u.     | (v - 0.9) / (1.1 - 0.9)  |
+
+    Forecasts are perfect (the scenario's own future). Values are clipped to [0, 1]
+    (``gridhvac_env/observation.py`` is the single definition).
+
+    ## Rewards
+    The mean over homes of the per-home reward; default ``"dpc"``: minus the paper's DPC
+    objective for the minute (W1·u + W2·(Δpv − Δu)² + 10·comfort violation in °C), see
+    ``gridhvac_env/rewards.py`` (``"dpc_binary"``, ``"grid"`` or any callable).
+
+    ## Starting State
+    Indoor air uniformly inside each home's comfort band (mass at the same temperature),
+    AC on with probability 1/2, no lockout pending, all drawn from the reset seed. The
+    feeder starts from a static solve at the start minute.
+
+    ## Episode End
+    Never terminated; truncated after ``episode_minutes`` steps (default: to midnight).
+    ``info["metrics"]`` on the last step holds the episode metrics (also ``metrics()``).
+
+    ## Arguments
+    ``scenario`` ("nosync" | "sync"), ``layout`` ("paper" | "individual"), ``day`` ("MM-DD",
+    "training", "evaluation", a list of days drawn per reset, or None = the default day;
+    ``reset(options={"day": ...})`` overrides it once), ``home_seed`` (population seed,
+    None = the scenario's), ``reward``, ``start_minute`` and ``episode_minutes`` (shorten an
+    episode, e.g. for tests), ``render_mode`` (None | "rgb_array").
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        scenario: str = "nosync",
+        layout: str = "paper",
+        day: str | Sequence[str] | None = None,
+        home_seed: int | None = None,
+        reward: str | RewardFn = "dpc",
+        start_minute: int = 0,
+        episode_minutes: int | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self._init_base(scenario=scenario, layout=layout, day=day, home_seed=home_seed,
+                        reward=reward, start_minute=start_minute,
+                        episode_minutes=episode_minutes, render_mode=render_mode)
+        n = self.core.n_homes
+        self.possible_agents: list[str] = list(self.core.population.names)
+        self.n_agents = n
+        self.action_space = spaces.MultiBinary(n)
+        self.observation_space = spaces.Box(0.0, 1.0, (n, OBS_DIM), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        day = self._choose_day(self.np_random, options)
+        self.core.reset(self.np_random, day)
+        return self.core.obs.copy(), self._info()
+
+    def step(self, action):
+        self._check_can_step()
+        self.core.step(self._check_action(action))
+        truncated = self.core.done
+        info = self._info()
+        if truncated:
+            info["metrics"] = self.metrics()
+        return self.core.obs.copy(), self.core.reward_mean, False, truncated, info
+
+    def _check_action(self, action: Any) -> np.ndarray:
+        if (isinstance(action, np.ndarray) and action.dtype.kind in "bi"
+                and action.shape == (self.n_agents,)):  # fast path: 0/1 integer arrays
+            if action.dtype.kind == "b":
+                return action
+            if not (action & ~1).any():
+                return action.astype(bool)
+        try:
+            values = np.asarray(action)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be an array of {self.n_agents} values 0/1: {exc}") from exc
+        if values.shape != (self.n_agents,):
+            raise ValueError(f"action must have shape ({self.n_agents},) (one 0/1 per home), "
+                             f"got shape {values.shape}")
+        return check_binary_values(values, "action")
+
+    def _info(self) -> dict[str, Any]:
+        c = self.core
+        return {
+            "day": c.day,
+            "minute": c.minute,
+            "step": c.steps_done,
+            "comfort_violation_c": c.comfort_violation_c,   # fresh arrays every step
+            "overridden": c.overridden,
+            "n_overridden": int(c.overridden.sum()),
+        }
+
