@@ -306,7 +306,3 @@ class Feeder:
         if not self._solution.Converged:
             raise FeederError("power flow did not converge", step)
 
-
-def day_minutes() -> np.ndarray:
-    """(1440,) minute of day of each step of one episode."""
-    return np.arange(STEPS_PER_DAY) * STEP_MINUTES
