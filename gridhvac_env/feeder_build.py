@@ -24,6 +24,8 @@ _OMEGA_60HZ = 2.0 * math.pi * 60.0
 RESIDENTIAL_LOAD_PREFIX = ""          # residential OpenDSS loads carry the Table IV name
 NONRESIDENTIAL_SUFFIX = "_nonres"     # the non-residential half of S844 / S890
 DEFAULT_DAILY_SHAPE = "default"       # OpenDSS's built-in 24-hour load shape
+RESIDENTIAL_VMAXPU = 1.2              # residential loads stay constant PQ up to 1.2 p.u. (OpenDSS
+                                      # default 1.05 would turn them to constant Z above 1.05)
 
 
 @dataclass(frozen=True)
@@ -203,7 +205,8 @@ def _load_commands(name: str, net: FeederNetwork, modified: bool, vmin: float) -
             cmds.append(_load_command(f"{n}{NONRESIDENTIAL_SUFFIX}", r, float(r["kw"]) * keep,
                                       float(r["kvar"]) * keep, int(r["model"]), vmin, DEFAULT_DAILY_SHAPE))
         # residential: constant PQ at pf 0.9, kW set every step, no load shape
-        cmds.append(_load_command(f"{RESIDENTIAL_LOAD_PREFIX}{tables.load_names[i]}", r, 0.0, None, 1, vmin, None))
+        cmds.append(_load_command(f"{RESIDENTIAL_LOAD_PREFIX}{tables.load_names[i]}", r, 0.0, None, 1, vmin, None)
+                    + f" vmaxpu={RESIDENTIAL_VMAXPU}")
     for j, pv in enumerate(tables.pv_names):
         r = ieee.loc[tables.ieee_load[tables.pv_load_index[j]]]
         phases = 3 if r["nodes"].count(".") == 2 else 1

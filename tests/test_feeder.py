@@ -190,3 +190,46 @@ def test_reset_settles_regulators_for_the_start_minute(feeder):
     assert feeder.minute == 601
     with pytest.raises(ValueError, match="start_minute"):
         feeder.reset(start_minute=1440)
+
+
+def test_modified_feeder_elements_follow_table_iv(feeder):
+    c = feeder._circuit  # noqa: SLF001 - inspect the OpenDSS model itself
+    c.Loads.Name = "S844_nonres"
+    assert c.Loads.kW == pytest.approx(405.0 / 2) and c.Loads.daily.lower() == "default"
+    c.Loads.Name = "S890_nonres"
+    assert c.Loads.kW == pytest.approx(450.0 / 2)
+    c.Loads.Name = "D863_838b"
+    assert c.ActiveCktElement.BusNames[0].lower() == "mid838.2"
+    for name in feeder.tables.load_names:
+        c.Loads.Name = name
+        assert c.Loads.PF == pytest.approx(0.9) and c.Loads.daily == "" and c.Loads.Model == 1
+    names = [n.lower() for n in c.Loads.AllNames]
+    assert "d862_838b" not in names and "s860" in names and "s830a" in names
+    assert c.Generators.Count == 18
+
+
+def test_validate_command_prints_json(capsys):
+    from gridhvac_env.cli import main
+
+    assert main(["feeder", "validate", "ieee34", "--json", "--summary"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_nodes"] == 92 and out["max_abs_err_pu"] <= 0.001 and "nodes" not in out
+
+
+def test_day_command_prints_the_required_metrics(capsys):
+    from gridhvac_env.cli import main
+
+    assert main(["feeder", "day", "--steps", "30", "--no-progress", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"tap_changes_total", "tap_changes_by_regulator", "vfi_mean", "violations"} <= set(out)
+    assert out["steps"] == 30
+
+
+def test_bench_feeder_reports_the_three_numbers():
+    import argparse
+
+    from gridhvac_env.benchmarks import feeder as bench
+
+    out = bench.run(argparse.Namespace(steps=20, repeats=1))
+    assert {"feeder_step_us", "bare_opendss_step_us", "overhead_ratio"} <= set(out)
+    assert out["same_voltages"] is True
