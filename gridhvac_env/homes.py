@@ -130,7 +130,9 @@ def archetype_params(archetype: np.ndarray) -> HomeParams:
         ua_w_k=t["u_o_w_m2k"].to_numpy(float) * t["envelope_area_m2"].to_numpy(float) + infiltration,
         air_capacitance_j_k=AIR_CAPACITANCE_MULTIPLIER * AIR_VOLUMETRIC_HEAT_J_M3K * volume,
         mass_capacitance_j_k=1000.0 * t["mass_kj_per_k_m2"].to_numpy(float) * area,
-        air_mass_conductance_w_k=INTERIOR_SURFACE_H_W_M2K * (INTERIOR_EXTERIOR_WALL_RATIO * ext_wall + area),
+        # house_e: h x (net exterior wall + interior walls + ceiling), one story
+        air_mass_conductance_w_k=INTERIOR_SURFACE_H_W_M2K * (
+            ext_wall - t["window_area_m2"].to_numpy(float) + INTERIOR_EXTERIOR_WALL_RATIO * ext_wall + area),
         solar_aperture_m2=(t["window_area_m2"].to_numpy(float) * t["shgc"].to_numpy(float)
                            * WINDOW_EXTERIOR_TRANSMISSION * VERTICAL_TO_HORIZONTAL_IRRADIANCE),
         ac_capacity_w=1000.0 * t["ac_capacity_kw"].to_numpy(float),
