@@ -222,6 +222,7 @@ def day_weather(
     tmy = load_tmy3_summer()
     start_h = _day_offset_hours(day)
     times, ghi_clear, zenith, azimuth = _clear_sky(day, 60 * n_hours)
+    ghi_clear, zenith, azimuth = ghi_clear.copy(), zenith.copy(), azimuth.copy()  # cache stays intact
     hour_ghi = tmy["ghi_w_m2"].to_numpy(float)[start_h:start_h + n_hours]
     kc_hour = hourly_clear_sky_index(hour_ghi, ghi_clear)
     if clouds:

@@ -70,11 +70,13 @@ def fit_levels(kc: np.ndarray, clear: np.ndarray) -> dict[str, float]:
     k = kc[up]
     sun, shade = k >= SUN_KC, k < SHADE_KC
     kc_sun, kc_shade = float(k[sun].mean()), float(k[shade].mean())
-    def ar1(mask: np.ndarray, level: float) -> float:
-        # from the typical 1-minute change inside a state: var(diff) = 2 sd^2 (1 - rho), with
-        # the robust (median-based) s.d. of the changes: big jumps are left to the switching
+    def ar1(mask: np.ndarray, level: float, robust: bool) -> float:
+        # from the 1-minute changes inside a state: var(diff) = 2 sd^2 (1 - rho). In sun the
+        # robust (median-based) s.d. of the changes: its rare big jumps are cloud edges, left to
+        # the switching; under clouds the plain variance (broken cloud really is that rough)
         both = mask[1:] & mask[:-1]
-        var_diff = (float(np.median(np.abs(np.diff(k)[both]))) / 0.6745) ** 2
+        d = np.diff(k)[both]
+        var_diff = (float(np.median(np.abs(d))) / 0.6745) ** 2 if robust else float(np.var(d))
         return float(np.clip(1.0 - var_diff / (2.0 * np.var(k[mask] - level)), 0.0, 0.99))
     # hysteresis state: enter sun at kc >= SUN_KC, shade at kc < SHADE_KC
     state = np.empty(len(k), bool)
@@ -86,8 +88,8 @@ def fit_levels(kc: np.ndarray, clear: np.ndarray) -> dict[str, float]:
     switches = int(np.sum(state[1:] != state[:-1]))
     tau = 2.0 * p * (1.0 - p) * len(k) / max(switches, 1)
     return {"kc_sun": kc_sun, "kc_sun_sd": float(k[sun].std()), "kc_shade": kc_shade,
-            "kc_shade_sd": float(k[shade].std()), "noise_ar1_sun": ar1(sun, kc_sun),
-            "noise_ar1_shade": ar1(shade, kc_shade),
+            "kc_shade_sd": float(k[shade].std()), "noise_ar1_sun": ar1(sun, kc_sun, True),
+            "noise_ar1_shade": ar1(shade, kc_shade, False),
             "switch_timescale_min": float(tau), "sun_share": p, "switches": switches}
 
 

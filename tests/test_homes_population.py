@@ -77,3 +77,20 @@ def test_bad_layout_inputs_raise_value_error(table):
         make_population("paper", ("S860",), np.array([3, 3]), np.array([8]), 0)
     with pytest.raises(ValueError, match="n_models"):
         make_population("paper", ("S860",), np.array([19]), np.array([8]), 0)
+
+
+def test_training_day_with_random_schedules_and_ac_off_homes(table):
+    from gridhvac_env.homes_day import simulate_homes_day
+    from gridhvac_env.thermostat import random_setpoint_schedule
+    from gridhvac_env.weather import day_weather
+
+    pop = _pop(table, "paper")
+    sp, db = random_setpoint_schedule(pop.n, 1440, np.random.default_rng(0))
+    avail = np.arange(pop.n) % 5 != 0                    # every fifth home without AC
+    tr = simulate_homes_day(pop, day_weather("07-12"), setpoint_c=sp, deadband_c=db, ac_available=avail)
+    assert tr.t_air_c.shape == (1440, pop.n)
+    assert not tr.ac_on[:, ~avail].any() and np.all(tr.hvac_kw[:, ~avail] == 0)
+    assert tr.ac_on[:, avail].any()
+    # homes without AC drift well above where the cooled homes are held
+    assert tr.t_air_c[:, ~avail].max() > tr.t_air_c[:, avail].max() - 1.0
+    np.testing.assert_allclose(tr.comfort_high_c - tr.comfort_low_c, db, rtol=1e-12)
