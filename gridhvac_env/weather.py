@@ -254,6 +254,42 @@ def day_weather(
     )
 
 
+def day_weather_from_measured(
+    ghi_w_m2: np.ndarray,
+    day: str = DEFAULT_DAY,
+    *,
+    t_out_c: np.ndarray | None = None,
+) -> DayWeather:
+    """DayWeather for `day` driven by measured 1-minute GHI (W/m², one value per minute from
+    local midnight, e.g. from :func:`measured_to_minutes`) instead of the cloud model.
+
+    Outdoor temperature defaults to the TMY3 day's; the solar geometry is the site's.
+    """
+    ghi = np.asarray(ghi_w_m2, dtype=np.float64)
+    if ghi.ndim != 1 or len(ghi) < STEPS_PER_DAY or not np.all(np.isfinite(ghi)):
+        raise ValueError(f"ghi_w_m2 must be a finite 1-D array of at least {STEPS_PER_DAY} minutes")
+    ghi = np.clip(ghi, 0.0, None)
+    n_minutes = len(ghi)
+    base = day_weather(day, pad_minutes=n_minutes - STEPS_PER_DAY, clouds=False)
+    if t_out_c is not None:
+        t_out = np.asarray(t_out_c, dtype=np.float64)
+        if t_out.shape != ghi.shape:
+            raise ValueError("t_out_c must have the same shape as ghi_w_m2")
+    else:
+        t_out = base.t_out_c
+    erbs = pvlib.irradiance.erbs(ghi, base.solar_zenith_deg, base.times.day_of_year.to_numpy())
+    clear = base.ghi_clear_w_m2
+    return DayWeather(
+        day=day, times=base.times, t_out_c=t_out,
+        relative_humidity_pct=base.relative_humidity_pct, wind_speed_m_s=base.wind_speed_m_s,
+        ghi_w_m2=ghi, dni_w_m2=np.nan_to_num(np.asarray(erbs["dni"], float)),
+        dhi_w_m2=np.nan_to_num(np.asarray(erbs["dhi"], float)), ghi_clear_w_m2=clear,
+        clear_sky_index=np.where(clear >= MIN_CLEAR_SKY_W_M2, ghi / np.maximum(clear, 1e-9), 1.0),
+        solar_zenith_deg=base.solar_zenith_deg, solar_azimuth_deg=base.solar_azimuth_deg,
+        hourly_clear_sky_index=base.hourly_clear_sky_index,
+    )
+
+
 def daily_clearness(ghi_w_m2: np.ndarray, ghi_clear_w_m2: np.ndarray) -> float:
     """Daily clearness: Σ GHI / Σ clear-sky GHI over the day (dimensionless)."""
     total = float(np.sum(ghi_clear_w_m2))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -74,3 +76,26 @@ def test_forecasts_perfect_and_seeded_noisy():
     temps = NoisyForecast(seed=2, sigma_t_out_c=1.0)
     errs = np.array([temps.t_out_c(np.zeros(30)) for _ in range(300)])
     assert errs[:, 1].std() < errs[:, -1].std()                      # error grows with lead
+
+
+@pytest.mark.skipif(not (Path(__file__).resolve().parents[1].parent / "shared" / "data").is_dir(),
+                    reason="../shared/data is absent")
+def test_scenarios_run_on_measured_srrl_irradiance(systems):
+    from gridhvac_env.weather import day_weather_from_measured, read_tmy3_style
+
+    shared = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+    data, _ = read_tmy3_style(shared / "srrl_bms_20120517_1min.csv", year=2012)
+    ghi = np.r_[data["ghi"].to_numpy(float), np.zeros(30)]
+    wx = day_weather_from_measured(ghi, "07-15")
+    ratings, offsets, _ = systems
+    p = pv.scenario_pv_kw("nosync", ratings, offsets, weather=wx)
+    assert p.shape == (1470, 18) and np.all(p <= ratings + 1e-9)
+    # measured ramps show up in PV: GHI steps > 100 W/m² give PV steps
+    assert np.sum(np.abs(np.diff(p[:, 0])) > 0.05 * ratings[0]) > 20
+
+
+def test_measured_weather_rejects_short_series():
+    from gridhvac_env.weather import day_weather_from_measured
+
+    with pytest.raises(ValueError, match="1440"):
+        day_weather_from_measured(np.zeros(100))
