@@ -53,7 +53,7 @@ HEADER = """\
 #   three efficiency levels: HUD minimum (0.079), improved (0.068), ENERGY STAR-like (0.058).
 # - ach_natural: natural infiltration, air changes per hour (0.6 / 0.45 / 0.35 by level; typical values, our choice).
 # - window_area_m2: 12-14 % of floor area; shgc: clear double 0.65 / low-e 0.45 / spectrally selective 0.30.
-# - mass_j_per_k_m2: interior thermal mass per floor area (kJ/(K m2)); GridLAB-D house_e default is 2 Btu/(F ft2) = 40.9 kJ/(K m2); light manufactured homes 30-40.
+# - mass_kj_per_k_m2: interior thermal mass per floor area (kJ/(K m2)); GridLAB-D house_e default is 2 Btu/(F ft2) = 40.9 kJ/(K m2); light manufactured homes 30-40.
 # - ac_capacity_kw: rated total cooling capacity at 95 F outdoor (kW thermal), sized by rule of thumb 500/550/650 ft2 per ton, >= 1.5 ton.
 # - ac_cop: rated COP at 95 F = EER/3.412 (EER 8.9 / 11.0 / 12.5, i.e. about SEER 10 / 13 / 15).
 # - fan_kw: blower power at 400 cfm/ton and 0.50 / 0.45 / 0.30 W/cfm (PSC vs ECM motors; ANSI/RESNET 301 default 0.58 W/cfm for PSC).
