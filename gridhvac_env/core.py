@@ -147,10 +147,8 @@ class ThermalDay:
     home the offsets ``c`` for AC off and on and the HVAC power when on. Selecting with the
     applied AC state reproduces ``HomeThermalModel.step`` bit for bit (tested)."""
 
-    c_air_off: np.ndarray     # (T + H, n) °C
-    c_air_on: np.ndarray      # (T + H, n) °C
-    c_mass_off: np.ndarray    # (T + H, n) °C
-    c_mass_on: np.ndarray     # (T + H, n) °C
+    c_off: np.ndarray         # (T + H, 2, n) °C, rows (air, mass), AC off
+    c_on: np.ndarray          # (T + H, 2, n) °C, AC on
     hvac_on_kw: np.ndarray    # (T + H, n) kW electrical while on
 
     @classmethod
@@ -158,9 +156,10 @@ class ThermalDay:
         n = thermal.n
         zero = np.zeros(n)
         t_out, ghi = data.t_out_c[:, None], data.ghi_w_m2[:, None]
-        c_air_off, c_mass_off, _ = thermal.step(zero, zero, np.zeros(n), t_out, ghi, data.internal_w)
-        c_air_on, c_mass_on, hvac_on = thermal.step(zero, zero, np.ones(n), t_out, ghi, data.internal_w)
-        return cls(c_air_off, c_air_on, c_mass_off, c_mass_on, hvac_on)
+        air_off, mass_off, _ = thermal.step(zero, zero, np.zeros(n), t_out, ghi, data.internal_w)
+        air_on, mass_on, hvac_on = thermal.step(zero, zero, np.ones(n), t_out, ghi, data.internal_w)
+        return cls(np.stack([air_off, mass_off], axis=1), np.stack([air_on, mass_on], axis=1),
+                   hvac_on)
 
 
 @dataclass
@@ -238,8 +237,8 @@ class CoSimulation:
         self.comfort_low_c = pop.comfort_low_c                            # (n,) °C
         self.comfort_high_c = pop.comfort_high_c                          # (n,) °C
         tm = self.thermal
-        self._a = (tm.a[:, 0, 0].copy(), tm.a[:, 0, 1].copy(), tm.a[:, 1, 0].copy(),
-                   tm.a[:, 1, 1].copy())                                  # 4 x (n,)
+        self._a_col0 = np.ascontiguousarray(tm.a[:, :, 0].T)              # (2, n): a00, a10
+        self._a_col1 = np.ascontiguousarray(tm.a[:, :, 1].T)              # (2, n): a01, a11
         self._thermal_day: ThermalDay | None = None
 
         n = self.n_homes
@@ -315,14 +314,14 @@ class CoSimulation:
     def _write_observation(self) -> None:
         m = self.minute
         obs = self.obs
-        obs[:, ob.T_IN] = np.clip((self.t_air_c - ob.T_MIN_C) / self._t_span, 0.0, 1.0)
+        obs[:, ob.T_IN] = _clip01((self.t_air_c - ob.T_MIN_C) / self._t_span)
         obs[:, ob.T_OUT] = self._t_out_norm[m:m + H]
         obs[:, ob.PV_FRACTION] = self._pvf_home[:, m:m + H]
         obs[:, ob.PV_SIGNAL] = self._pvs_home[:, m:m + H]
         obs[:, ob.TIME_OF_DAY] = m / STEPS_PER_DAY
         obs[:, ob.AC_ON] = self.ac_on
         obs[:, ob.LOCKED] = self.lockout.locked(self.ac_on, self.minutes_in_state)
-        obs[:, ob.V_BUS] = np.clip((self.v_home_pu - ob.V_MIN_PU) / self._v_span, 0.0, 1.0)
+        obs[:, ob.V_BUS] = _clip01((self.v_home_pu - ob.V_MIN_PU) / self._v_span)
 
     def step(self, requested_on: np.ndarray) -> None:
         """Simulate one minute with the requested AC states (n,) bool.
@@ -330,15 +329,17 @@ class CoSimulation:
         On a :class:`FeederError` the homes are left as before the step (the error names
         the step and the cause) and the episode can be retried or reset.
         """
-        d, th, (a00, a01, a10, a11) = self.data, self._thermal_day, self._a
+        d, th = self.data, self._thermal_day
         m = self.minute
         k = self.steps_done
         ac_prev = self.ac_on
         applied, overridden, minutes_in_state = self.lockout.apply(
             requested_on, ac_prev, self.minutes_in_state)
         # == HomeThermalModel.step(t_air, t_mass, applied, t_out[m], ghi[m], internal[m])
-        t_air = a00 * self.t_air_c + a01 * self.t_mass_c + np.where(applied, th.c_air_on[m], th.c_air_off[m])
-        t_mass = a10 * self.t_air_c + a11 * self.t_mass_c + np.where(applied, th.c_mass_on[m], th.c_mass_off[m])
+        # (air, mass) = A (air, mass) + c(applied), the same products and sums in the same order
+        state = (self._a_col0 * self.t_air_c + self._a_col1 * self.t_mass_c
+                 + np.where(applied, th.c_on[m], th.c_off[m]))                  # (2, n)
+        t_air, t_mass = state[0], state[1]
         hvac_kw = np.where(applied, th.hvac_on_kw[m], 0.0)
         residential_kw = np.bincount(self.load_index, weights=(hvac_kw + d.baseload_kw[m]) * self.weight,
                                      minlength=self.n_loads)
@@ -385,6 +386,12 @@ class CoSimulation:
         self.steps_done = k + 1
         self.minute = m + 1
         self._write_observation()
+
+
+def _clip01(x: np.ndarray) -> np.ndarray:
+    """np.clip(x, 0, 1) in place, without np.clip's Python overhead (same values)."""
+    np.maximum(x, 0.0, out=x)
+    return np.minimum(x, 1.0, out=x)
 
 
 def _seek_feeder(feeder: Feeder, minute: int) -> None:

@@ -134,6 +134,6 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
             "step": c.steps_done,
             "comfort_violation_c": c.comfort_violation_c,   # fresh arrays every step
             "overridden": c.overridden,
-            "n_overridden": int(c.overridden.sum()),
+            "n_overridden": int(np.count_nonzero(c.overridden)),
         }
 

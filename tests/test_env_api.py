@@ -1,0 +1,215 @@
+"""The ecosystem's own API suites and the bad-input contract, over every registered id."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import gridhvac_env
+from gridhvac_env.envs._base import EpisodeOverError
+from gridhvac_env.scenarios import ENV_IDS, ENV_VARIANTS
+
+SHORT = 6  # minutes per test episode (episodes are shortened by `episode_minutes`)
+START = 720  # noon: PV is up, so observations and rewards are not trivial
+
+# SB3 recommends a 1-D observation; ours is (n_agents, 155) by design (see docs/env.md).
+EXPECTED_SB3_WARNINGS = ("unconventional shape",)
+
+
+def _is_ours(w: warnings.WarningMessage) -> bool:
+    """Warnings about the environment (gymnasium, SB3, pettingzoo), not third-party deprecations."""
+    return not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning, FutureWarning))
+
+
+@pytest.fixture(scope="module", params=ENV_IDS)
+def env_id(request) -> str:
+    return request.param
+
+
+@pytest.fixture(scope="module")
+def gym_env(env_id):
+    env = gym.make(env_id, start_minute=START, episode_minutes=SHORT)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def par_env(env_id):
+    v = next(v for v in ENV_VARIANTS if v.env_id == env_id)
+    return gridhvac_env.parallel_env(v.scenario, v.layout, start_minute=START, episode_minutes=SHORT)
+
+
+def test_gymnasium_check_env_passes_without_warnings(gym_env):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(gym_env.unwrapped)
+    ours = [str(w.message) for w in caught if _is_ours(w)]
+    assert ours == []
+
+
+def test_sb3_check_env_passes_with_only_the_documented_warning(gym_env):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_check_env(gym_env.unwrapped)
+    ours = [str(w.message) for w in caught if _is_ours(w)]
+    unexpected = [m for m in ours if not any(e in m for e in EXPECTED_SB3_WARNINGS)]
+    assert unexpected == []
+
+
+def test_pettingzoo_parallel_api_test(par_env):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        parallel_api_test(par_env, num_cycles=SHORT + 2)
+    assert [str(w.message) for w in caught if _is_ours(w)] == []
+
+
+def test_pettingzoo_parallel_seed_test(env_id):
+    v = next(v for v in ENV_VARIANTS if v.env_id == env_id)
+    parallel_seed_test(lambda: gridhvac_env.parallel_env(v.scenario, v.layout, start_minute=START,
+                                                         episode_minutes=3))
+
+
+def _rollout(env, seed: int, actions: np.ndarray):
+    obs, _ = env.reset(seed=seed)
+    out_obs, out_rew, info = [obs], [], {}
+    for a in actions:
+        obs, r, _, _, info = env.step(a)
+        out_obs.append(obs)
+        out_rew.append(r)
+    return np.stack(out_obs), np.array(out_rew), info["metrics"]
+
+
+def test_same_seed_same_numbers_bit_for_bit_and_other_seed_differs(env_id, gym_env):
+    other = gym.make(env_id, start_minute=START, episode_minutes=SHORT)
+    n = gym_env.unwrapped.n_agents
+    actions = np.random.default_rng(3).integers(0, 2, size=(SHORT, n))
+    obs1, rew1, met1 = _rollout(gym_env, 7, actions)
+    obs2, rew2, met2 = _rollout(other, 7, actions)
+    assert np.array_equal(obs1, obs2)
+    assert np.array_equal(rew1, rew2)
+    assert met1 == met2
+    obs3, rew3, _ = _rollout(other, 8, actions)
+    assert not np.array_equal(obs1, obs3)
+    assert not np.array_equal(rew1, rew3)
+
+
+@pytest.mark.parametrize(
+    "bad, needle",
+    [
+        ("shape", "shape"),
+        ("string", "0 or 1"),
+        ("value", r"0 \(off\) or 1 \(on\)"),
+        ("nan", "NaN"),
+        ("none", "shape"),
+    ],
+)
+def test_gym_bad_action_raises_value_error_naming_it_and_env_stays_usable(gym_env, bad, needle):
+    env = gym_env.unwrapped
+    n = env.n_agents
+    obs0, _ = env.reset(seed=1)
+    actions = {
+        "shape": np.zeros(n + 1, dtype=np.int64),
+        "string": np.array(["on"] * n),
+        "value": np.full(n, 2),
+        "nan": np.where(np.arange(n) == 3, np.nan, 0.0),
+        "none": None,
+    }[bad]
+    with pytest.raises(ValueError, match=needle):
+        env.step(actions)
+    assert env.core.steps_done == 0  # nothing was simulated
+    obs, _, _, _, _ = env.step(np.zeros(n, dtype=np.int64))
+    assert env.observation_space.contains(obs)
+
+
+def test_gym_float_zero_one_actions_are_accepted(gym_env):
+    env = gym_env.unwrapped
+    env.reset(seed=1)
+    obs, _, _, _, _ = env.step(np.ones(env.n_agents, dtype=np.float32))
+    assert env.observation_space.contains(obs)
+
+
+def test_gym_step_after_episode_end_raises_then_reset_works(gym_env):
+    env = gym_env.unwrapped
+    env.reset(seed=2)
+    zeros = np.zeros(env.n_agents, dtype=np.int64)
+    truncated = False
+    while not truncated:
+        _, _, _, truncated, info = env.step(zeros)
+    assert "metrics" in info
+    with pytest.raises(ValueError, match="episode ended"):
+        env.step(zeros)
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(zeros)
+    env.reset(seed=2)
+    env.step(zeros)
+
+
+@pytest.mark.parametrize("case", ["missing", "unknown", "nan", "value", "array"])
+def test_parallel_bad_actions_raise_value_error_naming_agents(par_env, case):
+    par_env.reset(seed=0)
+    agents = list(par_env.agents)
+    actions = {a: 0 for a in agents}
+    if case == "missing":
+        del actions[agents[5]]
+        needle = agents[5]
+    elif case == "unknown":
+        actions["s999_00"] = 1
+        needle = "s999_00"
+    elif case == "nan":
+        actions[agents[2]] = float("nan")
+        needle = "NaN"
+    elif case == "value":
+        actions[agents[4]] = 3
+        needle = agents[4]
+    else:
+        actions[agents[1]] = np.array([0, 1])
+        needle = "scalar"
+    with pytest.raises(ValueError, match=needle):
+        par_env.step(actions)
+    obs, rewards, _, _, _ = par_env.step({a: 0 for a in agents})
+    assert set(obs) == set(agents) and set(rewards) == set(agents)
+
+
+def test_parallel_step_after_end_raises(par_env):
+    par_env.reset(seed=0)
+    for _ in range(SHORT):
+        actions = {a: 1 for a in par_env.agents}
+        _, _, _, truncations, infos = par_env.step(actions)
+    assert all(truncations.values()) and par_env.agents == []
+    assert all("metrics" in i for i in infos.values())
+    with pytest.raises(ValueError, match="episode ended"):
+        par_env.step({})
+    par_env.reset(seed=0)
+    assert par_env.agents == par_env.possible_agents
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"scenario": "foo"}, "unknown scenario 'foo'; valid scenarios: nosync, sync"),
+        ({"layout": "bar"}, "unknown layout 'bar'; valid layouts: paper, individual"),
+        ({"home_seed": "x"}, "home_seed"),
+        ({"day": "13-45"}, "unknown day"),
+        ({"reward": "nope"}, "unknown reward 'nope'"),
+        ({"episode_minutes": 1}, "episode_minutes"),
+        ({"start_minute": 1440}, "start_minute"),
+        ({"render_mode": "bogus"}, "render_mode"),
+    ],
+)
+@pytest.mark.filterwarnings("ignore:.*render_mode:UserWarning")
+def test_bad_configuration_raises_value_error_naming_it(kwargs, needle):
+    with pytest.raises(ValueError, match=needle):
+        gym.make("GridHVAC-NoSync-v0", **kwargs)
+    with pytest.raises(ValueError, match=needle):
+        gridhvac_env.parallel_env(**kwargs)
+
+
+def test_episode_over_error_is_both_value_error_and_reset_needed():
+    assert issubclass(EpisodeOverError, ValueError)
+    assert issubclass(EpisodeOverError, gym.error.ResetNeeded)

@@ -1,0 +1,81 @@
+"""`gridhvac simulate` and `gridhvac bench env` end to end, and the plot functions."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from gridhvac_env import plots
+from gridhvac_env.cli import main
+from gridhvac_env.cli.simulate_cmd import default_out_dir
+
+METRIC_KEYS = {
+    "net_energy_kwh", "net_energy_kwh_by_bus", "self_consumption", "vfi_mean", "vfi_by_bus",
+    "violations", "tap_changes_total", "tap_changes_by_regulator", "comfort_violation_deg_h",
+    "hvac_energy_kwh", "steps"}
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_writes_metrics_timeseries_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", "--env", "GridHVAC-NoSync-v0", "--agent", "deadband",
+                 "--start-minute", "600", "--episode-minutes", "30", "--out", str(out),
+                 "--no-progress"])
+    assert code == 0
+    printed = json.loads(capsys.readouterr().out)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) == METRIC_KEYS and metrics["steps"] == 30
+    assert printed["metrics"] == metrics
+    ts = pd.read_csv(out / "timeseries.csv", index_col="minute")
+    assert len(ts) == 30 and ts.index[0] == 600
+    assert ts.filter(like="v_pu:").shape[1] > 100
+    for name in plots.FIGURE_FILES.values():
+        assert (out / name).read_bytes()[:8] == PNG_MAGIC
+    run = json.loads((out / "run.json").read_text())
+    assert run["env"] == "GridHVAC-NoSync-v0" and run["agent"] == "deadband"
+
+
+def test_simulate_help_explains_and_defaults_are_the_nosync_deadband_day(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    assert "metrics.json" in text and "GridHVAC-NoSync-v0" in text and "deadband" in text
+    assert str(default_out_dir("GridHVAC-NoSync-v0", "deadband")) == "runs/nosync-deadband"
+    assert str(default_out_dir("GridHVAC-Sync-Individual-v0", "pkg.mod:MyAgent")) == \
+        "runs/sync-individual-myagent"
+
+
+def test_simulate_unknown_agent_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="unknown agent 'nobody'"):
+        main(["simulate", "--agent", "nobody", "--episode-minutes", "2", "--out", str(tmp_path),
+              "--no-progress", "--no-plots"])
+
+
+def test_plots_compare_two_runs(tmp_path):
+    out = tmp_path / "a"
+    main(["simulate", "--start-minute", "700", "--episode-minutes", "5", "--out", str(out),
+          "--no-progress", "--no-plots"])
+    m = json.loads((out / "metrics.json").read_text())
+    fig = plots.plot_vfi_by_bus({"base": m, "other": m})
+    assert len(fig.axes[0].patches) == 2 * len(m["vfi_by_bus"])
+    fig.savefig(tmp_path / "x.png")
+
+
+@pytest.mark.slow
+def test_bench_env_prints_the_documented_keys(capsys):
+    assert main(["bench", "env", "--json", "--repeats", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {"day_seconds", "env_step_us", "bare_opendss_step_us", "overhead_ratio"}
+    assert set(result["day_seconds"]) == {"paper", "individual"}
+    assert result["overhead_ratio"] == pytest.approx(
+        result["env_step_us"] / result["bare_opendss_step_us"], rel=1e-2)
+
+
+@pytest.mark.slow
+def test_simulate_whole_day_default(tmp_path, capsys):
+    assert main(["simulate", "--out", str(tmp_path), "--no-progress"]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["steps"] == 1440 and metrics["hvac_energy_kwh"] > 0
