@@ -1,0 +1,75 @@
+"""`gridhvac leaderboard evaluate`: run the fixed suite for an agent and write its entry JSON."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from gridhvac_env._version import __version__
+from gridhvac_env.leaderboard import score as sc
+from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, metrics_hash, validate_entry
+from gridhvac_env.leaderboard.suite import (BASELINE_AGENT, METRIC_KEYS, SEEDS, SUITE, SUITE_ID,
+                                            run_suite)
+
+
+def env_versions(env_ids: list[str]) -> dict[str, int]:
+    """The ``-vN`` version of each registered env id."""
+    out = {}
+    for env_id in env_ids:
+        tail = env_id.rsplit("-v", 1)
+        if len(tail) != 2 or not tail[1].isdigit():
+            raise ValueError(f"env id {env_id!r} has no -vN version suffix")
+        out[env_id] = int(tail[1])
+    return out
+
+
+def suite_block(tracks: tuple[str, ...]) -> dict[str, Any]:
+    """The ``suite`` block of an entry for the selected tracks."""
+    ids = [e for t in tracks for e in SUITE[t].env_ids]
+    return {
+        "id": SUITE_ID,
+        "tracks": {t: {"env_ids": list(SUITE[t].env_ids), "days": list(SUITE[t].days)} for t in tracks},
+        "seeds": list(SEEDS),
+        "baseline_agent": BASELINE_AGENT,
+        "metric_keys": list(METRIC_KEYS),
+        "env_versions": env_versions(ids),
+    }
+
+
+def build_entry(name: str, agent: str, rows: list[dict[str, Any]], tracks: tuple[str, ...],
+                wall_time_s: float) -> dict[str, Any]:
+    """Assemble (and validate) an entry from the suite's result rows."""
+    entry = {
+        "schema_version": SCHEMA_VERSION,
+        "name": name,
+        "agent": agent,
+        "package_version": __version__,
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "suite": suite_block(tracks),
+        "results": rows,
+        "score": {**sc.track_scores(rows), "definition": sc.SCORE_DEFINITION},
+        "headline": {t: sc.headline(rows, t) for t in tracks},
+        "wall_time_s": round(wall_time_s, 1),
+        "metrics_hash": metrics_hash(rows),
+    }
+    validate_entry(entry)
+    return entry
+
+
+def evaluate(agent: str, name: str | None = None, tracks: tuple[str, ...] = tuple(SUITE),
+             progress: bool = True) -> dict[str, Any]:
+    """Run the suite for `agent` and return its entry."""
+    t0 = time.perf_counter()
+    rows = run_suite(agent, tracks, progress=progress)
+    return build_entry(name or agent, agent, rows, tracks, time.perf_counter() - t0)
+
+
+def write_entry(entry: dict[str, Any], path: str | Path) -> Path:
+    """Write `entry` as indented JSON (parent folders created)."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(entry, indent=2) + "\n")
+    return out
