@@ -308,8 +308,14 @@ class CoSimulation:
         self._write_observation()
 
     def locked(self) -> np.ndarray:
-        """(n,) bool: the lockout would override a change of AC state right now."""
-        return self.lockout.locked(self.ac_on, self.minutes_in_state)
+        """(n,) bool: the lockout would override a change of AC state right now.
+
+        Same rule as ``CompressorLockout.locked`` (minutes in state < the minimum of the
+        present state), in integer arithmetic without np.where (tested equal)."""
+        lk = self.lockout
+        need = self.ac_on * (lk.min_on_min - lk.min_off_min)
+        need += lk.min_off_min
+        return self.minutes_in_state < need
 
     def _write_observation(self) -> None:
         m = self.minute
@@ -320,7 +326,7 @@ class CoSimulation:
         obs[:, ob.PV_SIGNAL] = self._pvs_home[:, m:m + H]
         obs[:, ob.TIME_OF_DAY] = m / STEPS_PER_DAY
         obs[:, ob.AC_ON] = self.ac_on
-        obs[:, ob.LOCKED] = self.lockout.locked(self.ac_on, self.minutes_in_state)
+        obs[:, ob.LOCKED] = self.locked()
         obs[:, ob.V_BUS] = _clip01((self.v_home_pu - ob.V_MIN_PU) / self._v_span)
 
     def step(self, requested_on: np.ndarray) -> None:
@@ -337,10 +343,11 @@ class CoSimulation:
             requested_on, ac_prev, self.minutes_in_state)
         # == HomeThermalModel.step(t_air, t_mass, applied, t_out[m], ghi[m], internal[m])
         # (air, mass) = A (air, mass) + c(applied), the same products and sums in the same order
-        state = (self._a_col0 * self.t_air_c + self._a_col1 * self.t_mass_c
-                 + np.where(applied, th.c_on[m], th.c_off[m]))                  # (2, n)
+        offset = th.c_off[m].copy()                                             # (2, n)
+        np.copyto(offset, th.c_on[m], where=applied)   # (np.where is slower on this path)
+        state = self._a_col0 * self.t_air_c + self._a_col1 * self.t_mass_c + offset
         t_air, t_mass = state[0], state[1]
-        hvac_kw = np.where(applied, th.hvac_on_kw[m], 0.0)
+        hvac_kw = th.hvac_on_kw[m] * applied           # exactly hvac_on or 0.0
         residential_kw = np.bincount(self.load_index, weights=(hvac_kw + d.baseload_kw[m]) * self.weight,
                                      minlength=self.n_loads)
         feeder = self.feeder

@@ -57,17 +57,17 @@ def dpc_cost(inputs: RewardInputs, *, binary_pv: bool = False) -> np.ndarray:
         if binary_pv
         else (inputs.pv_fraction, inputs.pv_fraction_prev)
     )
-    tracking = (pv - pv_prev) - (inputs.ac_on - inputs.ac_on_prev)
-    return (
-        W1_CONTROL * inputs.ac_on
-        + W2_PV_TRACKING * tracking * tracking
-        + W_COMFORT * inputs.comfort_violation_c
-    )
+    cost = (pv - pv_prev) - (inputs.ac_on - inputs.ac_on_prev)   # tracking error
+    cost *= cost
+    cost *= W2_PV_TRACKING
+    cost += W1_CONTROL * inputs.ac_on
+    cost += W_COMFORT * inputs.comfort_violation_c
+    return cost
 
 
 def dpc_reward(inputs: RewardInputs) -> np.ndarray:
     """Minus the DPC objective with the normalized bus PV (the default reward)."""
-    return -dpc_cost(inputs)
+    return np.negative(dpc_cost(inputs), out=None)
 
 
 def dpc_binary_reward(inputs: RewardInputs) -> np.ndarray:

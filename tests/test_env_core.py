@@ -228,3 +228,15 @@ def test_timeseries_has_the_documented_columns(env):
     assert columns(ts, "tap").shape[1] == 6 and columns(ts, "t_in_c").shape[1] == 14
     assert np.allclose(columns(ts, "net_kw"), columns(ts, "res_kw") - columns(ts, "pvload_kw"))
     assert (ts["hvac_kw_total"] >= 0).all() and "s890_00" in columns(ts, "t_in_c")
+
+
+def test_fast_lockout_flag_equals_the_thermostat_rule(env):
+    env.reset(seed=8)
+    core = env.core
+    seen = set()
+    for a in _random_actions(env.n_agents, SHORT, seed=8):
+        env.step(a)
+        want = core.lockout.locked(core.ac_on, core.minutes_in_state)
+        assert np.array_equal(core.locked(), want)
+        seen |= set(want.tolist())
+    assert seen == {True, False}

@@ -91,3 +91,15 @@ def test_make_agent_prefers_from_env():
 def test_make_agent_errors_name_the_problem(spec, needle):
     with pytest.raises(ValueError, match=needle):
         make_agent(spec, GridHVACEnv(episode_minutes=2))
+
+
+def test_import_registers_ids_without_loading_the_simulator():
+    import subprocess
+    import sys
+
+    code = ("import sys, gymnasium, gridhvac_env; "
+            "assert 'GridHVAC-Sync-Individual-v0' in gymnasium.registry; "
+            "heavy = [m for m in ('dss', 'pvlib', 'gridhvac_env.core', 'gridhvac_env.feeder') "
+            "if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

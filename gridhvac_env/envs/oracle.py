@@ -80,5 +80,5 @@ def make_oracle_view(core: CoSimulation) -> OracleView:
         t_mass_c=_ro(core.t_mass_c, copy=True),
         ac_on=_ro(core.ac_on, copy=True),
         minutes_in_state=_ro(core.minutes_in_state, copy=True),
-        locked=_ro(core.locked(), copy=True),
+        locked=_ro(core.lockout.locked(core.ac_on, core.minutes_in_state), copy=True),
     )
