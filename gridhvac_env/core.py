@@ -127,6 +127,9 @@ def check_episode_window(start_minute: int, episode_minutes: int | None) -> tupl
     if not 0 <= start_minute < STEPS_PER_DAY:
         raise ValueError(f"start_minute must be in [0, {STEPS_PER_DAY - 1}], got {start_minute}")
     longest = STEPS_PER_DAY - start_minute
+    if longest < MIN_EPISODE_MINUTES:
+        raise ValueError(f"start_minute {start_minute} leaves fewer than {MIN_EPISODE_MINUTES} "
+                         f"minutes before midnight")
     if episode_minutes is None:
         return start_minute, longest
     if isinstance(episode_minutes, bool) or not isinstance(episode_minutes, (int, np.integer)):
@@ -361,8 +364,9 @@ class CoSimulation:
         self.ac_on = applied
         self.minutes_in_state = minutes_in_state
         self.overridden = overridden
-        viol = np.maximum(self.comfort_low_c - t_air, 0.0)
-        viol += np.maximum(t_air - self.comfort_high_c, 0.0)
+        # distance outside [low, high] (low <= high, so at most one side is positive)
+        viol = np.maximum(self.comfort_low_c - t_air, t_air - self.comfort_high_c)
+        np.maximum(viol, 0.0, out=viol)
         self.comfort_violation_c = viol
         self.v_home_pu = feeder.load_voltages_pu()[self.load_index]
         ri = self.reward_inputs

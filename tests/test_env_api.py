@@ -199,6 +199,7 @@ def test_parallel_step_after_end_raises(par_env):
         ({"reward": "nope"}, "unknown reward 'nope'"),
         ({"episode_minutes": 1}, "episode_minutes"),
         ({"start_minute": 1440}, "start_minute"),
+        ({"start_minute": 1439}, "fewer than 2 minutes"),
         ({"render_mode": "bogus"}, "render_mode"),
     ],
 )
