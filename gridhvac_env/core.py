@@ -243,6 +243,8 @@ class CoSimulation:
         self._a_col0 = np.ascontiguousarray(tm.a[:, :, 0].T)              # (2, n): a00, a10
         self._a_col1 = np.ascontiguousarray(tm.a[:, :, 1].T)              # (2, n): a01, a11
         self._thermal_day: ThermalDay | None = None
+        self._step_min = self.lockout.step_minutes
+        self._locked = np.zeros(len(pop.names), dtype=bool)
 
         n = self.n_homes
         self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)            # (n, 155)
@@ -329,7 +331,8 @@ class CoSimulation:
         obs[:, ob.PV_SIGNAL] = self._pvs_home[:, m:m + H]
         obs[:, ob.TIME_OF_DAY] = m / STEPS_PER_DAY
         obs[:, ob.AC_ON] = self.ac_on
-        obs[:, ob.LOCKED] = self.locked()
+        self._locked = self.locked()
+        obs[:, ob.LOCKED] = self._locked
         obs[:, ob.V_BUS] = _clip01((self.v_home_pu - ob.V_MIN_PU) / self._v_span)
 
     def step(self, requested_on: np.ndarray) -> None:
@@ -342,8 +345,13 @@ class CoSimulation:
         m = self.minute
         k = self.steps_done
         ac_prev = self.ac_on
-        applied, overridden, minutes_in_state = self.lockout.apply(
-            requested_on, ac_prev, self.minutes_in_state)
+        # == CompressorLockout.apply(requested_on, ac_prev, minutes_in_state) (tested equal),
+        # reusing the lockout flag already computed for the observation
+        requested_on = np.asarray(requested_on, dtype=bool)
+        overridden = (requested_on != ac_prev) & self._locked
+        applied = requested_on ^ overridden                  # overridden homes keep ac_prev
+        minutes_in_state = self.minutes_in_state + self._step_min
+        np.copyto(minutes_in_state, self._step_min, where=applied != ac_prev)
         # == HomeThermalModel.step(t_air, t_mass, applied, t_out[m], ghi[m], internal[m])
         # (air, mass) = A (air, mass) + c(applied), the same products and sums in the same order
         offset = th.c_off[m].copy()                                             # (2, n)

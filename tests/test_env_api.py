@@ -107,6 +107,7 @@ def test_same_seed_same_numbers_bit_for_bit_and_other_seed_differs(env_id, gym_e
         ("value", r"0 \(off\) or 1 \(on\)"),
         ("nan", "NaN"),
         ("none", "shape"),
+        ("negative", r"0 \(off\) or 1 \(on\)"),
     ],
 )
 def test_gym_bad_action_raises_value_error_naming_it_and_env_stays_usable(gym_env, bad, needle):
@@ -119,6 +120,7 @@ def test_gym_bad_action_raises_value_error_naming_it_and_env_stays_usable(gym_en
         "value": np.full(n, 2),
         "nan": np.where(np.arange(n) == 3, np.nan, 0.0),
         "none": None,
+        "negative": -np.ones(n, dtype=np.int64),
     }[bad]
     with pytest.raises(ValueError, match=needle):
         env.step(actions)

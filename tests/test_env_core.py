@@ -63,12 +63,13 @@ def test_metrics_equal_recomputation_from_timeseries(env_id):
     assert recomputed["steps"] == SHORT
 
 
-def test_step_reproduces_the_home_thermal_model_bit_for_bit(env):
+def test_step_reproduces_the_home_thermal_model_and_lockout_bit_for_bit(env):
     env.reset(seed=0)
     core = env.core
+    n_over = 0
     for a in _random_actions(env.n_agents, SHORT, seed=1):
         o = env.oracle()
-        applied, _, _ = o.lockout.apply(a.astype(bool), o.ac_on, o.minutes_in_state)
+        applied, overridden, minutes = o.lockout.apply(a.astype(bool), o.ac_on, o.minutes_in_state)
         m = o.minute
         want_air, want_mass, want_kw = o.thermal_model.step(
             o.t_air_c, o.t_mass_c, applied, o.t_out_c[m], o.ghi_w_m2[m], o.internal_w[m])
@@ -78,6 +79,9 @@ def test_step_reproduces_the_home_thermal_model_bit_for_bit(env):
         assert np.array_equal(core.t_mass_c, want_mass)
         assert np.array_equal(core.record.hvac_kw[k], want_kw)
         assert np.array_equal(core.ac_on, applied)
+        assert np.array_equal(core.overridden, overridden) and np.array_equal(core.minutes_in_state, minutes)
+        n_over += int(overridden.sum())
+    assert n_over > 0  # random toggling does hit the lockout
 
 
 def test_observation_is_build_observations_of_the_true_state(env):

@@ -2,12 +2,13 @@
 
 * ``day_seconds.<layout>``: median over ``--repeats`` of the wall time of reset + one whole
   day (1440 steps) of the Gymnasium env under the deadband agent (construction excluded).
-* ``env_step_us``: the ``paper`` layout's ``env.step`` time per step (sum of the timed
-  ``env.step`` calls of a day / 1440; the agent's decision is outside), median over repeats.
-* ``bare_opendss_step_us``: per-step time of the same feeder driven by the bare dss-python
-  loop of ``gridhvac bench feeder`` (C-API batch set of the 14 load and 18 PV kW, one
-  time-step solve, node voltages, taps, substation power and losses read), replaying the
-  exact injections the env sent that day; median over repeats, interleaved with the env days.
+* ``env_step_us``: median over all timed steps of one ``env.step`` call (``paper`` layout;
+  the agent's decision is outside the timed call).
+* ``bare_opendss_step_us``: median over all steps of one step of the same feeder driven by
+  the bare dss-python loop of ``gridhvac bench feeder`` (C-API batch set of the 14 load and
+  18 PV kW, one time-step solve, node voltages, taps, substation power and losses read),
+  replaying the exact injections the env sent that day, interleaved with the env days.
+  Per-step medians are robust to the odd preempted step on a shared machine.
 * ``overhead_ratio`` = env_step_us / bare_opendss_step_us (target <= 1.5).
 """
 
@@ -27,10 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="nosync", help="scenario name (nosync, sync)")
 
 
-def _timed_day(env, agent, seed: int) -> tuple[float, float]:
-    """(day seconds incl. reset, mean env.step seconds) of one deadband day."""
+def _timed_day(env, agent, seed: int) -> tuple[float, list[float]]:
+    """(day seconds incl. reset, per-step env.step seconds) of one deadband day."""
     clock = time.perf_counter
-    in_step = 0.0
+    steps = []
     t0 = clock()
     obs, _ = env.reset(seed=seed)
     truncated = False
@@ -38,8 +39,41 @@ def _timed_day(env, agent, seed: int) -> tuple[float, float]:
         action = agent.act_array(obs)
         s0 = clock()
         obs, _, _, truncated, _ = env.step(action)
-        in_step += clock() - s0
-    return clock() - t0, in_step / env.core.steps_done
+        steps.append(clock() - s0)
+    return clock() - t0, steps
+
+
+def _bare_steps(bare: _BareLoop, res: np.ndarray, pv: np.ndarray) -> list[float]:
+    """Per-step seconds of the feeder bench's bare loop over the given injections, after the
+    same settling as ``_BareLoop.run`` (and ``Feeder.reset``)."""
+    ctx, c, sol = bare.ctx, bare.circuit, bare.sol
+    bare.loads.set(res[0])
+    bare.pvs.set(pv[0])
+    for i in range(bare.regs.n):
+        c.RegControls.idx = i + 1
+        c.RegControls.TapNumber = 0
+    ctx.Text.Command = "set mode=daily stepsize=1m number=1 controlmode=static"
+    c.CtrlQueue.ClearQueue()
+    sol.MaxControlIterations = 100
+    sol.Hour, sol.Seconds = -1, 3540.0
+    sol.Solve()
+    ctx.Text.Command = "set mode=daily stepsize=1m number=1 controlmode=time"
+    c.CtrlQueue.ClearQueue()
+    sol.Hour, sol.Seconds = -1, 3540.0
+    tap_prop = bare.regs.prop_index
+    clock = time.perf_counter
+    out = []
+    for k in range(res.shape[0]):
+        t0 = clock()
+        bare.loads.set(res[k])
+        bare.pvs.set(pv[k])
+        sol.Solve()
+        _v = c.AllBusVmagPu
+        _t = bare.regs.get_int(tap_prop)
+        _p = c.TotalPower
+        _l = c.Losses
+        out.append(clock() - t0)
+    return out
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -65,9 +99,8 @@ def run(args: argparse.Namespace) -> dict:
                 core = env.core
                 res = core.record.residential_kw[: core.steps_done]
                 pv = core.data.pv_kw[core.record.minute[: core.steps_done]]
-                bare_s, _ = bare.run(res, pv)
-                env_step_s.append(step_s)
-                bare_step_s.append(bare_s / len(res))
+                env_step_s += step_s
+                bare_step_s += _bare_steps(bare, res, pv)
         day_seconds[layout] = round(float(np.median(days)), 3)
         env.close()
     env_us = float(np.median(env_step_s)) * 1e6

@@ -14,6 +14,9 @@ from gridhvac_env.observation import OBS_DIM
 from gridhvac_env.rewards import RewardFn
 
 
+_MAX_REDUCE = np.maximum.reduce
+
+
 class GridHVACEnv(GridHVACBase, gymnasium.Env):
     """Residential air conditioners on the IEEE 34-bus feeder, all homes controlled at once.
 
@@ -111,12 +114,13 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
         return self.core.obs.copy(), self.core.reward_mean, False, truncated, info
 
     def _check_action(self, action: Any) -> np.ndarray:
-        if (isinstance(action, np.ndarray) and action.dtype.kind in "bi"
+        if (isinstance(action, np.ndarray) and action.dtype.kind in "biu"
                 and action.shape == (self.n_agents,)):  # fast path: 0/1 integer arrays
             if action.dtype.kind == "b":
                 return action
-            if not (action & ~1).any():
-                return action.astype(bool)
+            unsigned = action.view(action.dtype.str.replace("i", "u"))  # negatives become huge
+            if _MAX_REDUCE(unsigned) <= 1:
+                return unsigned.astype(bool)
         try:
             values = np.asarray(action)
         except (TypeError, ValueError) as exc:
