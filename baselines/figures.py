@@ -1,0 +1,90 @@
+"""The paper's comparison figures (Figs. 9-14 style), base case vs each agent, as PNG.
+
+Bar charts and the S890 panel reuse :mod:`gridhvac_env.plots`; the voltage envelopes and the
+feeder's residential net load are drawn here. Inputs: the time series and metrics of the
+first evaluation day of every (scenario, agent).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from gridhvac_env import plots
+from gridhvac_env.constants import ANSI_HIGH_PU, ANSI_LOW_PU
+from gridhvac_env.envs.episode import columns
+
+
+def _hours(ts: pd.DataFrame) -> np.ndarray:
+    return np.asarray(ts.index, dtype=float) / 60.0
+
+
+def plot_voltage_envelopes(runs: dict[str, pd.DataFrame], title: str) -> Figure:
+    """Min/max over customer nodes of the voltage each minute, one band per run (Figs. 9, 14)."""
+    fig = Figure(figsize=(8, 4), layout="constrained")
+    ax = fig.add_subplot()
+    for label, ts in runs.items():
+        v = columns(ts, "v_pu")
+        v = v[[c for c in v.columns if not c.startswith("sourcebus")]].to_numpy()
+        line, = ax.plot(_hours(ts), v.max(axis=1), lw=0.8, label=f"{label} max")
+        ax.plot(_hours(ts), v.min(axis=1), lw=0.8, color=line.get_color(), ls=":", label=f"{label} min")
+    for limit in (ANSI_LOW_PU, ANSI_HIGH_PU):
+        ax.axhline(limit, color="red", ls="--", lw=1.0)
+    ax.set_xlabel("hour of day")
+    ax.set_ylabel("voltage (p.u.)")
+    ax.set_title(title)
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_residential_net_load(runs: dict[str, pd.DataFrame], title: str) -> Figure:
+    """Sum over the 14 residential loads of load minus PV, kW (Fig. 13's feeder view of the
+    part the controllers change; negative = export)."""
+    fig = Figure(figsize=(8, 3.8), layout="constrained")
+    ax = fig.add_subplot()
+    for label, ts in runs.items():
+        ax.plot(_hours(ts), columns(ts, "net_kw").sum(axis=1), lw=0.8, label=label)
+    ax.axhline(0.0, color="gray", lw=0.6)
+    ax.set_xlabel("hour of day")
+    ax.set_ylabel("residential net load (kW)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def save_comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]], out_dir: str | Path,
+                            base_agent: str = "deadband", dpi: int = 110) -> list[Path]:
+    """Write every figure; `first_day` is {env_id: {agent: {"metrics", "timeseries"}}}."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+
+    def save(fig: Figure, name: str) -> None:
+        path = out / name
+        fig.savefig(path, dpi=dpi)
+        paths.append(path)
+
+    for env_id, agents in first_day.items():
+        tag = env_id.removeprefix("GridHVAC-").removesuffix("-v0").lower()
+        metrics = {a: r["metrics"] for a, r in agents.items()}
+        ts = {a: r["timeseries"] for a, r in agents.items()}
+        save(plots.plot_vfi_by_bus(metrics), f"{tag}_vfi_by_bus.png")
+        save(plots.plot_tap_changes(metrics), f"{tag}_tap_changes.png")
+        save(plots.plot_net_energy(metrics), f"{tag}_net_energy_by_bus.png")
+        save(plot_residential_net_load(ts, f"{env_id}: residential net load"), f"{tag}_residential_net_load.png")
+        for agent in agents:
+            if agent == base_agent or base_agent not in ts:
+                continue
+            save(plot_voltage_envelopes({base_agent: ts[base_agent], agent: ts[agent]},
+                                        f"{env_id}: voltage envelope, {base_agent} vs {agent}"),
+                 f"{tag}_voltage_envelope_{agent}.png")
+            save(plots.plot_load_panel(ts[agent], "S890"), f"{tag}_s890_panel_{agent}.png")
+        if base_agent in ts:
+            save(plots.plot_load_panel(ts[base_agent], "S890"), f"{tag}_s890_panel_{base_agent}.png")
+    return paths
