@@ -54,6 +54,8 @@ class DayData:
     pv_kw: np.ndarray                    # (T + H, n_pv) PV AC power per PV system, kW
     pv_fraction_home_major: np.ndarray   # (n_homes, T + H) load's PV / its rated kW, 0..1
     pv_signal_home_major: np.ndarray     # (n_homes, T + H) 0/1: PV >= 80 % of the day's peak
+    obs_exogenous_load: np.ndarray       # (T + 1, n_loads, 91) float32: observation columns
+    #   T_OUT .. TIME_OF_DAY (61-151) of a home of each load at each minute, normalized
 
 
 def pv_signal(pv_fraction: np.ndarray) -> np.ndarray:
@@ -66,6 +68,32 @@ def pv_signal(pv_fraction: np.ndarray) -> np.ndarray:
 def _day_seed(home_seed: int, day: str) -> int:
     """Seed of the day's base load: differs by day and by population seed."""
     return int(np.random.SeedSequence([home_seed, *parse_day(day)]).generate_state(1)[0])
+
+
+OBS_EXOGENOUS = slice(ob.T_OUT.start, ob.TIME_OF_DAY + 1)
+"""Observation columns that depend only on the minute and the home's load (61-151)."""
+assert (ob.T_OUT.stop, ob.PV_FRACTION.stop, ob.PV_SIGNAL.stop) == (
+    ob.PV_FRACTION.start, ob.PV_SIGNAL.start, ob.TIME_OF_DAY)
+
+
+def _exogenous_observation_block(t_out_c: np.ndarray, pv_fraction: np.ndarray,
+                                 pv_signal_: np.ndarray) -> np.ndarray:
+    """(T + 1, n_loads, 91) float32: for every minute 0..T, the normalized windows of
+    outdoor temperature, PV fraction and PV signal (t..t+H-1) and the time of day, exactly
+    as :func:`gridhvac_env.observation.build_observations` writes them."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    n_loads = pv_fraction.shape[1]
+    block = np.empty((T_DAY + 1, n_loads, OBS_EXOGENOUS.stop - OBS_EXOGENOUS.start), np.float32)
+    off = OBS_EXOGENOUS.start
+    t_win = sliding_window_view(ob.normalize_temperature(t_out_c), H)[:T_DAY + 1]      # (T+1, H)
+    block[:, :, ob.T_OUT.start - off:ob.T_OUT.stop - off] = t_win[:, None, :]
+    pvf = sliding_window_view(np.clip(pv_fraction, 0.0, 1.0), H, axis=0)[:T_DAY + 1]   # (T+1, L, H)
+    block[:, :, ob.PV_FRACTION.start - off:ob.PV_FRACTION.stop - off] = pvf
+    block[:, :, ob.PV_SIGNAL.start - off:ob.PV_SIGNAL.stop - off] = \
+        sliding_window_view(pv_signal_, H, axis=0)[:T_DAY + 1]
+    block[:, :, ob.TIME_OF_DAY - off] = ob.normalize_minute(np.arange(T_DAY + 1))[:, None]
+    return block
 
 
 _DAY_CACHE: dict[tuple, DayData] = {}
@@ -112,9 +140,11 @@ def load_day_data(scenario: Scenario, population: HomePopulation, tables: Feeder
         pv_kw=np.ascontiguousarray(pv_kw),
         pv_fraction_home_major=np.ascontiguousarray(pv_fraction.T[li]),
         pv_signal_home_major=np.ascontiguousarray(pv_signal(pv_fraction).T[li]),
+        obs_exogenous_load=_exogenous_observation_block(wx.t_out_c[:T_DAY + H], pv_fraction,
+                                                        pv_signal(pv_fraction)),
     )
     for arr in (data.t_out_c, data.ghi_w_m2, data.internal_w, data.baseload_kw, data.pv_kw,
-                data.pv_fraction_home_major, data.pv_signal_home_major):
+                data.pv_fraction_home_major, data.pv_signal_home_major, data.obs_exogenous_load):
         arr.flags.writeable = False
     return data
 
@@ -299,6 +329,7 @@ class CoSimulation:
         self.rewards = np.zeros(n)
         self.reward_mean = 0.0
         self.reward_inputs.ac_on = self.ac_on.astype(np.float64)
+        self._check_reward_fn()
         self.record = EpisodeRecord.allocate(
             self.episode_minutes, len(self.feeder.node_names), self.n_loads,
             len(self.feeder.regulator_names), len(self.feeder.capacitor_names), n,
@@ -309,8 +340,18 @@ class CoSimulation:
         self.obs[:, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, None]
         self._pvf_home = d.pv_fraction_home_major                         # (n, T + H)
         self._pvs_home = d.pv_signal_home_major                           # (n, T + H)
-        self._t_out_norm = ob.normalize_temperature(d.t_out_c).astype(np.float32)
+        self._obs_exo = d.obs_exogenous_load                             # (T + 1, L, 91)
         self._write_observation()
+
+    def _check_reward_fn(self) -> None:
+        """A custom reward must return (n_homes,) or a scalar: ValueError at reset otherwise."""
+        try:
+            out = np.asarray(self.reward_fn(self.reward_inputs), dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"reward function {self.reward_fn!r} failed on RewardInputs: {exc}") from exc
+        if out.shape not in ((), (self.n_homes,)):
+            raise ValueError(f"reward function returned shape {out.shape}; expected "
+                             f"({self.n_homes},) or a scalar")
 
     def locked(self) -> np.ndarray:
         """(n,) bool: the lockout would override a change of AC state right now.
@@ -325,11 +366,9 @@ class CoSimulation:
     def _write_observation(self) -> None:
         m = self.minute
         obs = self.obs
-        obs[:, ob.T_IN] = _clip01((self.t_air_c - ob.T_MIN_C) / self._t_span)
-        obs[:, ob.T_OUT] = self._t_out_norm[m:m + H]
-        obs[:, ob.PV_FRACTION] = self._pvf_home[:, m:m + H]
-        obs[:, ob.PV_SIGNAL] = self._pvs_home[:, m:m + H]
-        obs[:, ob.TIME_OF_DAY] = m / STEPS_PER_DAY
+        t = self.t_air_c - ob.T_MIN_C if ob.T_MIN_C else self.t_air_c   # x - 0.0 == x exactly
+        obs[:, ob.T_IN] = _clip01(t / self._t_span)
+        obs[:, OBS_EXOGENOUS] = self._obs_exo[m][self.load_index]   # t_out, PV windows, time
         obs[:, ob.AC_ON] = self.ac_on
         self._locked = self.locked()
         obs[:, ob.LOCKED] = self._locked
@@ -387,8 +426,11 @@ class CoSimulation:
         ri.pv_signal_prev = self._pvs_home[:, prev]
         ri.comfort_violation_c = viol
         ri.v_bus_pu = self.v_home_pu
-        self.rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
-        self.reward_mean = float(self.rewards.sum()) / self.n_homes
+        rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
+        if rewards.shape != self.ac_on.shape:   # a scalar (checked at reset)
+            rewards = np.full(self.n_homes, float(rewards))
+        self.rewards = rewards
+        self.reward_mean = float(rewards.sum()) / self.n_homes
 
         rec = self.record
         rec.minute[k] = m

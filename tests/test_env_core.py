@@ -244,3 +244,9 @@ def test_fast_lockout_flag_equals_the_thermostat_rule(env):
         assert np.array_equal(core.locked(), want)
         seen |= set(want.tolist())
     assert seen == {True, False}
+
+
+def test_custom_reward_of_the_wrong_shape_is_refused_at_reset():
+    env = GridHVACEnv(episode_minutes=3, reward=lambda ri: np.zeros(3))
+    with pytest.raises(ValueError, match=r"reward function returned shape \(3,\)"):
+        env.reset(seed=0)

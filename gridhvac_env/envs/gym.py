@@ -15,6 +15,7 @@ from gridhvac_env.rewards import RewardFn
 
 
 _MAX_REDUCE = np.maximum.reduce
+_UNSIGNED = {np.dtype(f"int{b}"): np.dtype(f"uint{b}") for b in (8, 16, 32, 64)}
 
 
 class GridHVACEnv(GridHVACBase, gymnasium.Env):
@@ -118,7 +119,7 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
                 and action.shape == (self.n_agents,)):  # fast path: 0/1 integer arrays
             if action.dtype.kind == "b":
                 return action
-            unsigned = action.view(action.dtype.str.replace("i", "u"))  # negatives become huge
+            unsigned = action.view(_UNSIGNED.get(action.dtype, action.dtype))  # -1 -> huge
             if _MAX_REDUCE(unsigned) <= 1:
                 return unsigned.astype(bool)
         try:
