@@ -97,7 +97,12 @@ def _exogenous_observation_block(t_out_c: np.ndarray, pv_fraction: np.ndarray,
 
 
 _DAY_CACHE: dict[tuple, DayData] = {}
-_DAY_CACHE_SIZE = 6
+DAY_CACHE_MAX_BYTES = 256 * 2**20
+"""Memory bound of the per-process day cache (oldest days are dropped first)."""
+
+
+def _nbytes(data: DayData) -> int:
+    return sum(v.nbytes for v in vars(data).values() if isinstance(v, np.ndarray))
 
 
 def cached_day_data(scenario: Scenario, layout: str, population: HomePopulation,
@@ -108,9 +113,9 @@ def cached_day_data(scenario: Scenario, layout: str, population: HomePopulation,
     data = _DAY_CACHE.get(key)
     if data is None:
         data = load_day_data(scenario, population, tables, home_seed, day)
-        if len(_DAY_CACHE) >= _DAY_CACHE_SIZE:
-            _DAY_CACHE.pop(next(iter(_DAY_CACHE)))
         _DAY_CACHE[key] = data
+        while len(_DAY_CACHE) > 1 and sum(map(_nbytes, _DAY_CACHE.values())) > DAY_CACHE_MAX_BYTES:
+            _DAY_CACHE.pop(next(iter(_DAY_CACHE)))
     return data
 
 
