@@ -214,7 +214,10 @@ def test_oracle_view_is_read_only_and_covers_the_horizon_tail(env):
 
 
 def test_rgb_render_frame():
-    env = GridHVACEnv(episode_minutes=2, render_mode="rgb_array")
+    from gymnasium.utils.env_checker import check_env
+
+    env = GridHVACEnv(episode_minutes=3, render_mode="rgb_array")
+    check_env(env)  # includes the render checks
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (240, 480, 3) and frame.dtype == np.uint8
