@@ -1,0 +1,108 @@
+"""Shipped DPC weights: one NPZ of plain float32 arrays and one JSON card per archetype.
+
+``weights/archetype_07.npz`` holds the three networks of archetype 7 (``node_w0 ...``,
+``classifier_w0 ...``, ``policy_w0 ...``, weights as (fan_in, fan_out)), its temperature
+normalization (``t_low_c``, ``t_high_c``) and whether the NODE takes GHI (``use_ghi``).
+``archetype_07.json`` is its card (seed, epochs, wall time, validation/test errors, package
+version, command line). No pickles: loading never executes code.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gridhvac_env.paths import agents_dir
+
+from gridhvac_env.agents.dpc.models import CLASSIFIER_HIDDEN, NODE_HIDDEN, POLICY_HIDDEN, POLICY_INPUTS
+
+BLOCKS: tuple[str, str, str] = ("node", "classifier", "policy")
+WEIGHTS_FORMAT = 1
+
+
+def shipped_weights_dir() -> Path:
+    """Folder of the weights shipped with the package."""
+    return agents_dir() / "dpc" / "weights"
+
+
+def weights_path(folder: str | Path, archetype: int) -> Path:
+    """NPZ path of `archetype` in `folder`."""
+    return Path(folder) / f"archetype_{int(archetype):02d}.npz"
+
+
+def card_path(folder: str | Path, archetype: int) -> Path:
+    """JSON card path of `archetype` in `folder`."""
+    return Path(folder) / f"archetype_{int(archetype):02d}.json"
+
+
+def expected_shapes(use_ghi: bool) -> dict[str, tuple[int, ...]]:
+    """Array name -> shape of a complete archetype file (Table II sizes)."""
+    sizes = {"node": (3 + int(use_ghi), *NODE_HIDDEN, 1),
+             "classifier": (1, *CLASSIFIER_HIDDEN, 1),
+             "policy": (POLICY_INPUTS, *POLICY_HIDDEN, 1)}
+    out: dict[str, tuple[int, ...]] = {}
+    for block, s in sizes.items():
+        for i, (fi, fo) in enumerate(zip(s[:-1], s[1:])):
+            out[f"{block}_w{i}"] = (fi, fo)
+            out[f"{block}_b{i}"] = (fo,)
+    return out
+
+
+@dataclass(frozen=True)
+class ArchetypeWeights:
+    """The trained DPC of one archetype."""
+
+    archetype: int
+    node: dict[str, np.ndarray]        # w0, b0, w1, b1, w2, b2
+    classifier: dict[str, np.ndarray]
+    policy: dict[str, np.ndarray]
+    t_low_c: float                     # °C mapped to 0 by the model normalization
+    t_high_c: float                    # °C mapped to 1
+    use_ghi: bool                      # NODE has GHI as an extra input
+
+    def save(self, folder: str | Path, card: dict) -> tuple[Path, Path]:
+        """Write the NPZ and the JSON card; returns both paths."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        arrays = {f"{b}_{k}": np.asarray(v, dtype=np.float32)
+                  for b in BLOCKS for k, v in getattr(self, b).items()}
+        arrays.update(t_low_c=np.float64(self.t_low_c), t_high_c=np.float64(self.t_high_c),
+                      use_ghi=np.bool_(self.use_ghi), archetype=np.int64(self.archetype),
+                      weights_format=np.int64(WEIGHTS_FORMAT))
+        npz = weights_path(folder, self.archetype)
+        np.savez(npz, **arrays)
+        js = card_path(folder, self.archetype)
+        js.write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
+        return npz, js
+
+
+def load_archetype(archetype: int, folder: str | Path | None = None) -> ArchetypeWeights:
+    """Read archetype `archetype` (shipped weights by default); ValueError if missing/corrupt."""
+    folder = shipped_weights_dir() if folder is None else Path(folder)
+    path = weights_path(folder, archetype)
+    if not path.is_file():
+        raise ValueError(f"no DPC weights for archetype {archetype} in {folder} "
+                         "(train them with `gridhvac train dpc --archetypes ...`)")
+    with np.load(path, allow_pickle=False) as z:
+        use_ghi = bool(z["use_ghi"])
+        want = expected_shapes(use_ghi)
+        bad = {k: (z[k].shape if k in z else None) for k, s in want.items()
+               if k not in z or z[k].shape != s}
+        if bad:
+            raise ValueError(f"{path}: arrays missing or of the wrong shape: {bad}")
+        blocks = {b: {k.split("_", 1)[1]: z[k].astype(np.float32) for k in want if k.startswith(b + "_")}
+                  for b in BLOCKS}
+        return ArchetypeWeights(archetype=int(z["archetype"]), t_low_c=float(z["t_low_c"]),
+                                t_high_c=float(z["t_high_c"]), use_ghi=use_ghi, **blocks)
+
+
+def load_card(archetype: int, folder: str | Path | None = None) -> dict:
+    """The JSON card of `archetype` (shipped by default)."""
+    folder = shipped_weights_dir() if folder is None else Path(folder)
+    path = card_path(folder, archetype)
+    if not path.is_file():
+        raise ValueError(f"no DPC card for archetype {archetype} in {folder}")
+    return json.loads(path.read_text())

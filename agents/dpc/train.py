@@ -1,0 +1,105 @@
+"""`gridhvac train dpc`: data → NODE → classifier → policy, weights + JSON card per archetype.
+
+The default writes into the package's shipped weights folder, so the shipped weights are
+exactly what this command produced. Heavy imports (torch, the simulator) happen only when
+the command runs, so `gridhvac --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+
+TRAIN_HELP = ("train DPC per building archetype (the paper's pipeline): random-schedule data from "
+              "the home simulator, thermal NODE, rounding classifier, policy; writes weights + JSON cards")
+
+DEFAULT_THREADS = 1
+USE_GHI_DEFAULT = False
+"""NODE inputs (T_in, T_out, AC mode) only: adding GHI changed the 30-min test MAE by -3 % on
+average over 3 archetypes (0.143 vs 0.148 °C, one archetype worse), too little to justify it."""
+
+
+def add_train_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of `gridhvac train dpc` (every default runs the full shipped training)."""
+    p.add_argument("--archetypes", type=int, nargs="+", default=None, metavar="K",
+                   help="archetype indices 0..17 to train (default: all 18)")
+    p.add_argument("--seed", type=int, default=0, help="seed of data, initial weights and batches (default 0)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="folder for archetype_XX.npz + .json (default: the package's shipped weights folder)")
+    p.add_argument("--data", type=Path, default=None,
+                   help="reuse a dataset written by `gridhvac dpc data` (default: generate it, ~10 s)")
+    p.add_argument("--threads", type=int, default=DEFAULT_THREADS,
+                   help=f"torch CPU threads (default {DEFAULT_THREADS}: on 2 shared cores, 2 OpenMP threads ran 12x slower than 1 when other jobs competed)")
+    p.add_argument("--node-epochs", type=int, default=None, help="max NODE epochs (default 30)")
+    p.add_argument("--policy-epochs", type=int, default=None, help="max policy epochs (default 12)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--ghi", dest="use_ghi", action="store_true",
+                   help="give the NODE global horizontal irradiance as a 4th input")
+    g.add_argument("--no-ghi", dest="use_ghi", action="store_false",
+                   help="NODE inputs are only (T_in, T_out, AC mode), as in the paper (default)")
+    p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
+    p.set_defaults(use_ghi=USE_GHI_DEFAULT)
+
+
+def train_from_args(args: argparse.Namespace) -> int:
+    """Entry point of `gridhvac train dpc`; prints a JSON summary, returns the exit code."""
+    import numpy as np
+    import torch
+
+    from gridhvac_env._version import __version__
+    from gridhvac_env.cli._common import print_json
+
+    from gridhvac_env.agents.dpc.data import ALL_ARCHETYPES, check_archetypes, generate_dataset
+    from gridhvac_env.agents.dpc.dataset import DPCDataset
+    from gridhvac_env.agents.dpc.evaluate import NODE_MAE_PCT_TARGET
+    from gridhvac_env.agents.dpc.pipeline import TrainSettings, train_dpc
+    from gridhvac_env.agents.dpc.store import shipped_weights_dir
+
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    torch.set_num_threads(args.threads)
+    started = dt.datetime.now(dt.timezone.utc)
+    t0 = time.perf_counter()
+    arch = check_archetypes(ALL_ARCHETYPES if args.archetypes is None else args.archetypes)
+    progress = not args.no_progress
+    if args.data is not None:
+        ds = DPCDataset.load(args.data)
+        have = {int(a): i for i, a in enumerate(ds.archetypes)}
+        missing = [int(a) for a in arch if int(a) not in have]
+        if missing:
+            raise ValueError(f"{args.data} has no data for archetypes {missing}")
+        ds = ds.select([have[int(a)] for a in arch])
+        if ds.seed != args.seed:
+            print(f"note: dataset seed {ds.seed} differs from --seed {args.seed}", file=sys.stderr)
+    else:
+        ds = generate_dataset(arch, seed=args.seed, progress=progress)
+    data_s = time.perf_counter() - t0
+    settings = TrainSettings(seed=args.seed, use_ghi=args.use_ghi)
+    if args.node_epochs is not None:
+        settings.node.max_epochs = args.node_epochs
+    if args.policy_epochs is not None:
+        settings.policy.max_epochs = args.policy_epochs
+    weights, cards = train_dpc(ds, settings, progress)
+    wall = time.perf_counter() - t0
+    out = Path(args.out) if args.out is not None else shipped_weights_dir()
+    command = "gridhvac train dpc" + ("" if len(sys.argv) <= 3 else " " + shlex.join(sys.argv[3:]))
+    run = {"command": command, "seed": args.seed, "archetypes_in_run": [int(a) for a in arch],
+           "started_utc": started.isoformat(timespec="seconds"), "wall_s_total": round(wall, 1),
+           "wall_s_data": round(data_s, 1), "threads": args.threads, "package_version": __version__,
+           "torch_version": torch.__version__, "numpy_version": np.__version__,
+           "python": platform.python_version(), "machine": platform.machine()}
+    for w, card in zip(weights, cards):
+        card["run"] = run
+        w.save(out, card)
+    mae = np.array([c["test"]["node_mae_pct"] for c in cards])
+    print_json({"out": str(out), "archetypes": [int(a) for a in arch], "wall_s": round(wall, 1),
+                "node_mae_pct_mean": float(mae.mean()),
+                "node_mae_c_mean": float(np.mean([c["test"]["node_mae_c"] for c in cards])),
+                "classifier_mean_distance": float(np.mean([c["test"]["classifier_mean_distance"] for c in cards])),
+                "meets_target": bool(mae.mean() <= NODE_MAE_PCT_TARGET)})
+    return 0
