@@ -19,7 +19,7 @@ from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS
 
 from gridhvac_env.agents.base import BatchAgent, HomeInfo
-from gridhvac_env.agents.dpc.models import BOUND_OFFSET_SCALE_C, POLICY_INPUTS
+from gridhvac_env.agents.dpc.spec import BOUND_OFFSET_SCALE_C, POLICY_INPUTS
 from gridhvac_env.agents.dpc.store import ArchetypeWeights, load_archetype
 
 H = HORIZON_STEPS

@@ -68,7 +68,8 @@ def generate_dataset(archetypes: list[int] | tuple[int, ...] | np.ndarray = ALL_
     arch = check_archetypes(archetypes)
     days = check_training_days(days)
     n_a, n_d, n_t = arch.size, len(days), STEPS_PER_DAY
-    # Per-archetype draws depend only on (seed, archetype): a subset run gives the same data.
+    # Schedules, availability and split depend only on (seed, archetype); the internal gains
+    # and initial temperatures are drawn for the run's set of homes (same set, same data).
     rngs = {int(a): np.random.default_rng(_seed(seed, int(a))) for a in arch}
     available = np.stack([availability_days(rngs[int(a)], n_d) for a in arch])      # (A, D)
     split = np.stack([split_days(rngs[int(a)], available[i]) for i, a in enumerate(arch)])

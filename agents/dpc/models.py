@@ -29,12 +29,9 @@ from torch import nn
 
 from gridhvac_env.constants import HORIZON_STEPS
 
-NODE_HIDDEN: tuple[int, int] = (100, 100)
-CLASSIFIER_HIDDEN: tuple[int, int] = (64, 64)
-POLICY_HIDDEN: tuple[int, int] = (100, 100)
-POLICY_INPUTS: int = 1 + 4 * HORIZON_STEPS
-"""Policy input width: T_in, comfort low (H), comfort high (H), PV signal (H), T_out (H)
-(bounds relative to T_in, see :func:`policy_features`)."""
+from gridhvac_env.agents.dpc.spec import (BOUND_OFFSET_SCALE_C, CLASSIFIER_HIDDEN, NODE_HIDDEN,  # noqa: F401
+                                          POLICY_HIDDEN, POLICY_INPUTS)
+
 DT_HORIZON_UNITS: float = 1.0 / HORIZON_STEPS
 """One 1-minute integration step in the NODE's time unit (the horizon)."""
 
@@ -192,13 +189,6 @@ def node_rollout(rhs: StackedMLP, x0: torch.Tensor, exo: torch.Tensor, u: torch.
         x = rk4_step(rhs, x, exo[:, :, k, :], u[:, :, k:k + 1])
         out.append(x)
     return torch.cat(out, dim=-1)
-
-
-BOUND_OFFSET_SCALE_C: float = 10.0
-"""Comfort bounds enter the policy relative to the indoor temperature:
-0.5 + (bound − T_in) / BOUND_OFFSET_SCALE_C, so ±5 °C spans [0, 1]. The same information as
-the bounds themselves, but a 1 °C margin moves the input by 0.1 instead of 1/span ≈ 0.03; with
-absolute bounds the policy collapsed to "never cool" in development."""
 
 
 def policy_features(x: torch.Tensor, low: torch.Tensor, high: torch.Tensor, pv_signal: torch.Tensor,

@@ -17,7 +17,7 @@ import numpy as np
 
 from gridhvac_env.paths import agents_dir
 
-from gridhvac_env.agents.dpc.models import CLASSIFIER_HIDDEN, NODE_HIDDEN, POLICY_HIDDEN, POLICY_INPUTS
+from gridhvac_env.agents.dpc.spec import CLASSIFIER_HIDDEN, NODE_HIDDEN, POLICY_HIDDEN, POLICY_INPUTS
 
 BLOCKS: tuple[str, str, str] = ("node", "classifier", "policy")
 WEIGHTS_FORMAT = 1
@@ -106,3 +106,39 @@ def load_card(archetype: int, folder: str | Path | None = None) -> dict:
     if not path.is_file():
         raise ValueError(f"no DPC card for archetype {archetype} in {folder}")
     return json.loads(path.read_text())
+
+
+def write_weights_readme(folder: str | Path | None = None) -> Path:
+    """Write ``README.md`` in `folder` summarizing the cards found there (run, seed, time, errors)."""
+    folder = shipped_weights_dir() if folder is None else Path(folder)
+    cards = [json.loads(p.read_text()) for p in sorted(folder.glob("archetype_*.json"))]
+    if not cards:
+        raise ValueError(f"no DPC cards in {folder}")
+    runs = {json.dumps(c["run"], sort_keys=True) for c in cards}
+    lines = ["# Shipped DPC weights", "",
+             "One `archetype_XX.npz` (float32 arrays: NODE, classifier, policy, normalization) and one",
+             "`archetype_XX.json` card per building archetype, written by the command below. This file is",
+             "generated from the cards (`gridhvac_env.agents.dpc.store.write_weights_readme`).", ""]
+    for r in sorted(runs):
+        run = json.loads(r)
+        lines += [f"* command: `{run['command']}`", f"* seed: {run['seed']}",
+                  f"* started (UTC): {run['started_utc']}",
+                  f"* wall time, all {len(run['archetypes_in_run'])} archetypes together: "
+                  f"{run['wall_s_total']:.0f} s ({run['wall_s_total'] / 60:.1f} min; data {run['wall_s_data']:.0f} s), "
+                  f"{run['threads']} torch thread(s) on the project's 2-core machine",
+                  f"* versions: gridhvac-env {run['package_version']}, torch {run['torch_version']}, "
+                  f"numpy {run['numpy_version']}, Python {run['python']}", ""]
+    lines += ["| archetype | NODE 30-min MAE (°C) | MAE (%) | MAE at 30 min (°C) | classifier distance | "
+              "NODE / policy best epoch |", "|---|---|---|---|---|---|"]
+    for c in cards:
+        t, e = c["test"], c["epochs"]
+        lines.append(f"| {c['archetype']} {c['archetype_name']} | {t['node_mae_c']:.3f} | {t['node_mae_pct']:.2f} | "
+                     f"{t['node_mae_c_at_30min']:.3f} | {t['classifier_mean_distance']:.4f} | "
+                     f"{e['node']['best_epoch']} / {e['policy']['best_epoch']} |")
+    mae_c = sum(c["test"]["node_mae_c"] for c in cards) / len(cards)
+    mae_p = sum(c["test"]["node_mae_pct"] for c in cards) / len(cards)
+    lines += ["", f"Mean over {len(cards)} archetypes: {mae_c:.3f} °C, {mae_p:.2f} % "
+              "(% = 100 · MAE / mean |T_in|; held-out test days, a rollout from every minute).", ""]
+    path = folder / "README.md"
+    path.write_text("\n".join(lines))
+    return path

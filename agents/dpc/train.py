@@ -58,7 +58,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     from gridhvac_env.agents.dpc.dataset import DPCDataset
     from gridhvac_env.agents.dpc.evaluate import NODE_MAE_PCT_TARGET
     from gridhvac_env.agents.dpc.pipeline import TrainSettings, train_dpc
-    from gridhvac_env.agents.dpc.store import shipped_weights_dir
+    from gridhvac_env.agents.dpc.store import shipped_weights_dir, write_weights_readme
 
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
@@ -96,6 +96,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     for w, card in zip(weights, cards):
         card["run"] = run
         w.save(out, card)
+    write_weights_readme(out)
     mae = np.array([c["test"]["node_mae_pct"] for c in cards])
     print_json({"out": str(out), "archetypes": [int(a) for a in arch], "wall_s": round(wall, 1),
                 "node_mae_pct_mean": float(mae.mean()),
