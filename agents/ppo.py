@@ -201,6 +201,8 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reward", default="dpc", help="env reward name (see gridhvac_env.rewards)")
     p.add_argument("--n-steps", type=int, default=256, help="env steps per rollout")
     p.add_argument("--learning-rate", type=float, default=3e-4)
+    p.add_argument("--gamma", type=float, default=0.99, help="discount per minute")
+    p.add_argument("--ent-coef", type=float, default=0.01, help="entropy bonus")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
 
 
@@ -226,9 +228,10 @@ def train_from_args(args: argparse.Namespace) -> int:
     batch = max(64, (args.n_steps * n) // 8)
     # Rewards are scaled for learning only (running return std); observations are already in
     # [0, 1] and are not normalized, so the saved policy needs no statistics at inference.
-    learn_env = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=0.99)
+    learn_env = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=args.gamma)
     model = PPO("MlpPolicy", learn_env, n_steps=args.n_steps, batch_size=batch, n_epochs=5,
-                learning_rate=args.learning_rate, gamma=0.99, gae_lambda=0.95, ent_coef=0.01,
+                learning_rate=args.learning_rate, gamma=args.gamma, gae_lambda=0.95,
+                ent_coef=args.ent_coef,
                 policy_kwargs={"net_arch": [64, 64]}, seed=args.seed, device="cpu", verbose=0)
     callback = _progress_callback(args.timesteps, venv)
     t0 = time.perf_counter()
@@ -257,8 +260,8 @@ def train_from_args(args: argparse.Namespace) -> int:
         "reward_scaling": "VecNormalize(norm_reward=True) during training only; final_reward is raw",
         "observation": f"per-home vector of {OBS_DIM} values in [0, 1] (gridhvac_env.observation)",
         "hyperparameters": {"n_steps": args.n_steps, "batch_size": batch, "n_epochs": 5,
-                            "learning_rate": args.learning_rate, "gamma": 0.99, "gae_lambda": 0.95,
-                            "ent_coef": 0.01, "net_arch": [64, 64], "torch_threads": args.threads},
+                            "learning_rate": args.learning_rate, "gamma": args.gamma, "gae_lambda": 0.95,
+                            "ent_coef": args.ent_coef, "net_arch": [64, 64], "torch_threads": args.threads},
         "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
                      "python": platform.python_version()},
     }

@@ -11,6 +11,7 @@ from typing import Any
 from gridhvac_env._version import __version__
 from gridhvac_env.leaderboard import score as sc
 from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, metrics_hash, validate_entry
+from gridhvac_env.leaderboard import suite as _suite
 from gridhvac_env.leaderboard.suite import (BASELINE_AGENT, METRIC_KEYS, SEEDS, SUITE, SUITE_ID,
                                             run_suite)
 
@@ -33,6 +34,7 @@ def suite_block(tracks: tuple[str, ...]) -> dict[str, Any]:
         "id": SUITE_ID,
         "tracks": {t: {"env_ids": list(SUITE[t].env_ids), "days": list(SUITE[t].days)} for t in tracks},
         "seeds": list(SEEDS),
+        "episode_minutes": _suite.EPISODE_MINUTES,
         "baseline_agent": BASELINE_AGENT,
         "metric_keys": list(METRIC_KEYS),
         "env_versions": env_versions(ids),

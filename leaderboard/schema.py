@@ -28,6 +28,8 @@ import math
 from typing import Any
 
 SCHEMA_VERSION = 1
+SCORED_KEYS = ("net_energy_kwh", "vfi_mean", "tap_changes_total", "comfort_violation_deg_h")
+"""Metrics the score uses: always finite numbers (others may be null when undefined)."""
 
 
 class EntryError(ValueError):
@@ -39,8 +41,8 @@ class EntryError(ValueError):
         self.problem = problem
 
 
-def _canonical_number(x: float) -> str:
-    return repr(float(x))
+def _canonical_number(x: float | None) -> str:
+    return "null" if x is None else repr(float(x))
 
 
 def metrics_hash(results: list[dict[str, Any]]) -> str:
@@ -116,7 +118,8 @@ def validate_entry(entry: Any) -> None:
             for key in METRIC_KEYS:
                 if key not in m:
                     raise EntryError(f"{p}.{block}.{key}", "missing")
-                _finite(m[key], f"{p}.{block}.{key}")
+                if m[key] is not None or key in SCORED_KEYS:  # null: undefined (no PV)
+                    _finite(m[key], f"{p}.{block}.{key}")
             extra = sorted(set(m) - set(METRIC_KEYS))
             if extra:
                 raise EntryError(f"{p}.{block}.{extra[0]}", "not a metric of this schema")

@@ -11,6 +11,7 @@ entry carries its own base case and the score never depends on a stored referenc
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -45,6 +46,10 @@ SUITE: dict[str, Track] = {
 SEEDS: tuple[int, ...] = (0,)
 """Reset seeds (initial home states) of every cell."""
 
+EPISODE_MINUTES: int | None = None
+"""Episode length of every cell (None = the whole day). Only tests shorten it; an entry
+records it, and verify rejects an entry whose value differs from the package's."""
+
 BASELINE_AGENT = "deadband"
 """The base case every entry is scored against (the paper's)."""
 
@@ -56,14 +61,16 @@ METRIC_KEYS: tuple[str, ...] = (
 """Headline metrics stored per cell (dots index nested keys of ``episode_metrics``)."""
 
 
-def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float]:
-    """The :data:`METRIC_KEYS` of an env metrics dict, as plain floats."""
-    out: dict[str, float] = {}
+def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float | None]:
+    """The :data:`METRIC_KEYS` of an env metrics dict, as plain floats (None where the
+    metric is undefined, e.g. self-consumption of an episode without PV)."""
+    out: dict[str, float | None] = {}
     for key in METRIC_KEYS:
         value: Any = metrics
         for part in key.split("."):
             value = value[part]
-        out[key] = float(value)
+        value = None if value is None else float(value)
+        out[key] = None if value is None or math.isnan(value) else value
     return out
 
 
@@ -82,7 +89,8 @@ def run_cell(agent_spec: str, env_id: str, day: str, seed: int,
     from gridhvac_env.agents.registry import make_agent
     from gridhvac_env.cli.simulate_cmd import make_env, run_episode
 
-    env = make_env(env_id, day=day)
+    kwargs = {} if EPISODE_MINUTES is None else {"episode_minutes": EPISODE_MINUTES}
+    env = make_env(env_id, day=day, **kwargs)
     try:
         t0 = time.perf_counter()
         agent = make_agent(agent_spec, env)

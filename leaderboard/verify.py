@@ -54,7 +54,12 @@ def static_check(entry: dict[str, Any]) -> list[str]:
     if entry["suite"]["id"] != SUITE_ID:
         problems.append(f"suite.id: entry was evaluated on {entry['suite']['id']!r}, this package "
                         f"runs {SUITE_ID!r} (stale entry: re-evaluate)")
+    from gridhvac_env.leaderboard import suite as _suite
     from gridhvac_env.leaderboard.suite import cells
+
+    if entry["suite"].get("episode_minutes") != _suite.EPISODE_MINUTES:
+        problems.append(f"suite.episode_minutes: entry ran {entry['suite'].get('episode_minutes')!r}, "
+                        f"the suite runs {_suite.EPISODE_MINUTES!r} (None = whole day)")
 
     tracks = tuple(entry["suite"]["tracks"])
     try:
@@ -78,8 +83,12 @@ def compare_metrics(stored: dict[str, float], fresh: dict[str, float], where: st
     """One message per metric that differs beyond the tolerance."""
     out = []
     for key, value in stored.items():
-        new = fresh.get(key)
-        if new is None or not math.isclose(value, new, rel_tol=REL_TOL, abs_tol=ABS_TOL):
+        new = fresh.get(key, "missing")
+        if value is None or new is None or new == "missing":
+            same = value is new
+        else:
+            same = math.isclose(value, new, rel_tol=REL_TOL, abs_tol=ABS_TOL)
+        if not same:
             out.append(f"{where}.{key}: stored {value!r}, re-run gives {new!r}")
     return out
 
