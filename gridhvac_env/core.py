@@ -25,6 +25,7 @@ from gridhvac_env.constants import (HORIZON_STEPS, PV_THRESHOLD_FRACTION, STEP_M
 from gridhvac_env.baseload import daily_baseload
 from gridhvac_env.days import DEFAULT_DAY, parse_day
 from gridhvac_env.feeder import Feeder, FeederError, FeederTables
+from gridhvac_env.forecast import NoisyForecast
 from gridhvac_env.homes import (HomePopulation, HomeThermalModel, initial_state, load_archetypes,
                                 make_population)
 from gridhvac_env.pv import scenario_pv_kw
@@ -83,16 +84,81 @@ def _exogenous_observation_block(t_out_c: np.ndarray, pv_fraction: np.ndarray,
     as :func:`gridhvac_env.observation.build_observations` writes them."""
     from numpy.lib.stride_tricks import sliding_window_view
 
-    n_loads = pv_fraction.shape[1]
+    t_win = sliding_window_view(ob.normalize_temperature(t_out_c), H)[:T_DAY + 1]      # (T+1, H)
+    pvf = sliding_window_view(np.clip(pv_fraction, 0.0, 1.0), H, axis=0)[:T_DAY + 1]   # (T+1, L, H)
+    pvs = sliding_window_view(pv_signal_, H, axis=0)[:T_DAY + 1]                       # (T+1, L, H)
+    return _exogenous_block_from_windows(t_win, pvf, pvs)
+
+
+def _exogenous_block_from_windows(t_win: np.ndarray, pvf_win: np.ndarray,
+                                  pvs_win: np.ndarray) -> np.ndarray:
+    """(T + 1, n_loads, 91) float32 from the windows of every minute: normalized outdoor
+    temperature (T + 1, H), PV fraction and PV signal (T + 1, n_loads, H), plus the time."""
+    n_loads = pvf_win.shape[1]
     block = np.empty((T_DAY + 1, n_loads, OBS_EXOGENOUS.stop - OBS_EXOGENOUS.start), np.float32)
     off = OBS_EXOGENOUS.start
-    t_win = sliding_window_view(ob.normalize_temperature(t_out_c), H)[:T_DAY + 1]      # (T+1, H)
     block[:, :, ob.T_OUT.start - off:ob.T_OUT.stop - off] = t_win[:, None, :]
-    pvf = sliding_window_view(np.clip(pv_fraction, 0.0, 1.0), H, axis=0)[:T_DAY + 1]   # (T+1, L, H)
-    block[:, :, ob.PV_FRACTION.start - off:ob.PV_FRACTION.stop - off] = pvf
-    block[:, :, ob.PV_SIGNAL.start - off:ob.PV_SIGNAL.stop - off] = \
-        sliding_window_view(pv_signal_, H, axis=0)[:T_DAY + 1]
+    block[:, :, ob.PV_FRACTION.start - off:ob.PV_FRACTION.stop - off] = pvf_win
+    block[:, :, ob.PV_SIGNAL.start - off:ob.PV_SIGNAL.stop - off] = pvs_win
     block[:, :, ob.TIME_OF_DAY - off] = ob.normalize_minute(np.arange(T_DAY + 1))[:, None]
+    return block
+
+
+FORECASTS: tuple[str, ...] = ("perfect", "noisy")
+"""Values of the environments' ``forecast`` kwarg (or a dict of NoisyForecast parameters)."""
+_NOISY_PARAMS = ("sigma_pv_fraction", "sigma_t_out_c", "rho")
+
+
+def check_forecast(forecast: str | dict) -> dict | None:
+    """None for ``"perfect"``; the NoisyForecast parameters for ``"noisy"`` (defaults) or a
+    dict of them (``sigma_pv_fraction``, ``sigma_t_out_c``, ``rho``); ValueError otherwise."""
+    if isinstance(forecast, str):
+        if forecast == "perfect":
+            return None
+        if forecast == "noisy":
+            return {}
+    elif isinstance(forecast, dict):
+        unknown = sorted(set(forecast) - set(_NOISY_PARAMS))
+        if unknown:
+            raise ValueError(f"unknown noisy-forecast parameters {unknown}; valid: "
+                             f"{', '.join(_NOISY_PARAMS)}")
+        NoisyForecast(**forecast)                      # validates the values
+        return dict(forecast)
+    raise ValueError(f"unknown forecast {forecast!r}; valid: {', '.join(FORECASTS)} or a dict "
+                     f"of {', '.join(_NOISY_PARAMS)}")
+
+
+def load_pv_fraction(pv_kw: np.ndarray, tables: FeederTables) -> np.ndarray:
+    """(..., n_loads) PV of each residential load (sum of its PV systems) over its rated kW,
+    clipped to [0, 1], from `pv_kw` (..., n_pv)."""
+    n_loads = len(tables.load_names)
+    rated_load_kw = np.bincount(tables.pv_load_index, weights=tables.pv_kw_rated, minlength=n_loads)
+    pv_load_kw = np.zeros((*pv_kw.shape[:-1], n_loads))
+    np.add.at(np.moveaxis(pv_load_kw, -1, 0), tables.pv_load_index, np.moveaxis(pv_kw, -1, 0))
+    return np.clip(pv_load_kw / rated_load_kw, 0.0, 1.0)
+
+
+def noisy_exogenous_block(data: DayData, tables: FeederTables, forecast: NoisyForecast,
+                          perfect_block: np.ndarray) -> np.ndarray:
+    """The day's exogenous observation block (as ``DayData.obs_exogenous_load``) with noisy
+    forecasts of outdoor temperature and PV: per minute, every PV system's window and the
+    temperature window get :class:`NoisyForecast` errors (growing with lead time), the PV is
+    summed per load into ``pv_fraction`` and ``pv_signal`` is recomputed from it with the
+    day's true peak. Lead 0 (the present minute) is copied from `perfect_block`: exact."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    t_true = sliding_window_view(data.t_out_c, H)[:T_DAY + 1]                     # (T+1, H)
+    t_win = ob.normalize_temperature(forecast.t_out_c_windows(t_true))
+    pv_true = sliding_window_view(data.pv_kw, H, axis=0)[:T_DAY + 1]              # (T+1, n_pv, H)
+    pv_win = forecast.pv_kw_windows(pv_true, tables.pv_kw_rated)
+    pvf_win = np.moveaxis(load_pv_fraction(np.moveaxis(pv_win, 1, -1), tables), -1, 1)  # (T+1, L, H)
+    peak = load_pv_fraction(data.pv_kw, tables)[:T_DAY].max(axis=0)[None, :, None]
+    pvs_win = ((pvf_win >= PV_THRESHOLD_FRACTION * peak) & (peak > 0)).astype(np.float64)
+    block = _exogenous_block_from_windows(t_win, pvf_win, pvs_win)
+    off = OBS_EXOGENOUS.start
+    for field in (ob.T_OUT, ob.PV_FRACTION, ob.PV_SIGNAL):   # lead 0 exact
+        block[:, :, field.start - off] = perfect_block[:, :, field.start - off]
+    block.flags.writeable = False
     return block
 
 
@@ -127,11 +193,7 @@ def load_day_data(scenario: Scenario, population: HomePopulation, tables: Feeder
     wx = day_weather(day, seed=scenario.weather_seed, pad_minutes=H)
     pv_kw = scenario_pv_kw(scenario.pv_offsets, tables.pv_kw_rated, tables.pv_nosync_offset_min,
                            day=day, weather=wx, horizon=H)
-    n_loads = len(tables.load_names)
-    rated_load_kw = np.bincount(tables.pv_load_index, weights=tables.pv_kw_rated, minlength=n_loads)
-    pv_load_kw = np.zeros((T_DAY + H, n_loads))
-    np.add.at(pv_load_kw.T, tables.pv_load_index, pv_kw.T)
-    pv_fraction = np.clip(pv_load_kw / rated_load_kw, 0.0, 1.0)
+    pv_fraction = load_pv_fraction(pv_kw, tables)                       # (T + H, n_loads)
     double_wide = load_archetypes()["width"].to_numpy()[population.archetype] == "double"
     base = daily_baseload(population.params.floor_area_m2, double_wide,
                           seed=_day_seed(home_seed, day), n_minutes=T_DAY + H)
@@ -183,21 +245,41 @@ class ThermalDay:
     """The thermal step of every home for every minute of a day, precomputed from
     :meth:`HomeThermalModel.step` (affine in the state, ``x' = A x + c(u)``): per minute and
     home the offsets ``c`` for AC off and on and the HVAC power when on. Selecting with the
-    applied AC state reproduces ``HomeThermalModel.step`` bit for bit (tested)."""
+    applied AC state reproduces ``HomeThermalModel.step`` bit for bit (tested).
+
+    ``sel_off`` / ``sel_on`` stack, per minute, the rows the step selects with the applied
+    AC state in one ``np.where``: air offset, mass offset, the home's weighted load
+    ``(hvac + base load) * weight`` (kW sent to the feeder) and its HVAC kW. The load row is
+    the same arithmetic as computing it after the selection (``hvac * on`` is exactly
+    ``hvac`` or ``0.0``), so the feeder sees the same kW bit for bit."""
 
     c_off: np.ndarray         # (T + H, 2, n) °C, rows (air, mass), AC off
     c_on: np.ndarray          # (T + H, 2, n) °C, AC on
     hvac_on_kw: np.ndarray    # (T + H, n) kW electrical while on
+    sel_off: np.ndarray       # (T + H, 4, n) rows (air offset, mass offset, weighted kW, hvac kW)
+    sel_on: np.ndarray        # (T + H, 4, n) the same with the AC on
 
     @classmethod
-    def build(cls, thermal: HomeThermalModel, data: DayData) -> ThermalDay:
+    def build(cls, thermal: HomeThermalModel, data: DayData,
+              weight: np.ndarray | None = None) -> ThermalDay:
         n = thermal.n
         zero = np.zeros(n)
+        w = np.ones(n) if weight is None else np.asarray(weight, dtype=np.float64)
         t_out, ghi = data.t_out_c[:, None], data.ghi_w_m2[:, None]
-        air_off, mass_off, _ = thermal.step(zero, zero, np.zeros(n), t_out, ghi, data.internal_w)
+        air_off, mass_off, hvac_off = thermal.step(zero, zero, np.zeros(n), t_out, ghi,
+                                                   data.internal_w)
         air_on, mass_on, hvac_on = thermal.step(zero, zero, np.ones(n), t_out, ghi, data.internal_w)
+        hvac_off = hvac_on * np.zeros(n, dtype=bool)             # as the step: hvac_on * applied
+        sel_off = np.stack([air_off, mass_off, (hvac_off + data.baseload_kw) * w, hvac_off], axis=1)
+        sel_on = np.stack([air_on, mass_on, (hvac_on + data.baseload_kw) * w, hvac_on], axis=1)
+        # What the step sends to the feeder unchecked (Feeder.step(validate=False)) is
+        # validated here once for the day: sums of finite kW >= 0, and the PV kW.
+        for what, kw in (("home load", sel_off[:, 2]), ("home load", sel_on[:, 2]),
+                         ("PV", data.pv_kw)):
+            if kw.size and not (kw.min() >= 0.0 and np.isfinite(kw).all()):
+                raise ValueError(f"{what} of day {data.day} must be finite and >= 0 kW")
         return cls(np.stack([air_off, mass_off], axis=1), np.stack([air_on, mass_on], axis=1),
-                   hvac_on)
+                   hvac_on, sel_off, sel_on)
 
 
 @dataclass
@@ -248,8 +330,11 @@ class CoSimulation:
         reward: str | RewardFn = "dpc",
         start_minute: int = 0,
         episode_minutes: int | None = None,
+        forecast: str | dict = "perfect",
     ) -> None:
         self.scenario: Scenario = get_scenario(scenario)
+        self.forecast = forecast
+        self._noisy_params = check_forecast(forecast)
         self.layout: str = check_layout(layout)
         self.start_minute, self.episode_minutes = check_episode_window(start_minute, episode_minutes)
         if home_seed is None:
@@ -279,6 +364,8 @@ class CoSimulation:
         self._a_col1 = np.ascontiguousarray(tm.a[:, :, 1].T)              # (2, n): a01, a11
         self._thermal_day: ThermalDay | None = None
         self._step_min = self.lockout.step_minutes
+        lk = self.lockout                     # minimum minutes in the present state, by state
+        self._lock_need = np.array([lk.min_off_min, lk.min_on_min], dtype=np.int64)
         self._locked = np.zeros(len(pop.names), dtype=bool)
 
         n = self.n_homes
@@ -307,7 +394,7 @@ class CoSimulation:
         if self.data is None or self.data.day != day:
             self.data = cached_day_data(self.scenario, self.layout, self.population,
                                         self.tables, self.home_seed, day)
-            self._thermal_day = ThermalDay.build(self.thermal, self.data)
+            self._thermal_day = ThermalDay.build(self.thermal, self.data, self.weight)
         self.day = day
         d = self.data
         n = self.n_homes
@@ -315,18 +402,19 @@ class CoSimulation:
         # Initial state (homes.initial_state): air uniform in the comfort band, mass at the
         # air temperature, AC off, no lockout pending; seeded from `rng`.
         t_air, t_mass, ac_on = initial_state(self.population, seed=int(rng.integers(2**63)))
+        if self._noisy_params is not None:    # drawn after the state: "perfect" is unchanged
+            self.forecast_seed = int(rng.integers(2**63))
         self.t_air_c, self.t_mass_c = t_air, t_mass
-        self.ac_on = np.asarray(ac_on, dtype=bool)
+        self.ac_on = np.ascontiguousarray(ac_on, dtype=bool)
         self.minutes_in_state = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
         # The regulators settle (static solve) on the homes' load of the start minute.
         _, _, hvac0 = self.thermal.step(t_air, t_mass, self.ac_on, d.t_out_c[m0],
                                         d.ghi_w_m2[m0], d.internal_w[m0])
         res0 = np.bincount(self.load_index, weights=(hvac0 + d.baseload_kw[m0]) * self.weight,
                            minlength=self.n_loads)
-        self.feeder.reset(res0, d.pv_kw[m0])
-        if m0:
-            _seek_feeder(self.feeder, m0)
-        self.v_home_pu = self.feeder.load_voltages_pu()[self.load_index]
+        self.feeder.reset(res0, d.pv_kw[m0], start_minute=m0)
+        self._v_load_pu = self.feeder.load_voltages_pu()                  # (n_loads,)
+        self.v_home_pu = self._v_load_pu[self.load_index]
         self.steps_done = 0
         self.minute = m0
         self.comfort_violation_c = np.zeros(n)
@@ -346,6 +434,9 @@ class CoSimulation:
         self._pvf_home = d.pv_fraction_home_major                         # (n, T + H)
         self._pvs_home = d.pv_signal_home_major                           # (n, T + H)
         self._obs_exo = d.obs_exogenous_load                             # (T + 1, L, 91)
+        if self._noisy_params is not None:
+            fc = NoisyForecast(**self._noisy_params, seed=self.forecast_seed)
+            self._obs_exo = noisy_exogenous_block(d, self.tables, fc, d.obs_exogenous_load)
         self._write_observation()
 
     def _check_reward_fn(self) -> None:
@@ -362,22 +453,24 @@ class CoSimulation:
         """(n,) bool: the lockout would override a change of AC state right now.
 
         Same rule as ``CompressorLockout.locked`` (minutes in state < the minimum of the
-        present state), in integer arithmetic without np.where (tested equal)."""
-        lk = self.lockout
-        need = self.ac_on * (lk.min_on_min - lk.min_off_min)
-        need += lk.min_off_min
+        present state), by a table lookup on the AC state (tested equal)."""
+        need = self._lock_need.take(self.ac_on.view(np.uint8))    # min_off / min_on per home
         return self.minutes_in_state < need
 
     def _write_observation(self) -> None:
         m = self.minute
         obs = self.obs
         t = self.t_air_c - ob.T_MIN_C if ob.T_MIN_C else self.t_air_c   # x - 0.0 == x exactly
-        obs[:, ob.T_IN] = _clip01(t / self._t_span)
-        obs[:, OBS_EXOGENOUS] = self._obs_exo[m][self.load_index]   # t_out, PV windows, time
+        t = t / self._t_span
+        obs[:, ob.T_IN] = _clip01(t)
+        obs[:, OBS_EXOGENOUS] = self._obs_exo[m].take(self.load_index, axis=0)  # t_out, PV, time
         obs[:, ob.AC_ON] = self.ac_on
-        self._locked = self.locked()
-        obs[:, ob.LOCKED] = self._locked
-        obs[:, ob.V_BUS] = _clip01((self.v_home_pu - ob.V_MIN_PU) / self._v_span)
+        self._locked = locked = self.locked()
+        obs[:, ob.LOCKED] = locked
+        # elementwise on the 14 load voltages, then gathered: the same values as on the homes'
+        v = self._v_load_pu - ob.V_MIN_PU
+        v /= self._v_span
+        obs[:, ob.V_BUS] = _clip01(v).take(self.load_index)
 
     def step(self, requested_on: np.ndarray) -> None:
         """Simulate one minute with the requested AC states (n,) bool.
@@ -391,23 +484,29 @@ class CoSimulation:
         ac_prev = self.ac_on
         # == CompressorLockout.apply(requested_on, ac_prev, minutes_in_state) (tested equal),
         # reusing the lockout flag already computed for the observation
+        # (written straight into this step's record rows, never overwritten in the episode)
+        rec = self.record
         requested_on = np.asarray(requested_on, dtype=bool)
-        overridden = (requested_on != ac_prev) & self._locked
-        applied = requested_on ^ overridden                  # overridden homes keep ac_prev
-        minutes_in_state = self.minutes_in_state + self._step_min
-        np.copyto(minutes_in_state, self._step_min, where=applied != ac_prev)
+        overridden = np.not_equal(requested_on, ac_prev, out=rec.overridden[k])
+        overridden &= self._locked
+        applied = np.bitwise_xor(requested_on, overridden, out=rec.ac_on[k])  # overridden keep ac_prev
+        # minutes in state: +step, or step after a switch (int arithmetic: old * 0 + step)
+        minutes_in_state = self.minutes_in_state * (applied == ac_prev)
+        minutes_in_state += self._step_min
         # == HomeThermalModel.step(t_air, t_mass, applied, t_out[m], ghi[m], internal[m])
-        # (air, mass) = A (air, mass) + c(applied), the same products and sums in the same order
-        offset = th.c_off[m].copy()                                             # (2, n)
-        np.copyto(offset, th.c_on[m], where=applied)   # (np.where is slower on this path)
-        state = self._a_col0 * self.t_air_c + self._a_col1 * self.t_mass_c + offset
+        # (air, mass) = A (air, mass) + c(applied), the same products and sums in the same
+        # order; one selection gives c, the weighted feeder load and the HVAC kW
+        sel = np.where(applied, th.sel_on[m], th.sel_off[m])                    # (4, n)
+        state = self._a_col0 * self.t_air_c
+        state += self._a_col1 * self.t_mass_c
+        state += sel[:2]
         t_air, t_mass = state[0], state[1]
-        hvac_kw = th.hvac_on_kw[m] * applied           # exactly hvac_on or 0.0
-        residential_kw = np.bincount(self.load_index, weights=(hvac_kw + d.baseload_kw[m]) * self.weight,
-                                     minlength=self.n_loads)
+        hvac_kw = sel[3]                               # exactly hvac_on or 0.0
+        residential_kw = np.bincount(self.load_index, weights=sel[2], minlength=self.n_loads)
         feeder = self.feeder
         try:
-            feeder.step(residential_kw, d.pv_kw[m])
+            # inputs validated once per day (load_day_data) and built here: skip the checks
+            feeder.step(residential_kw, d.pv_kw[m], validate=False)
         except FeederError as exc:
             raise FeederError(f"{exc.cause} (day {self.day}, episode step {k}; the homes were "
                               "not advanced)", step=m) from exc
@@ -417,10 +516,12 @@ class CoSimulation:
         self.minutes_in_state = minutes_in_state
         self.overridden = overridden
         # distance outside [low, high] (low <= high, so at most one side is positive)
-        viol = np.maximum(self.comfort_low_c - t_air, t_air - self.comfort_high_c)
+        viol = self.comfort_low_c - t_air
+        np.maximum(viol, t_air - self.comfort_high_c, out=viol)
         np.maximum(viol, 0.0, out=viol)
         self.comfort_violation_c = viol
-        self.v_home_pu = feeder.load_voltages_pu()[self.load_index]
+        self._v_load_pu = v_load = feeder.load_voltages_pu()
+        self.v_home_pu = v_load.take(self.load_index)
         ri = self.reward_inputs
         ri.ac_on_prev = ri.ac_on
         ri.ac_on = applied.astype(np.float64)
@@ -432,21 +533,16 @@ class CoSimulation:
         ri.comfort_violation_c = viol
         ri.v_bus_pu = self.v_home_pu
         rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
-        if rewards.shape != self.ac_on.shape:   # a scalar (checked at reset)
+        if rewards.shape != applied.shape:   # a scalar (checked at reset)
             rewards = np.full(self.n_homes, float(rewards))
         self.rewards = rewards
-        self.reward_mean = float(rewards.sum()) / self.n_homes
+        self.reward_mean = float(_SUM_REDUCE(rewards)) / self.n_homes   # == rewards.sum()
 
-        rec = self.record
         rec.minute[k] = m
-        rec.node_v_pu[k] = feeder.voltages_pu()
-        rec.tap_positions[k + 1] = feeder.tap_positions()
-        rec.capacitor_states[k] = feeder.capacitor_states()
+        feeder.read_into(rec.node_v_pu[k], rec.tap_positions[k + 1], rec.capacitor_states[k])
         rec.residential_kw[k] = residential_kw
         rec.t_air_c[k] = t_air
-        rec.ac_on[k] = applied
         rec.hvac_kw[k] = hvac_kw
-        rec.overridden[k] = overridden
         rec.reward_mean[k] = self.reward_mean
 
         self.steps_done = k + 1
@@ -454,14 +550,17 @@ class CoSimulation:
         self._write_observation()
 
 
+_SUM_REDUCE = np.add.reduce
+
+
+try:
+    from numpy._core.umath import clip as _CLIP_UFUNC      # numpy >= 2
+except ImportError:  # pragma: no cover - numpy 1.x
+    from numpy.core.umath import clip as _CLIP_UFUNC
+
+
 def _clip01(x: np.ndarray) -> np.ndarray:
-    """np.clip(x, 0, 1) in place, without np.clip's Python overhead (same values)."""
-    np.maximum(x, 0.0, out=x)
-    return np.minimum(x, 1.0, out=x)
+    """np.clip(x, 0, 1) in place: the clip ufunc itself, one call without np.clip's Python
+    wrapper (same values as np.maximum then np.minimum, NaN propagating)."""
+    return _CLIP_UFUNC(x, 0.0, 1.0, out=x)
 
-
-def _seek_feeder(feeder: Feeder, minute: int) -> None:
-    """Place the feeder's clock at `minute` of day after a reset (the Feeder API resets to
-    minute 0 only; this uses its clock helper, a documented workaround)."""
-    feeder.step_count = minute // STEP_MINUTES
-    feeder._set_clock(feeder.step_count)  # noqa: SLF001

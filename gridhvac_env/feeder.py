@@ -32,6 +32,8 @@ TAP_STEP_PU = 0.00625          # 5/8 % per regulator step
 DEFAULT_MAX_CONTROL_ITER = 100
 DEFAULT_MAX_ITERATIONS = 30          # power-flow iterations per solution
 RESET_MAX_CONTROL_ITER = 100         # the STATIC settling solve of reset() may need many
+_MAX_REDUCE = np.maximum.reduce
+_INF_BITS = np.float64(np.inf).view(np.uint64)   # 0x7FF0000000000000
 
 
 class FeederError(RuntimeError):
@@ -66,28 +68,52 @@ class _Batch:
         circuit.ActiveClass.Name = element_names[0] if element_names else ""
         props = [p.lower() for p in circuit.ActiveCktElement.AllPropertyNames] if element_names else []
         self.prop_index = props.index(prop.lower()) + 1 if element_names else 0
-        self.values = np.zeros(self.n)                       # (n,) staging buffer
-        self._values_c = self._ffi.from_buffer("double[]", self.values)
-        self.previous = np.zeros(self.n)                     # (n,) values before the last set
+        # Two staging buffers used in turn: `values` holds what OpenDSS has now, `previous`
+        # what it had before the last set (restored after a failed step), without a copy.
+        self._buffers = (np.zeros(self.n), np.zeros(self.n))                 # (n,) each
+        self._buffers_c = tuple(self._ffi.from_buffer("double[]", b) for b in self._buffers)
+        self._current = 0
+        self._int_out, self._int_dims = self._ffi.new("int32_t**"), self._ffi.new("int32_t[4]")
+
+    @property
+    def values(self) -> np.ndarray:
+        """(n,) values of the last set (the property's present value in OpenDSS)."""
+        return self._buffers[self._current]
+
+    @property
+    def previous(self) -> np.ndarray:
+        """(n,) values before the last set."""
+        return self._buffers[1 - self._current]
 
     def set(self, values: np.ndarray) -> None:
-        """Set the property of every element from `values` (copied into the staging buffer)."""
-        np.copyto(self.previous, self.values)
-        np.copyto(self.values, values)
-        self._lib.Batch_Float64Array(self.ptr, self.n, self.prop_index, 0, self._values_c, 0)
+        """Set the property of every element from `values` (copied into a staging buffer)."""
+        i = 1 - self._current
+        np.copyto(self._buffers[i], values)
+        self._lib.Batch_Float64Array(self.ptr, self.n, self.prop_index, 0, self._buffers_c[i], 0)
+        self._current = i
 
-    def get_int(self, prop_index: int) -> np.ndarray:
-        """(n,) int64 value of an integer property of every element."""
-        out, dims = self._ffi.new("int32_t**"), self._ffi.new("int32_t[4]")
-        self._lib.Batch_GetInt32(out, dims, self.ptr, self.n, prop_index)
-        res = np.frombuffer(self._ffi.buffer(out[0], dims[0] * 4), dtype=np.int32).astype(np.int64)
-        self._lib.DSS_Dispose_PInteger(out)
+    def get_int(self, prop_index: int, out: np.ndarray | None = None) -> np.ndarray:
+        """(n,) int64 value of an integer property of every element (written into `out` if
+        given, else a new array). The C-API result buffer is kept between calls (the
+        C-API reuses it while its capacity, dims[1], suffices) and freed by `dispose`."""
+        ptr, dims = self._int_out, self._int_dims
+        self._lib.Batch_GetInt32(ptr, dims, self.ptr, self.n, prop_index)
+        raw = np.frombuffer(self._ffi.buffer(ptr[0], dims[0] * 4), dtype=np.int32)
+        if out is None:
+            res = raw.astype(np.int64)
+        else:
+            res = out
+            np.copyto(out, raw)
         return res
 
     def dispose(self) -> None:
         if self.ptr is not None:
             self._lib.Batch_Dispose(self.ptr)
             self.ptr = None
+        if self._int_out is not None:
+            if self._int_out[0] != self._ffi.NULL:
+                self._lib.DSS_Dispose_PInteger(self._int_out)
+            self._int_out = None
 
 
 class Feeder:
@@ -115,6 +141,8 @@ class Feeder:
         self._max_control_iter = int(max_control_iter)
         self._solution.MaxIterations = int(max_iterations)
         self._lib = self._dss._api_util.lib  # noqa: SLF001
+        self._ffi = self._dss._api_util.ffi  # noqa: SLF001
+        self._gr_ptr, self._gr_cnt = self._dss._api_util.gr_float64_pointers  # noqa: SLF001
 
         self.node_names: tuple[str, ...] = tuple(n.lower() for n in self._circuit.AllNodeNames)
         self.bus_names: tuple[str, ...] = tuple(dict.fromkeys(n.split(".")[0] for n in self.node_names))
@@ -126,6 +154,8 @@ class Feeder:
         self.regulator_names: tuple[str, ...] = tuple(
             f"{b}.{'ABC'[int(n) - 1]}" for b, n in zip(regs["bank"], regs["node"]))
         self._regulator_elements = tuple(f"c{r}".lower() for r in regs["regulator"])
+        self.regulator_elements: tuple[str, ...] = self._regulator_elements
+        """OpenDSS RegControl element names, `regulator_names` order."""
         self.capacitor_names: tuple[str, ...] = tuple(net.capacitors["capacitor"])
 
         n_load = len(self.tables.load_names) if modified else 0
@@ -156,12 +186,18 @@ class Feeder:
         return w
 
     def _read_state(self) -> None:
-        c = self._circuit
-        self._v_pu = c.AllBusVmagPu
-        self._taps = self._regs.get_int(self._regs.prop_index)
-        p = c.TotalPower                                   # kW, kvar flowing *into* the source: negative
-        self._power = (-float(p[0]), -float(p[1]))
-        self._losses_kw = float(c.Losses[0]) / 1000.0
+        """Bulk reads after a solve, straight through the context's C-API "GR" result buffer
+        (what ``Circuit.AllBusVmagPu``, ``TotalPower`` and ``Losses`` read, without their
+        per-call array wrapping); DSS errors are raised once at the end, as those would."""
+        lib, ptr, cnt = self._lib, self._gr_ptr, self._gr_cnt
+        lib.Circuit_Get_AllBusVmagPu_GR()
+        np.copyto(self._v_pu, np.frombuffer(self._ffi.buffer(ptr[0], cnt[0] * 8), np.float64))
+        self._regs.get_int(self._regs.prop_index, out=self._taps)   # in place (copied out)
+        lib.Circuit_Get_TotalPower_GR()           # kW, kvar flowing *into* the source: negative
+        self._power = (-ptr[0][0], -ptr[0][1])
+        lib.Circuit_Get_Losses_GR()               # W, var
+        self._losses_kw = ptr[0][0] / 1000.0
+        self._circuit._check_for_error()  # noqa: SLF001 - raises DSSException like the properties
 
     # --- public API ---------------------------------------------------------------------------
     @property
@@ -199,10 +235,17 @@ class Feeder:
         self._read_state()
         self._caps = self._read_capacitors()
 
-    def step(self, residential_kw: np.ndarray, pv_kw: np.ndarray) -> None:
-        """Solve the next 1-minute step with residential kW (14,) and PV kW (18,) (both >= 0)."""
-        res = self._check(residential_kw, self._loads.n, "residential_kw")
-        pv = self._check(pv_kw, self._pvs.n, "pv_kw")
+    def step(self, residential_kw: np.ndarray, pv_kw: np.ndarray, *, validate: bool = True) -> None:
+        """Solve the next 1-minute step with residential kW (14,) and PV kW (18,) (both >= 0).
+
+        ``validate=False`` skips the input checks (shape, finite, >= 0) for callers that
+        guarantee them (the environment validates its day's inputs once); invalid input then
+        reaches OpenDSS (a wrong shape still fails in the copy)."""
+        if validate:
+            res = self._check(residential_kw, self._loads.n, "residential_kw")
+            pv = self._check(pv_kw, self._pvs.n, "pv_kw")
+        else:
+            res, pv = residential_kw, pv_kw
         self._loads.set(res)
         self._pvs.set(pv)
         try:
@@ -228,6 +271,14 @@ class Feeder:
     def capacitor_states(self) -> np.ndarray:
         """(n_caps,) 1 = bank in service, 0 = out (the IEEE caps are fixed: always 1)."""
         return self._caps.copy()
+
+    def read_into(self, v_pu: np.ndarray, taps: np.ndarray, caps: np.ndarray) -> None:
+        """Copy `voltages_pu()`, `tap_positions()` and `capacitor_states()` into the given
+        arrays (shapes (n_nodes,), (6,), (n_caps,)), e.g. rows of a preallocated record,
+        without making new arrays."""
+        np.copyto(v_pu, self._v_pu)
+        np.copyto(taps, self._taps)
+        np.copyto(caps, self._caps)
 
     def substation_power(self) -> tuple[float, float]:
         """(p_kw, q_kvar) delivered by the source into the feeder at the last solved step."""
@@ -258,8 +309,12 @@ class Feeder:
         arr = np.asarray(values, dtype=np.float64)
         if arr.shape != (n,):
             raise ValueError(f"{what} must have shape ({n},), got {arr.shape}")
-        if n and not (arr.min() >= 0.0 and math.isfinite(arr.sum())):  # NaN fails the first test
-            raise ValueError(f"{what} must be finite and >= 0 kW, got {arr}")
+        # Fast path, one reduction: as unsigned integers, the bit patterns of the finite
+        # non-negative doubles (except -0.0) are exactly those below that of +inf; NaN, inf
+        # and anything with the sign bit set are above. Otherwise the exact rule decides.
+        if n and not _MAX_REDUCE(arr.view(np.uint64)) < _INF_BITS:
+            if not (arr.min() >= 0.0 and math.isfinite(arr.sum())):  # NaN fails the first test
+                raise ValueError(f"{what} must be finite and >= 0 kW, got {arr}")
         return arr
 
     def _time_mode(self) -> None:

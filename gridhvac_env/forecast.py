@@ -5,7 +5,8 @@ the observation vector holds. Lead 0 is the present minute and is always exact.
 
 Noisy model (seeded): the error at lead k is ``sigma * sqrt(k / (H - 1)) * z_k``, where z is a
 unit AR(1) sequence over the leads (correlation ``rho``), so errors grow with lead time like a
-random walk and are smooth across the horizon. PV errors are in kW relative to the rating
+random walk and are smooth across the horizon. The ``*_windows`` methods draw the errors of
+many windows at once (the environment's ``forecast="noisy"`` builds a whole day with them). PV errors are in kW relative to the rating
 (``sigma_pv_fraction`` of rated kW); forecast PV is clipped to [0, rating].
 """
 
@@ -46,6 +47,21 @@ class NoisyForecast:
         for k in range(1, self.horizon):
             e[:, k] = self.rho * e[:, k - 1] + a * z[:, k]
         return e * self._scale
+
+    def pv_kw_windows(self, truth_kw: np.ndarray, rating_kw: np.ndarray) -> np.ndarray:
+        """Noisy PV forecasts of many windows at once: `truth_kw` (..., n_pv, horizon) (one
+        window per leading index, leads last), `rating_kw` (n_pv,); clipped to [0, rating].
+        Same error model as :meth:`pv_kw` (independent draws per window and system)."""
+        truth = np.asarray(truth_kw, float)
+        rating = np.asarray(rating_kw, float)[:, None]                       # (n_pv, 1)
+        err = self._errors(int(np.prod(truth.shape[:-1]))).reshape(truth.shape)
+        return np.clip(truth + err * self.sigma_pv_fraction * rating, 0.0, rating)
+
+    def t_out_c_windows(self, truth_c: np.ndarray) -> np.ndarray:
+        """Noisy outdoor-temperature forecasts of many windows: `truth_c` (..., horizon)."""
+        truth = np.asarray(truth_c, float)
+        err = self._errors(int(np.prod(truth.shape[:-1]))).reshape(truth.shape)
+        return truth + self.sigma_t_out_c * err
 
     def pv_kw(self, truth_kw: np.ndarray, rating_kw: np.ndarray) -> np.ndarray:
         """Noisy PV forecast from the true window `truth_kw` (horizon, n_pv); clipped to [0, rating]."""

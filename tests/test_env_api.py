@@ -203,6 +203,8 @@ def test_parallel_step_after_end_raises(par_env):
         ({"start_minute": 1440}, "start_minute"),
         ({"start_minute": 1439}, "fewer than 2 minutes"),
         ({"render_mode": "bogus"}, "render_mode"),
+        ({"forecast": "psychic"}, "unknown forecast 'psychic'; valid: perfect, noisy"),
+        ({"forecast": {"sigma": 1.0}}, "unknown noisy-forecast parameters"),
     ],
 )
 @pytest.mark.filterwarnings("ignore:.*render_mode:UserWarning")
@@ -216,3 +218,64 @@ def test_bad_configuration_raises_value_error_naming_it(kwargs, needle):
 def test_episode_over_error_is_both_value_error_and_reset_needed():
     assert issubclass(EpisodeOverError, ValueError)
     assert issubclass(EpisodeOverError, gym.error.ResetNeeded)
+
+
+def _noon_observations(forecast, seed: int, steps: int = 3) -> list[np.ndarray]:
+    env = gym.make("GridHVAC-NoSync-v0", start_minute=START, episode_minutes=SHORT,
+                   forecast=forecast)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, *_ = env.step(np.zeros(env.unwrapped.n_agents, dtype=np.int64))
+        out.append(obs)
+    env.close()
+    return out
+
+
+def test_forecast_perfect_is_the_default_and_unchanged():
+    from gridhvac_env import observation as ob
+
+    default = _noon_observations("perfect", seed=4)
+    env = gym.make("GridHVAC-NoSync-v0", start_minute=START, episode_minutes=SHORT)
+    obs, _ = env.reset(seed=4)
+    assert np.array_equal(obs, default[0])                     # kwarg default is "perfect"
+    core = env.unwrapped.core
+    li, m = core.load_index, core.minute
+    want = core.data.obs_exogenous_load[m][li]                  # the true future windows
+    assert np.array_equal(obs[:, ob.T_OUT], want[:, :ob.T_OUT.stop - ob.T_OUT.start])
+    env.close()
+
+
+def test_forecast_noisy_is_seeded_differs_from_perfect_and_exact_at_lead_0():
+    from gridhvac_env import observation as ob
+
+    perfect = _noon_observations("perfect", seed=4)
+    noisy = _noon_observations("noisy", seed=4)
+    again = _noon_observations("noisy", seed=4)
+    other = _noon_observations("noisy", seed=5)
+    for p, a, b, c in zip(perfect, noisy, again, other):
+        assert np.array_equal(a, b)                                # deterministic given the seed
+        assert not np.array_equal(a, c)                            # the seed matters
+        for field in (ob.T_OUT, ob.PV_FRACTION):
+            assert np.array_equal(a[:, field.start], p[:, field.start])   # lead 0 exact
+            assert not np.array_equal(a[:, field], p[:, field])           # later leads noisy
+        assert a.min() >= 0.0 and a.max() <= 1.0
+        rest = np.r_[0:ob.T_OUT.start, ob.TIME_OF_DAY:ob.OBS_DIM]          # home state, time
+        assert np.array_equal(a[:, rest], p[:, rest])
+    # the noise grows with lead time (PV at noon and outdoor temperature)
+    d = np.abs(noisy[0] - perfect[0])
+    assert d[:, ob.T_OUT][:, 1:5].mean() < d[:, ob.T_OUT][:, -5:].mean()
+    assert d[:, ob.PV_FRACTION][:, 1:5].mean() < d[:, ob.PV_FRACTION][:, -5:].mean()
+
+
+def test_forecast_noisy_leaves_the_simulation_and_rewards_unchanged():
+    def run(forecast):
+        env = gym.make("GridHVAC-NoSync-v0", start_minute=START, episode_minutes=SHORT,
+                       forecast=forecast)
+        env.reset(seed=2)
+        rewards = [env.step(np.ones(env.unwrapped.n_agents, dtype=np.int64))[1] for _ in range(SHORT)]
+        m = env.unwrapped.metrics()
+        env.close()
+        return rewards, m
+    (r_p, m_p), (r_n, m_n) = run("perfect"), run({"sigma_t_out_c": 2.0, "rho": 0.5})
+    assert r_p == r_n and m_p == m_n

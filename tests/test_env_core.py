@@ -155,7 +155,7 @@ def test_feeder_error_names_the_step_and_leaves_homes_untouched(env, monkeypatch
     env.step(zeros)
     before = env.oracle()
 
-    def failing_step(residential_kw, pv_kw):
+    def failing_step(residential_kw, pv_kw, **kwargs):
         raise FeederError("power flow did not converge", step=env.core.feeder.step_count)
 
     monkeypatch.setattr(env.core.feeder, "step", failing_step)

@@ -5,7 +5,8 @@
 * ``env_step_us``: median over all timed steps of one ``env.step`` call (``paper`` layout;
   the agent's decision is outside the timed call).
 * ``bare_opendss_step_us``: median over all steps of one step of the same feeder driven by
-  the bare dss-python loop of ``gridhvac bench feeder`` (C-API batch set of the 14 load and
+  ``benchmarks.feeder.BareOpenDSSLoop``, the bare dss-python loop of ``gridhvac bench feeder``
+  (C-API batch set of the 14 load and
   18 PV kW, one time-step solve, node voltages, taps, substation power and losses read),
   replaying the exact injections the env sent that day, interleaved with the env days.
   Per-step medians are robust to the odd preempted step on a shared machine.
@@ -19,7 +20,7 @@ import time
 
 import numpy as np
 
-from gridhvac_env.benchmarks.feeder import _BareLoop
+from gridhvac_env.benchmarks.feeder import BareOpenDSSLoop
 from gridhvac_env.scenarios import LAYOUTS
 
 
@@ -43,39 +44,6 @@ def _timed_day(env, agent, seed: int) -> tuple[float, list[float]]:
     return clock() - t0, steps
 
 
-def _bare_steps(bare: _BareLoop, res: np.ndarray, pv: np.ndarray) -> list[float]:
-    """Per-step seconds of the feeder bench's bare loop over the given injections, after the
-    same settling as ``_BareLoop.run`` (and ``Feeder.reset``)."""
-    ctx, c, sol = bare.ctx, bare.circuit, bare.sol
-    bare.loads.set(res[0])
-    bare.pvs.set(pv[0])
-    for i in range(bare.regs.n):
-        c.RegControls.idx = i + 1
-        c.RegControls.TapNumber = 0
-    ctx.Text.Command = "set mode=daily stepsize=1m number=1 controlmode=static"
-    c.CtrlQueue.ClearQueue()
-    sol.MaxControlIterations = 100
-    sol.Hour, sol.Seconds = -1, 3540.0
-    sol.Solve()
-    ctx.Text.Command = "set mode=daily stepsize=1m number=1 controlmode=time"
-    c.CtrlQueue.ClearQueue()
-    sol.Hour, sol.Seconds = -1, 3540.0
-    tap_prop = bare.regs.prop_index
-    clock = time.perf_counter
-    out = []
-    for k in range(res.shape[0]):
-        t0 = clock()
-        bare.loads.set(res[k])
-        bare.pvs.set(pv[k])
-        sol.Solve()
-        _v = c.AllBusVmagPu
-        _t = bare.regs.get_int(tap_prop)
-        _p = c.TotalPower
-        _l = c.Losses
-        out.append(clock() - t0)
-    return out
-
-
 def run(args: argparse.Namespace) -> dict:
     from gridhvac_env.agents.deadband import DeadbandAgent
     from gridhvac_env.envs.gym import GridHVACEnv
@@ -90,7 +58,7 @@ def run(args: argparse.Namespace) -> dict:
     for layout in LAYOUTS:
         env = GridHVACEnv(scenario=scenario, layout=layout)
         agent = DeadbandAgent(env.agent_metadata())
-        bare = _BareLoop(env.core.feeder) if layout == "paper" else None
+        bare = BareOpenDSSLoop(env.core.feeder) if layout == "paper" else None
         days = []
         for r in range(repeats):
             day_s, step_s = _timed_day(env, agent, seed=r)
@@ -100,7 +68,7 @@ def run(args: argparse.Namespace) -> dict:
                 res = core.record.residential_kw[: core.steps_done]
                 pv = core.data.pv_kw[core.record.minute[: core.steps_done]]
                 env_step_s += step_s
-                bare_step_s += _bare_steps(bare, res, pv)
+                bare_step_s += bare.step_seconds(res, pv)
         day_seconds[layout] = round(float(np.median(days)), 3)
         env.close()
     env_us = float(np.median(env_step_s)) * 1e6

@@ -3,7 +3,7 @@
 Both run the same day (smooth residential load + clear-sky PV, `gridhvac_env.feeder_day`) on the same
 modified circuit in their own OpenDSS contexts and do the same work per step: set 14 load kW and
 18 PV kW in bulk (C-API batch), one time-step solve, read all node voltages, the 6 taps, substation
-power and losses. The bare loop has none of the Feeder's checks, copies or bookkeeping. Each run is
+power and losses. The bare loop (`BareOpenDSSLoop`, public: the env benchmark uses it too) has none of the Feeder's checks, copies or bookkeeping. Each run is
 timed as a whole day; the result is the median over `--repeats` runs (interleaved). Both settle
 the same way before the day (as `Feeder.reset`), and the JSON says whether they ended on
 bit-identical voltages.
@@ -28,8 +28,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=5, help="runs of each loop (default: 5)")
 
 
-class _BareLoop:
-    """The same circuit driven directly through dss-python and the C-API batch calls."""
+class BareOpenDSSLoop:
+    """The reference of the feeder and env benchmarks: the modified IEEE 34 circuit of a
+    `Feeder` (same commands, its own OpenDSS context) driven directly through dss-python and
+    the C-API batch calls, with none of the Feeder's checks, copies or bookkeeping.
+
+    ``settle(res0_kw, pv0_kw)`` does what ``Feeder.reset(res0_kw, pv0_kw)`` does (taps at
+    neutral, STATIC daily solve at minute 0, then TIME mode); ``step(res_kw, pv_kw)`` is one
+    bare step: batch-set the 14 load kW and 18 PV kW, one time-step ``Solve``, read all node
+    voltages (returned), the regulator taps, substation power and losses. ``run`` times a
+    whole day, ``step_seconds`` every step.
+    """
 
     def __init__(self, feeder: Feeder):
         self.ctx = _DSS_PRIME.NewContext()
@@ -38,13 +47,13 @@ class _BareLoop:
         self.sol = self.circuit.Solution
         self.loads = _Batch(self.ctx, "Load", feeder.tables.load_names, "kW")
         self.pvs = _Batch(self.ctx, "Generator", feeder.tables.pv_names, "kW")
-        self.regs = _Batch(self.ctx, "RegControl", feeder._regulator_elements, "TapNum")  # noqa: SLF001
+        self.regs = _Batch(self.ctx, "RegControl", feeder.regulator_elements, "TapNum")
 
-    def run(self, res: np.ndarray, pv: np.ndarray) -> tuple[float, np.ndarray]:
-        """Same settling as Feeder.reset, then the timed day; (seconds, last node voltages)."""
+    def settle(self, res0_kw: np.ndarray, pv0_kw: np.ndarray) -> None:
+        """Same settling as ``Feeder.reset(res0_kw, pv0_kw)``; the next step solves minute 0."""
         ctx, c, sol = self.ctx, self.circuit, self.sol
-        self.loads.set(res[0])
-        self.pvs.set(pv[0])
+        self.loads.set(res0_kw)
+        self.pvs.set(pv0_kw)
         for i in range(self.regs.n):
             c.RegControls.idx = i + 1
             c.RegControls.TapNumber = 0
@@ -56,17 +65,40 @@ class _BareLoop:
         ctx.Text.Command = "set mode=daily stepsize=1m number=1 controlmode=time"
         c.CtrlQueue.ClearQueue()
         sol.Hour, sol.Seconds = -1, 3540.0
-        tap_prop = self.regs.prop_index
+
+    def step(self, res_kw: np.ndarray, pv_kw: np.ndarray) -> np.ndarray:
+        """One bare step (sets, solve, reads); returns the node voltages (p.u.)."""
+        c = self.circuit
+        self.loads.set(res_kw)
+        self.pvs.set(pv_kw)
+        self.sol.Solve()
+        v = c.AllBusVmagPu
+        _t = self.regs.get_int(self.regs.prop_index)
+        _p = c.TotalPower
+        _l = c.Losses
+        return v
+
+    def run(self, res: np.ndarray, pv: np.ndarray) -> tuple[float, np.ndarray]:
+        """Settle on row 0, then the timed day (rows of `res` (T, 14), `pv` (T, 18));
+        (seconds, last node voltages)."""
+        self.settle(res[0], pv[0])
+        step = self.step
+        v = None
         t0 = time.perf_counter()
         for k in range(res.shape[0]):
-            self.loads.set(res[k])
-            self.pvs.set(pv[k])
-            sol.Solve()
-            v = c.AllBusVmagPu
-            _t = self.regs.get_int(tap_prop)
-            _p = c.TotalPower
-            _l = c.Losses
+            v = step(res[k], pv[k])
         return time.perf_counter() - t0, v
+
+    def step_seconds(self, res: np.ndarray, pv: np.ndarray) -> list[float]:
+        """Settle on row 0, then the seconds of every step (for per-step medians)."""
+        self.settle(res[0], pv[0])
+        step, clock = self.step, time.perf_counter
+        out = []
+        for k in range(res.shape[0]):
+            t0 = clock()
+            step(res[k], pv[k])
+            out.append(clock() - t0)
+        return out
 
 
 def _feeder_run(feeder: Feeder, res: np.ndarray, pv: np.ndarray) -> tuple[float, np.ndarray]:
@@ -88,7 +120,7 @@ def run(args: argparse.Namespace) -> dict:
         raise ValueError("repeats must be >= 1")
     feeder = Feeder()
     prof = day_profiles(feeder, steps=steps)
-    bare = _BareLoop(feeder)
+    bare = BareOpenDSSLoop(feeder)
     t_feeder, t_bare, same = [], [], True
     for _ in range(repeats):
         tb, vb = bare.run(prof.residential_kw, prof.pv_kw)

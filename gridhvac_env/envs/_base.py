@@ -81,13 +81,14 @@ class GridHVACBase:
         start_minute: int,
         episode_minutes: int | None,
         render_mode: str | None,
+        forecast: str | dict = "perfect",
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {', '.join(RENDER_MODES)} or None")
         self._days = resolve_days(day)
         self.core = CoSimulation(scenario=scenario, layout=layout, home_seed=home_seed,
                                  reward=reward, start_minute=start_minute,
-                                 episode_minutes=episode_minutes)
+                                 episode_minutes=episode_minutes, forecast=forecast)
         self.render_mode = render_mode
         self.scenario_name = self.core.scenario.name
         self.layout = self.core.layout

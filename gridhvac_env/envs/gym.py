@@ -49,7 +49,9 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
     | 153     | locked         | compressor lockout active     | 0/1                      |
     | 154     | v_bus          | home's load voltage, p.u.     | (v - 0.9) / (1.1 - 0.9)  |
 
-    Forecasts are perfect (the scenario's own future). Values are clipped to [0, 1]
+    Forecasts are perfect (the scenario's own future) unless ``forecast="noisy"``: then the
+    t_out and PV windows (pv_fraction, and pv_signal from it) carry seeded errors growing
+    with lead time (``gridhvac_env/forecast.py``), lead 0 exact. Values are clipped to [0, 1]
     (``gridhvac_env/observation.py`` is the single definition).
 
     ## Rewards
@@ -71,7 +73,9 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
     "training", "evaluation", a list of days drawn per reset, or None = the default day;
     ``reset(options={"day": ...})`` overrides it once), ``home_seed`` (population seed,
     None = the scenario's), ``reward``, ``start_minute`` and ``episode_minutes`` (shorten an
-    episode, e.g. for tests), ``render_mode`` (None | "rgb_array").
+    episode, e.g. for tests), ``render_mode`` (None | "rgb_array"), ``forecast`` ("perfect"
+    (default) | "noisy" | a dict of ``NoisyForecast`` parameters ``sigma_pv_fraction``,
+    ``sigma_t_out_c``, ``rho``; the noise is drawn from the reset seed).
 
     ## Version History
     * v0: initial release.
@@ -89,10 +93,12 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
         start_minute: int = 0,
         episode_minutes: int | None = None,
         render_mode: str | None = None,
+        forecast: str | dict = "perfect",
     ) -> None:
         self._init_base(scenario=scenario, layout=layout, day=day, home_seed=home_seed,
                         reward=reward, start_minute=start_minute,
-                        episode_minutes=episode_minutes, render_mode=render_mode)
+                        episode_minutes=episode_minutes, render_mode=render_mode,
+                        forecast=forecast)
         n = self.core.n_homes
         self.possible_agents: list[str] = list(self.core.population.names)
         self.n_agents = n

@@ -46,10 +46,12 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
         start_minute: int = 0,
         episode_minutes: int | None = None,
         render_mode: str | None = None,
+        forecast: str | dict = "perfect",
     ) -> None:
         self._init_base(scenario=scenario, layout=layout, day=day, home_seed=home_seed,
                         reward=reward, start_minute=start_minute,
-                        episode_minutes=episode_minutes, render_mode=render_mode)
+                        episode_minutes=episode_minutes, render_mode=render_mode,
+                        forecast=forecast)
         self.possible_agents: list[str] = list(self.core.population.names)
         self.agents: list[str] = []
         self._agent_set = frozenset(self.possible_agents)
