@@ -24,7 +24,12 @@ from gridhvac_env.agents.dpc.store import ArchetypeWeights, load_archetype
 
 H = HORIZON_STEPS
 OBS_COLUMNS = ob.PV_SIGNAL.stop
-"""The agent reads observation columns 0 .. OBS_COLUMNS − 1 (t_in ... pv_signal)."""
+"""Observation columns 0 .. OBS_COLUMNS − 1 (t_in ... pv_signal) hold every policy input."""
+USED_COLUMNS = np.r_[ob.T_IN, np.arange(ob.COMFORT_LOW.start, ob.T_OUT.stop),
+                     np.arange(ob.PV_SIGNAL.start, ob.PV_SIGNAL.stop)]
+"""The 121 columns the policy reads (t_in, comfort bounds, t_out, pv_signal; not pv_fraction)."""
+CHUNK_HOMES = 16
+"""Rows per batched chunk of one archetype's homes (less padding than one block per archetype)."""
 
 
 def observation_to_policy_input(w: ArchetypeWeights) -> tuple[np.ndarray, np.ndarray]:
@@ -72,36 +77,45 @@ class DPCAgent(BatchAgent):
         Folder of ``archetype_XX.npz`` files (default: the weights shipped in the package).
     """
 
-    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None):
+    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None,
+                 chunk: int = CHUNK_HOMES):
         super().__init__(homes)
         if not self.homes:
             raise ValueError("DPCAgent needs at least one home")
+        if chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {chunk}")
         arch = np.array([h.archetype for h in self.homes], dtype=int)
         self.archetypes = np.unique(arch)                              # (G,)
         weights = [load_archetype(int(a), weights_dir) for a in self.archetypes]
-        groups = [np.flatnonzero(arch == a) for a in self.archetypes]
-        p = max(len(g) for g in groups)
-        self._rows = np.zeros((len(groups), p), dtype=np.int64)        # (G, P) home index
-        self._valid = np.zeros((len(groups), p), dtype=bool)
-        for i, g in enumerate(groups):
-            self._rows[i, :len(g)] = g
-            self._rows[i, len(g):] = g[0]                              # padding repeats a real row
-            self._valid[i, :len(g)] = True
+        # Homes of one archetype in chunks of <= `chunk` rows: one batched matmul over all
+        # chunks with little padding (padding repeats a real row and is dropped at the end).
+        rows, valid, owner = [], [], []
+        for g, a in enumerate(self.archetypes):
+            members = np.flatnonzero(arch == a)
+            for start in range(0, members.size, chunk):
+                part = members[start:start + chunk]
+                rows.append(np.concatenate([part, np.repeat(part[:1], chunk - part.size)]))
+                valid.append(np.arange(chunk) < part.size)
+                owner.append(g)
+        self._rows = np.stack(rows)                                    # (K, chunk) home index
+        self._valid = np.stack(valid)                                  # (K, chunk) real rows
         self._dest = self._rows[self._valid]
+        own = np.asarray(owner)
         folded = [fold_first_layer(w) for w in weights]
-        self._pw = [np.stack([f[0] for f in folded])] + [
-            np.stack([w.policy[f"w{i}"] for w in weights]) for i in (1, 2)]
-        self._pb = [np.stack([f[1] for f in folded])[:, None, :]] + [
-            np.stack([w.policy[f"b{i}"] for w in weights])[:, None, :] for i in (1, 2)]
-        self._cw = [np.stack([w.classifier[f"w{i}"] for w in weights]) for i in (0, 1, 2)]
-        self._cb = [np.stack([w.classifier[f"b{i}"] for w in weights])[:, None, :] for i in (0, 1, 2)]
+        self._pw = [np.stack([f[0][USED_COLUMNS] for f in folded])[own]] + [
+            np.stack([w.policy[f"w{i}"] for w in weights])[own] for i in (1, 2)]
+        self._pb = [np.stack([f[1] for f in folded])[own, None, :]] + [
+            np.stack([w.policy[f"b{i}"] for w in weights])[own, None, :] for i in (1, 2)]
+        self._cw = [np.stack([w.classifier[f"w{i}"] for w in weights])[own] for i in (0, 1, 2)]
+        self._cb = [np.stack([w.classifier[f"b{i}"] for w in weights])[own, None, :] for i in (0, 1, 2)]
+        self._gather = (self._rows[:, :, None], USED_COLUMNS[None, None, :])
         self.weights = tuple(weights)
-        self._out = np.zeros(len(self.homes), dtype=np.int64)
 
     @staticmethod
-    def _mlp(x: np.ndarray, ws: list[np.ndarray], bs: list[np.ndarray]) -> np.ndarray:
+    def _sigmoid_mlp(x: np.ndarray, ws: list[np.ndarray], bs: list[np.ndarray]) -> np.ndarray:
+        """ReLU hidden layers, sigmoid output; a first layer of fan-in 1 is a broadcast."""
         for i, (w, b) in enumerate(zip(ws, bs)):
-            x = np.matmul(x, w)
+            x = x * w if w.shape[1] == 1 else np.matmul(x, w)
             x += b
             if i < len(ws) - 1:
                 np.maximum(x, 0.0, out=x)
@@ -112,9 +126,9 @@ class DPCAgent(BatchAgent):
         obs = np.asarray(observations, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[0] != len(self.homes) or obs.shape[1] < OBS_COLUMNS:
             raise ValueError(f"observations must be ({len(self.homes)}, >= {OBS_COLUMNS}), got {obs.shape}")
-        x = obs[:, :OBS_COLUMNS][self._rows]                           # (G, P, OBS_COLUMNS)
-        action = self._mlp(x, self._pw, self._pb)                      # (G, P, 1) policy output
-        mode = self._mlp(action, self._cw, self._cb)                   # (G, P, 1) classifier
+        x = obs[self._gather]                                          # (K, chunk, 121)
+        action = self._sigmoid_mlp(x, self._pw, self._pb)              # (K, chunk, 1) policy output
+        mode = self._sigmoid_mlp(action, self._cw, self._cb)           # (K, chunk, 1) classifier
         out = np.empty(len(self.homes), dtype=np.float32)
         out[self._dest] = mode[..., 0][self._valid]
         return out
