@@ -44,91 +44,137 @@ def shipped_model_dir() -> Path:
 
 # --- PettingZoo -> SB3 VecEnv ------------------------------------------------------------
 
-def _vec_env_base():
+def _make_vec_env_class():
     from stable_baselines3.common.vec_env import VecEnv
 
-    return VecEnv
+    class SharedPolicyVecEnv(VecEnv):
+        """A GridHVAC PettingZoo env seen by SB3 as ``n_homes`` single-home envs.
+
+        Every home's (observation, reward) is one sub-env's; all homes step together. When the
+        day ends every sub-env is done (``TimeLimit.truncated``), the terminal observation goes
+        into its info, and the env is reset to a new day (drawn by the env's own generator).
+        """
+
+        def __init__(self, penv, seed: int | None = None):
+            self.penv = penv
+            self.agent_ids = list(penv.possible_agents)
+            n = len(self.agent_ids)
+            super().__init__(n, spaces.Box(0.0, 1.0, (OBS_DIM,), dtype=np.float32), spaces.Discrete(2))
+            self._seed = seed
+            self._actions: np.ndarray | None = None
+            self._returns = np.zeros(n)
+            self.episode_mean_returns: list[float] = []   # mean over homes of each episode's return
+            self.episode_steps: list[int] = []
+            self.raw_reward_sum = 0.0                     # raw (unnormalized) rewards since last read
+            self.raw_reward_count = 0
+
+        def _obs_array(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+            return np.stack([obs[a] for a in self.agent_ids]).astype(np.float32)
+
+        def reset(self) -> np.ndarray:
+            obs, _ = self.penv.reset(seed=self._seed)
+            self._seed = None  # later resets continue the env's own generator
+            self._returns[:] = 0.0
+            self._steps = 0
+            return self._obs_array(obs)
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = np.asarray(actions).reshape(-1)
+
+        def step_wait(self):
+            acts = dict(zip(self.agent_ids, self._actions.astype(np.int64).tolist()))
+            obs, rew, _term, trunc, _info = self.penv.step(acts)
+            rewards = np.array([rew[a] for a in self.agent_ids], dtype=np.float32)
+            self._returns += rewards
+            self._steps += 1
+            self.raw_reward_sum += float(rewards.sum())
+            self.raw_reward_count += rewards.size
+            obs_arr = self._obs_array(obs)
+            done = bool(trunc[self.agent_ids[0]])
+            dones = np.full(self.num_envs, done)
+            if done:
+                infos = [{"terminal_observation": obs_arr[i], "TimeLimit.truncated": True,
+                          "episode": {"r": float(self._returns[i]), "l": self._steps}}
+                         for i in range(self.num_envs)]
+                self.episode_mean_returns.append(float(self._returns.mean()))
+                self.episode_steps.append(self._steps)
+                obs_arr = self.reset()
+            else:
+                infos = [{} for _ in range(self.num_envs)]
+            return obs_arr, rewards, dones, infos
+
+        def close(self) -> None:
+            self.penv.close()
+
+        def get_attr(self, attr_name, indices=None):
+            return [getattr(self, attr_name)] * len(self._indices(indices))
+
+        def set_attr(self, attr_name, value, indices=None) -> None:
+            setattr(self, attr_name, value)
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            return [getattr(self, method_name)(*args, **kwargs)] * len(self._indices(indices))
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False] * len(self._indices(indices))
+
+        def _indices(self, indices):
+            if indices is None:
+                return range(self.num_envs)
+            return [indices] if isinstance(indices, int) else indices
+
+        def seed(self, seed: int | None = None):
+            self._seed = seed
+            return [seed] * self.num_envs
+
+    return SharedPolicyVecEnv
 
 
-class SharedPolicyVecEnv(_vec_env_base()):
-    """A GridHVAC PettingZoo env seen by SB3 as ``n_homes`` single-home envs.
+# --- policy input ------------------------------------------------------------------------
 
-    Every home's (observation, reward) is one sub-env's; all homes step together. When the
-    day ends every sub-env is done (``TimeLimit.truncated``), the terminal observation goes
-    into its info, and the env is reset to a new day (drawn by the env's own generator).
-    """
+COMFORT_MARGIN_SCALE_C = 2.0
+"""Comfort margins enter the policy in units of this many °C."""
 
-    def __init__(self, penv, seed: int | None = None):
-        self.penv = penv
-        self.agent_ids = list(penv.possible_agents)
-        n = len(self.agent_ids)
-        super().__init__(n, spaces.Box(0.0, 1.0, (OBS_DIM,), dtype=np.float32), spaces.Discrete(2))
-        self._seed = seed
-        self._actions: np.ndarray | None = None
-        self._returns = np.zeros(n)
-        self.episode_mean_returns: list[float] = []   # mean over homes of each episode's return
-        self.episode_steps: list[int] = []
-        self.raw_reward_sum = 0.0                     # raw (unnormalized) rewards since last read
-        self.raw_reward_count = 0
 
-    def _obs_array(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return np.stack([obs[a] for a in self.agent_ids]).astype(np.float32)
+def _features_extractor_class():
+    import torch
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-    def reset(self) -> np.ndarray:
-        obs, _ = self.penv.reset(seed=self._seed)
-        self._seed = None  # later resets continue the env's own generator
-        self._returns[:] = 0.0
-        self._steps = 0
-        return self._obs_array(obs)
+    from gridhvac_env.observation import COMFORT_HIGH, COMFORT_LOW, T_IN, T_MAX_C, T_MIN_C
 
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions).reshape(-1)
+    scale = (T_MAX_C - T_MIN_C) / COMFORT_MARGIN_SCALE_C
 
-    def step_wait(self):
-        acts = dict(zip(self.agent_ids, self._actions.astype(np.int64).tolist()))
-        obs, rew, _term, trunc, _info = self.penv.step(acts)
-        rewards = np.array([rew[a] for a in self.agent_ids], dtype=np.float32)
-        self._returns += rewards
-        self._steps += 1
-        self.raw_reward_sum += float(rewards.sum())
-        self.raw_reward_count += rewards.size
-        obs_arr = self._obs_array(obs)
-        done = bool(trunc[self.agent_ids[0]])
-        dones = np.full(self.num_envs, done)
-        if done:
-            infos = [{"terminal_observation": obs_arr[i], "TimeLimit.truncated": True,
-                      "episode": {"r": float(self._returns[i]), "l": self._steps}}
-                     for i in range(self.num_envs)]
-            self.episode_mean_returns.append(float(self._returns.mean()))
-            self.episode_steps.append(self._steps)
-            obs_arr = self.reset()
-        else:
-            infos = [{} for _ in range(self.num_envs)]
-        return obs_arr, rewards, dones, infos
+    class ComfortMarginFeatures(BaseFeaturesExtractor):
+        """The observation plus two fixed (not learned) features: the margins of the indoor
+        temperature to the current comfort bounds, (bound - t_in) / 2 °C.
 
-    def close(self) -> None:
-        self.penv.close()
+        In the observation a 1 °C margin is a 0.02 difference of two inputs; the DPC
+        engineers saw policies collapse to "never cool" on such inputs, and so did PPO here
+        (two 6M-step runs without these features learned "always off")."""
 
-    def get_attr(self, attr_name, indices=None):
-        return [getattr(self, attr_name)] * len(self._indices(indices))
+        def __init__(self, observation_space):
+            super().__init__(observation_space, features_dim=OBS_DIM + 2)
 
-    def set_attr(self, attr_name, value, indices=None) -> None:
-        setattr(self, attr_name, value)
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            t_in = obs[:, T_IN : T_IN + 1]
+            low = obs[:, COMFORT_LOW.start : COMFORT_LOW.start + 1]
+            high = obs[:, COMFORT_HIGH.start : COMFORT_HIGH.start + 1]
+            return torch.cat([obs, (low - t_in) * scale, (high - t_in) * scale], dim=1)
 
-    def env_method(self, method_name, *args, indices=None, **kwargs):
-        return [getattr(self, method_name)(*args, **kwargs)] * len(self._indices(indices))
+    return ComfortMarginFeatures
 
-    def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False] * len(self._indices(indices))
 
-    def _indices(self, indices):
-        if indices is None:
-            return range(self.num_envs)
-        return [indices] if isinstance(indices, int) else indices
+_LAZY = {"SharedPolicyVecEnv": _make_vec_env_class, "ComfortMarginFeatures": _features_extractor_class}
 
-    def seed(self, seed: int | None = None):
-        self._seed = seed
-        return [seed] * self.num_envs
+
+def __getattr__(name: str):
+    """``SharedPolicyVecEnv`` and ``ComfortMarginFeatures`` need SB3/torch: built on first use,
+    so that importing this module (``gridhvac --help``) stays fast."""
+    if name in _LAZY:
+        value = _LAZY[name]()
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # --- the agent ---------------------------------------------------------------------------
@@ -162,7 +208,7 @@ class PPOAgent(BatchAgent):
 
 # --- training ----------------------------------------------------------------------------
 
-def _progress_callback(total: int, adapter: SharedPolicyVecEnv):
+def _progress_callback(total: int, adapter):
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
@@ -223,7 +269,7 @@ def train_from_args(args: argparse.Namespace) -> int:
                                reward=args.reward)
     from stable_baselines3.common.vec_env import VecNormalize
 
-    venv = SharedPolicyVecEnv(penv, seed=args.seed)
+    venv = __getattr__("SharedPolicyVecEnv")(penv, seed=args.seed)
     n = venv.num_envs
     batch = max(64, (args.n_steps * n) // 8)
     # Rewards are scaled for learning only (running return std); observations are already in
@@ -232,7 +278,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     model = PPO("MlpPolicy", learn_env, n_steps=args.n_steps, batch_size=batch, n_epochs=5,
                 learning_rate=args.learning_rate, gamma=args.gamma, gae_lambda=0.95,
                 ent_coef=args.ent_coef,
-                policy_kwargs={"net_arch": [64, 64]}, seed=args.seed, device="cpu", verbose=0)
+                policy_kwargs={"net_arch": [64, 64], "features_extractor_class": __getattr__("ComfortMarginFeatures")}, seed=args.seed, device="cpu", verbose=0)
     callback = _progress_callback(args.timesteps, venv)
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=callback)
@@ -258,7 +304,8 @@ def train_from_args(args: argparse.Namespace) -> int:
                 "episode": "one day, 1440 one-minute steps"},
         "reward": args.reward,
         "reward_scaling": "VecNormalize(norm_reward=True) during training only; final_reward is raw",
-        "observation": f"per-home vector of {OBS_DIM} values in [0, 1] (gridhvac_env.observation)",
+        "observation": (f"per-home vector of {OBS_DIM} values in [0, 1] (gridhvac_env.observation), "
+                        "plus two fixed features in the policy: (comfort bound - t_in) / 2 °C, low and high"),
         "hyperparameters": {"n_steps": args.n_steps, "batch_size": batch, "n_epochs": 5,
                             "learning_rate": args.learning_rate, "gamma": args.gamma, "gae_lambda": 0.95,
                             "ent_coef": args.ent_coef, "net_arch": [64, 64], "torch_threads": args.threads},
