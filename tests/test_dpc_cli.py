@@ -58,3 +58,17 @@ def test_train_then_report_round_trip(tmp_path, capsys):
         assert key in report
     assert report["node_mae_pct_mean"] == pytest.approx(card["test"]["node_mae_pct"], abs=1e-3)
     assert all((tmp_path / "fig" / name).is_file() for name in ("fig5_node_test_days.png", "fig6_classifier.png"))
+
+
+def test_recorded_command_line_reproduces_the_options():
+    import argparse
+
+    from gridhvac_env.agents.dpc.train import add_train_arguments, command_line
+
+    parser = argparse.ArgumentParser()
+    add_train_arguments(parser)
+    assert command_line(parser.parse_args([])) == "gridhvac train dpc"
+    argv = ["--archetypes", "2", "5", "--seed", "3", "--node-epochs", "2", "--ghi"]
+    line = command_line(parser.parse_args(argv))
+    assert line == "gridhvac train dpc --archetypes 2 5 --seed 3 --node-epochs 2 --ghi"
+    assert command_line(parser.parse_args(line.split()[3:])) == line

@@ -36,7 +36,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=DEFAULT_THREADS,
                    help=f"torch CPU threads (default {DEFAULT_THREADS}: on 2 shared cores, 2 OpenMP threads ran 12x slower than 1 when other jobs competed)")
     p.add_argument("--node-epochs", type=int, default=None, help="max NODE epochs (default 30)")
-    p.add_argument("--policy-epochs", type=int, default=None, help="max policy epochs (default 12)")
+    p.add_argument("--policy-epochs", type=int, default=None, help="max policy epochs (default 24)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--ghi", dest="use_ghi", action="store_true",
                    help="give the NODE global horizontal irradiance as a 4th input")
@@ -44,6 +44,24 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="NODE inputs are only (T_in, T_out, AC mode), as in the paper (default)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The `gridhvac train dpc ...` line that reproduces `args` (options left at default omitted)."""
+    parts = ["gridhvac", "train", "dpc"]
+    if args.archetypes is not None:
+        parts += ["--archetypes", *map(str, args.archetypes)]
+    if args.seed != 0:
+        parts += ["--seed", str(args.seed)]
+    for flag, value in (("--out", args.out), ("--data", args.data), ("--node-epochs", args.node_epochs),
+                        ("--policy-epochs", args.policy_epochs)):
+        if value is not None:
+            parts += [flag, str(value)]
+    if args.threads != DEFAULT_THREADS:
+        parts += ["--threads", str(args.threads)]
+    if args.use_ghi != USE_GHI_DEFAULT:
+        parts.append("--ghi" if args.use_ghi else "--no-ghi")
+    return shlex.join(parts)
 
 
 def train_from_args(args: argparse.Namespace) -> int:
@@ -87,7 +105,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     weights, cards = train_dpc(ds, settings, progress)
     wall = time.perf_counter() - t0
     out = Path(args.out) if args.out is not None else shipped_weights_dir()
-    command = "gridhvac train dpc" + ("" if len(sys.argv) <= 3 else " " + shlex.join(sys.argv[3:]))
+    command = command_line(args)
     run = {"command": command, "seed": args.seed, "archetypes_in_run": [int(a) for a in arch],
            "started_utc": started.isoformat(timespec="seconds"), "wall_s_total": round(wall, 1),
            "wall_s_data": round(data_s, 1), "threads": args.threads, "package_version": __version__,
