@@ -21,6 +21,8 @@ the paper's objective exactly (no linearization error).
 
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
 
 import highspy
@@ -92,6 +94,22 @@ def lockout_feasible(problem: HorizonProblem, u: np.ndarray) -> bool:
     return True
 
 
+def _quiet_highs() -> highspy.Highs:
+    """A HiGHS instance with its start-up banner kept off stdout (it would corrupt the JSON
+    that ``gridhvac bench`` prints); the banner is written by C++ before any option is set."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            h = highspy.Highs()
+            h.setOptionValue("output_flag", False)
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+    return h
+
+
 class HorizonMILP:
     """HiGHS model of :class:`HorizonProblem` (one reusable solver instance).
 
@@ -103,7 +121,7 @@ class HorizonMILP:
             raise ValueError("the MILP takes the linear comfort penalty (comfort_power=1); the "
                              "squared penalty is solved exactly by mpc.solve_horizon_enumeration")
         self.weights = weights
-        self._highs = highspy.Highs()
+        self._highs = _quiet_highs()
         self._highs.setOptionValue("output_flag", False)
         self._highs.setOptionValue("mip_rel_gap", 0.0)
         self._highs.setOptionValue("mip_abs_gap", 1e-9)
