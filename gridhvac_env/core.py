@@ -318,7 +318,8 @@ class CoSimulation:
     """Homes + feeder + one day, stepped one minute at a time (see module docstring).
 
     Parameters are those of the environments (``scenario``, ``layout``, ``home_seed``,
-    ``reward``, ``start_minute``, ``episode_minutes``); see ``envs/gym.py``.
+    ``reward``, ``start_minute``, ``episode_minutes``, ``forecast``); see ``envs/gym.py``
+    and docs/env.md.
     """
 
     def __init__(
