@@ -462,8 +462,8 @@ class CoSimulation:
         m = self.minute
         obs = self.obs
         t = self.t_air_c - ob.T_MIN_C if ob.T_MIN_C else self.t_air_c   # x - 0.0 == x exactly
-        t = t / self._t_span
-        obs[:, ob.T_IN] = _clip01(t)
+        # clipped in float64 and cast into the float32 column by the ufunc itself (one call)
+        _CLIP_UFUNC(t / self._t_span, 0.0, 1.0, out=obs[:, ob.T_IN])
         obs[:, OBS_EXOGENOUS] = self._obs_exo[m].take(self.load_index, axis=0)  # t_out, PV, time
         obs[:, ob.AC_ON] = self.ac_on
         self._locked = locked = self.locked()
@@ -471,7 +471,7 @@ class CoSimulation:
         # elementwise on the 14 load voltages, then gathered: the same values as on the homes'
         v = self._v_load_pu - ob.V_MIN_PU
         v /= self._v_span
-        obs[:, ob.V_BUS] = _clip01(v).take(self.load_index)
+        _CLIP_UFUNC(v.take(self.load_index), 0.0, 1.0, out=obs[:, ob.V_BUS])
 
     def step(self, requested_on: np.ndarray) -> None:
         """Simulate one minute with the requested AC states (n,) bool.
@@ -555,13 +555,9 @@ _SUM_REDUCE = np.add.reduce
 
 
 try:
+    # np.clip's ufunc itself: one call, without np.clip's Python wrapper (the same values as
+    # np.maximum then np.minimum, NaN propagating); used with out= into observation columns
     from numpy._core.umath import clip as _CLIP_UFUNC      # numpy >= 2
 except ImportError:  # pragma: no cover - numpy 1.x
     from numpy.core.umath import clip as _CLIP_UFUNC
-
-
-def _clip01(x: np.ndarray) -> np.ndarray:
-    """np.clip(x, 0, 1) in place: the clip ufunc itself, one call without np.clip's Python
-    wrapper (same values as np.maximum then np.minimum, NaN propagating)."""
-    return _CLIP_UFUNC(x, 0.0, 1.0, out=x)
 
