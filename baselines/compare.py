@@ -23,12 +23,14 @@ SCENARIO_IDS: dict[str, tuple[str, str]] = {
 
 
 def run_one(agent_spec: str, env_id: str, day: str, seed: int = 0, progress: bool = True,
-            keep_timeseries: bool = False) -> dict[str, Any]:
-    """One full-day episode: {"metrics", "wall_time_s", "timeseries" (if kept)}."""
+            keep_timeseries: bool = False, episode_minutes: int | None = None) -> dict[str, Any]:
+    """One episode (the whole day unless `episode_minutes`): {"metrics", "wall_time_s",
+    "timeseries" (if kept)}."""
     from gridhvac_env.agents.registry import make_agent
     from gridhvac_env.cli.simulate_cmd import make_env, run_episode
 
-    env = make_env(env_id, day=day)
+    kwargs = {} if episode_minutes is None else {"episode_minutes": episode_minutes}
+    env = make_env(env_id, day=day, **kwargs)
     try:
         t0 = time.perf_counter()
         agent = make_agent(agent_spec, env)

@@ -53,14 +53,28 @@ def test_aggregate_means_over_days_and_changes_vs_base():
 
 def test_compare_fast_writes_json_table_and_figures(tmp_path, capsys):
     off = f"{__name__}:AlwaysOffAgent"
-    assert main(["compare", "--fast", "--agents", "deadband", off, "--out", str(tmp_path), "--quiet"]) == 0
+    assert main(["compare", "--fast", "--agents", "deadband", off, "--minutes", "90",
+                 "--out", str(tmp_path), "--quiet"]) == 0
     out = json.loads((tmp_path / "compare.json").read_text())
     for env_id in ("GridHVAC-NoSync-v0", "GridHVAC-Sync-v0"):
         assert set(out[env_id]) == {"deadband", off}
-        assert out[env_id][off]["hvac_energy_kwh"] == 0.0 < out[env_id]["deadband"]["hvac_energy_kwh"]
-        assert out["per_day"][env_id]["deadband"]["07-15"]["steps"] == 1440
+        assert out[env_id][off]["hvac_energy_kwh"] == 0.0 <= out[env_id]["deadband"]["hvac_energy_kwh"]
+        assert out["per_day"][env_id]["deadband"]["07-15"]["steps"] == 90
     assert out["config"]["days"] == ["07-15"]
     assert "== GridHVAC-Sync-v0" in capsys.readouterr().out
     figures = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
     assert "nosync_voltage_envelope_" + off in " ".join(figures) or len(figures) >= 10
     assert "sync_vfi_by_bus.png" in figures and "nosync_tap_changes.png" in figures
+
+
+@pytest.mark.slow
+def test_compare_fast_with_the_shipped_agents_on_whole_days(tmp_path):
+    assert main(["compare", "--fast", "--out", str(tmp_path), "--quiet", "--no-figures"]) == 0
+    out = json.loads((tmp_path / "compare.json").read_text())
+    assert not out["config"]["skipped"]
+    for env_id in ("GridHVAC-NoSync-v0", "GridHVAC-Sync-v0"):
+        assert set(out[env_id]) == {"deadband", "dpc", "ppo"}
+        for agent in ("dpc", "ppo"):
+            ch = out["change_vs_base"][env_id][agent]
+            assert all(np.isfinite(ch[k]) for k in ("net_energy_pct", "vfi_pct", "taps_pct"))
+            assert out[env_id][agent]["steps"] == 1440

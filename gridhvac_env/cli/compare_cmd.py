@@ -49,7 +49,7 @@ def _run(args: argparse.Namespace) -> int:
             bar.set_postfix_str(f"{agent} {env_id} {day}")
             try:
                 run = run_one(agent, env_id, day, seed=args.seed, progress=not args.quiet,
-                              keep_timeseries=(day == days[0]))
+                              keep_timeseries=(day == days[0]), episode_minutes=args.minutes)
             except ValueError as exc:  # e.g. weights of an agent not shipped
                 if agent == BASE_AGENT:
                     raise
@@ -62,6 +62,7 @@ def _run(args: argparse.Namespace) -> int:
     result = aggregate(per_day)
     result["config"] = {"agents": [a for a in agents if a not in skipped], "skipped": skipped,
                         "days": days, "layout": layout, "seed": args.seed, "fast": bool(args.fast),
+                        "episode_minutes": args.minutes,
                         "wall_time_s": round(time.perf_counter() - t0, 1)}
     (out / "compare.json").write_text(json.dumps(to_jsonable(result), indent=1) + "\n")
     print(format_table(result, len(days)))
@@ -97,6 +98,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--layout", default="paper", choices=("paper", "individual"))
     p.add_argument("--seed", type=int, default=0, help="reset seed of every episode")
     p.add_argument("--fast", action="store_true", help="one day, paper layout, no MPC")
+    p.add_argument("--minutes", type=int, default=None,
+                   help="simulate only the first M minutes of each day (smoke tests; the "
+                        "comparison needs whole days)")
     p.add_argument("--out", default="runs/compare", help="output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
