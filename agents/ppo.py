@@ -199,11 +199,21 @@ class PPOAgent(BatchAgent):
             raise ValueError(f"PPO model {path} expects observations of shape {shape}, not ({OBS_DIM},)")
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
+        """Greedy actions (n,) of the shared policy. Runs torch on one thread for the call: a
+        (n, 155) forward pass took ~1 ms on one thread and ~55 ms on two busy cores."""
+        import torch
+
         obs = np.asarray(observations, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
             raise ValueError(f"observations must have shape (n_agents, {OBS_DIM}), got {obs.shape}")
-        actions, _ = self.model.predict(obs, deterministic=True)
-        return np.asarray(actions, dtype=np.int64).reshape(-1)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            with torch.no_grad():
+                actions = self.model.policy.get_distribution(torch.as_tensor(obs)).mode()
+        finally:
+            torch.set_num_threads(threads)
+        return actions.numpy().astype(np.int64).reshape(-1)
 
 
 # --- training ----------------------------------------------------------------------------
