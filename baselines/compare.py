@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from gridhvac_env.baselines.reference import PAPER_REFERENCE
+from gridhvac_env.constants import W1_CONTROL, W2_PV_TRACKING, W_COMFORT
 
 BASE_AGENT = "deadband"
 SCENARIO_IDS: dict[str, tuple[str, str]] = {
@@ -22,21 +23,48 @@ SCENARIO_IDS: dict[str, tuple[str, str]] = {
 """Env ids of the two scenarios, by layout."""
 
 
+def dpc_objective_reward(inputs) -> np.ndarray:
+    """Minus the DPC's training objective of the minute, per home (binary PV signal, squared
+    °C distance outside the band; :mod:`gridhvac_env.agents.dpc.objective`): the quantity the
+    MPC oracle minimizes, so the day's sum shows how far each agent is from that optimum."""
+    track = (inputs.pv_signal - inputs.pv_signal_prev) - (inputs.ac_on - inputs.ac_on_prev)
+    v = inputs.comfort_violation_c
+    return -(W1_CONTROL * inputs.ac_on + W2_PV_TRACKING * track * track + W_COMFORT * v * v)
+
+
 def run_one(agent_spec: str, env_id: str, day: str, seed: int = 0, progress: bool = True,
             keep_timeseries: bool = False, episode_minutes: int | None = None) -> dict[str, Any]:
     """One episode (the whole day unless `episode_minutes`): {"metrics", "wall_time_s",
-    "timeseries" (if kept)}."""
+    "timeseries" (if kept)}. The metrics gain ``dpc_objective_per_home``: the day's sum of
+    the DPC objective, mean over the simulated homes (lower is better)."""
+    from tqdm import tqdm
+
+    from gridhvac_env.agents.base import as_array_policy
     from gridhvac_env.agents.registry import make_agent
-    from gridhvac_env.cli.simulate_cmd import make_env, run_episode
+    from gridhvac_env.cli.simulate_cmd import make_env
 
     kwargs = {} if episode_minutes is None else {"episode_minutes": episode_minutes}
-    env = make_env(env_id, day=day, **kwargs)
+    env = make_env(env_id, day=day, reward=dpc_objective_reward, **kwargs)
     try:
         t0 = time.perf_counter()
         agent = make_agent(agent_spec, env)
-        metrics, ts = run_episode(env, agent, seed=seed, progress=progress,
-                                  desc=f"{agent_spec:>8} {env_id} {day}")
+        policy = agent.act_array if hasattr(agent, "act_array") else as_array_policy(
+            agent, tuple(env.unwrapped.possible_agents))
+        if hasattr(agent, "reset"):
+            agent.reset(seed=seed)
+        obs, _ = env.reset(seed=seed)
+        objective, truncated, info = 0.0, False, {}
+        total = env.unwrapped.core.episode_minutes
+        with tqdm(total=total, desc=f"{agent_spec:>8} {env_id} {day}", unit="min",
+                  disable=not progress, leave=False) as bar:
+            while not truncated:
+                obs, reward_mean, _, truncated, info = env.step(np.asarray(policy(obs)))
+                objective -= float(reward_mean)
+                bar.update(1)
         wall = time.perf_counter() - t0
+        metrics = dict(info["metrics"])
+        metrics["dpc_objective_per_home"] = objective
+        ts = env.unwrapped.timeseries() if keep_timeseries else None
     finally:
         env.close()
     out = {"metrics": metrics, "wall_time_s": wall}
@@ -114,6 +142,7 @@ TABLE_ROWS: tuple[tuple[str, str, str], ...] = (
     ("worst undervoltage (p.u.)", "violations.min_pu", "{:.4f}"),
     ("comfort violation (°C·h/home)", "comfort_violation_deg_h", "{:.2f}"),
     ("HVAC energy (kWh)", "hvac_energy_kwh", "{:.0f}"),
+    ("DPC objective per home-day", "dpc_objective_per_home", "{:.0f}"),
     ("wall time per day (s)", "wall_time_per_day_s", "{:.1f}"),
 )
 """(label, key, format) of the printed table; dotted keys index nested metrics."""
@@ -123,6 +152,14 @@ def _get(m: dict[str, Any], key: str) -> float:
     for part in key.split("."):
         m = m[part]
     return float(m)
+
+
+def _has(m: dict[str, Any], key: str) -> bool:
+    for part in key.split("."):
+        if not isinstance(m, dict) or part not in m:
+            return False
+        m = m[part]
+    return True
 
 
 def _pct(x: float, b: float) -> str:
@@ -141,12 +178,14 @@ def format_table(result: dict[str, Any], n_days: int) -> str:
         width = 24
         lines.append(f"{'metric':<32}" + "".join(f"{a:>{width}}" for a in names))
         for label, key, fmt in TABLE_ROWS:
+            if not all(_has(agents[a], key) for a in names):
+                continue
             cells = []
             for a in names:
                 x = _get(agents[a], key)
                 rel = _pct(x, _get(base, key)) if base is not None and a != BASE_AGENT and key in (
                     "net_energy_kwh", "vfi_mean", "tap_changes_total", "hvac_energy_kwh",
-                    "violations.count", "violations.minutes") else ""
+                    "violations.count", "violations.minutes", "dpc_objective_per_home") else ""
                 cells.append(f"{fmt.format(x) + rel:>{width}}")
             lines.append(f"{label:<32}" + "".join(cells))
         ref = PAPER_REFERENCE.get(env_id)

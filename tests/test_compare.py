@@ -60,6 +60,8 @@ def test_compare_fast_writes_json_table_and_figures(tmp_path, capsys):
         assert set(out[env_id]) == {"deadband", off}
         assert out[env_id][off]["hvac_energy_kwh"] == 0.0 <= out[env_id]["deadband"]["hvac_energy_kwh"]
         assert out["per_day"][env_id]["deadband"]["07-15"]["steps"] == 90
+        # always off: no control or switching cost, so only the comfort term remains
+        assert out[env_id][off]["dpc_objective_per_home"] >= 0.0
     assert out["config"]["days"] == ["07-15"]
     assert "== GridHVAC-Sync-v0" in capsys.readouterr().out
     figures = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
