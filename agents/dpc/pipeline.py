@@ -32,7 +32,7 @@ class TrainSettings:
         self.node = self.node or FitConfig()
         self.classifier = self.classifier or FitConfig(batch_per_model=1024, iters_per_epoch=25, max_epochs=20,
                                                        patience=4, lr=3e-3, lr_decay_per_epoch=0.9)
-        self.policy = self.policy or FitConfig(max_epochs=12, patience=3, lr=2e-3)
+        self.policy = self.policy or FitConfig(max_epochs=24, patience=4, lr=2e-3)
 
 
 def _fit_summary(r: FitResult, i: int) -> dict:
