@@ -73,8 +73,9 @@ merged (render itself checks each entry's schema, metrics hash and suite).
 Net energy, VFI and tap changes: mean % change against the deadband base case over the
 paper-track cells (negative is better). Comfort: mean violation in °C·h per home, the base
 case's in brackets (the homes have no heating, so nights below the comfort band count for
-every controller). The MPC entry is an *oracle* (it reads the true model and perfect
-forecasts): a bound, not a deployable controller.
+every controller). The MPC entry is an *oracle*: it reads the true home model and perfect
+forecasts and solves the DPC's objective exactly, so it bounds what DPC can reach on *that*
+objective, not on this grid score; it is not a deployable controller.
 
 ## The suite (`{SUITE_ID}`)
 
