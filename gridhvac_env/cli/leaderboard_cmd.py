@@ -23,8 +23,13 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _verify(args: argparse.Namespace) -> int:
     from gridhvac_env.leaderboard.verify import verify_entry
 
+    paths = args.entries
+    if not paths:
+        from gridhvac_env.leaderboard.render import entries_dir
+
+        paths = sorted(str(p) for p in entries_dir().glob("*.json"))
     status = 0
-    for path in args.entries:
+    for path in paths:
         report = verify_entry(path, agent=args.agent, progress=not args.quiet)
         if report.ok:
             print(f"OK {path}: {report.cells_checked} cells re-run, every metric matches")
@@ -73,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Check each entry's schema (field named on error), hash and "
                                     "suite, re-run every cell and compare every metric; exit 1 "
                                     "naming what differs.")
-    v.add_argument("entries", nargs="+", help="entry JSON file(s)")
+    v.add_argument("entries", nargs="*", help="entry JSON file(s) (default: every shipped entry)")
     v.add_argument("--agent", default=None, help="agent spec to re-run (default: the entry's 'agent')")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_verify)
