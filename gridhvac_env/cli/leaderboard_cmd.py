@@ -78,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Check each entry's schema (field named on error), hash and "
                                     "suite, re-run every cell and compare every metric; exit 1 "
                                     "naming what differs.")
-    v.add_argument("entries", nargs="*", help="entry JSON file(s) (default: every shipped entry)")
+    v.add_argument("entries", nargs="*", help="entry JSON file(s); none given = every shipped entry", default=None)
     v.add_argument("--agent", default=None, help="agent spec to re-run (default: the entry's 'agent')")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_verify)
