@@ -174,7 +174,7 @@ def fit_classifier(seeds: list[int], cfg: FitConfig | None = None, progress: boo
 def fit_policy(train: SplitTensors, val: SplitTensors, node: StackedMLP, classifier: StackedMLP,
                t_low_c: torch.Tensor, t_span_c: torch.Tensor, seeds: list[int], use_ghi: bool,
                cfg: FitConfig | None = None, progress: bool = True,
-               horizon: int = HORIZON_STEPS) -> FitResult:
+               horizon: int = HORIZON_STEPS, straight_through: bool = False) -> FitResult:
     """Policies end to end through the frozen classifier and NODE (closed loop, paper loss)."""
     cfg = cfg or FitConfig()
     m = train.t_in.shape[0]
@@ -186,7 +186,8 @@ def fit_policy(train: SplitTensors, val: SplitTensors, node: StackedMLP, classif
 
     def loss_fn(net: StackedMLP, day: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
         batch = policy_batch(train, day, start, use_ghi, horizon)
-        return closed_loop(net, classifier, node, batch, t_low_c, t_span_c, horizon).loss().mean(dim=1)
+        return closed_loop(net, classifier, node, batch, t_low_c, t_span_c, horizon,
+                           straight_through).loss().mean(dim=1)
 
     def val_fn(net: StackedMLP) -> np.ndarray:
         total = torch.zeros(m)

@@ -11,12 +11,14 @@ bounds at t+k+1. Measuring v in °C is our choice where the paper is silent: wit
 temperatures a 1 °C violation would cost 10·(1/span)² ≈ 0.02, far below the 0.5 of one
 minute of cooling, and the policy would learn never to cool.
 
-Gradient through the classifier: the trained classifier is nearly a step (its slope is ~0
-outside 0.5 ± 0.05), so its own gradient vanishes as soon as the policy's output leaves that
-band, and in development 2 of 3 policies collapsed to "never cool" under the W1 term with no
-gradient left to bring them back. With ``straight_through=True`` (the default) the forward
-value is exactly the classifier's output, and an identity path is added to the backward pass
-(u = c(a) + (a − stop_grad(a))): the gradient is c'(a) + 1.
+Gradient through the classifier: by default the policy learns through the frozen
+classifier's own gradient, as in the paper. The trained classifier is nearly a step (slope ~0
+outside 0.5 ± 0.05); ``straight_through=True`` keeps the forward value and adds an identity
+path to the backward pass (u = c(a) + (a − stop_grad(a)), gradient c'(a) + 1). It was added
+while the policies collapsed to "never cool" in development; that collapse came from the
+input encoding (see :data:`gridhvac_env.agents.dpc.spec.BOUND_OFFSET_SCALE_C`). On the real
+data, 8 policy epochs for archetypes 0, 5, 14 gave validation losses 2049.3 / 2226.0 /
+1252.8 without it and 2051.1 / 2227.0 / 1254.9 with it, so the default follows the paper.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ class Rollout:
 
 def closed_loop(policy: StackedMLP, classifier: StackedMLP, node: StackedMLP, batch: HorizonBatch,
                 t_low_c: torch.Tensor, t_span_c: torch.Tensor,
-                horizon: int = HORIZON_STEPS, straight_through: bool = True) -> Rollout:
+                horizon: int = HORIZON_STEPS, straight_through: bool = False) -> Rollout:
     """Run the policy for `horizon` minutes through the classifier and the NODE.
 
     t_low_c, t_span_c (M, 1, 1): the models' temperature normalization, to score violations

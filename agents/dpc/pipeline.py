@@ -24,6 +24,7 @@ class TrainSettings:
 
     seed: int = 0
     use_ghi: bool = USE_GHI_DEFAULT
+    straight_through: bool = False
     node: FitConfig = None  # type: ignore[assignment]
     classifier: FitConfig = None  # type: ignore[assignment]
     policy: FitConfig = None  # type: ignore[assignment]
@@ -50,7 +51,7 @@ def train_dpc(ds: DPCDataset, settings: TrainSettings, progress: bool = True) ->
                     settings.node, progress)
     clf = fit_classifier([stage_seed(settings.seed, a, "classifier") for a in arch], settings.classifier, progress)
     pol = fit_policy(train, val, node.model, clf.model, low, span, [stage_seed(settings.seed, a, "policy") for a in arch],
-                     settings.use_ghi, settings.policy, progress)
+                     settings.use_ghi, settings.policy, progress, straight_through=settings.straight_through)
     node_val = node_errors(node.model, val, scale, settings.use_ghi, stride=5)
     node_test = node_errors(node.model, test, scale, settings.use_ghi, stride=1)
     clf_stats = classifier_stats(clf.model)
@@ -66,6 +67,8 @@ def train_dpc(ds: DPCDataset, settings: TrainSettings, progress: bool = True) ->
             "archetype": a, "archetype_name": str(names[a]),
             "node_inputs": ["t_in", "t_out", "ac_mode"] + (["ghi"] if settings.use_ghi else []),
             "integrator": "classic RK4, 1-minute step, inputs held over the step",
+            "policy_gradient_through_classifier": "straight-through (c'(a) + 1)" if settings.straight_through
+            else "the frozen classifier's own gradient (paper)",
             "temperature_normalization_c": [float(scale.low_c[i]), float(scale.high_c[i])],
             "data": {"seed": ds.seed, "days": {n: int((ds.split[i] == s).sum()) for s, n in enumerate(("train", "val", "test"))},
                      "ac_off_days": {n: int(((ds.split[i] == s) & ~ds.ac_available[i]).sum())

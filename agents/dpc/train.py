@@ -42,6 +42,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="give the NODE global horizontal irradiance as a 4th input")
     g.add_argument("--no-ghi", dest="use_ghi", action="store_false",
                    help="NODE inputs are only (T_in, T_out, AC mode), as in the paper (default)")
+    p.add_argument("--straight-through", action="store_true",
+                   help="add an identity path to the classifier's gradient in policy training "
+                        "(default: the frozen classifier's own gradient, as in the paper)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
 
@@ -61,6 +64,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--threads", str(args.threads)]
     if args.use_ghi != USE_GHI_DEFAULT:
         parts.append("--ghi" if args.use_ghi else "--no-ghi")
+    if args.straight_through:
+        parts.append("--straight-through")
     return shlex.join(parts)
 
 
@@ -97,7 +102,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     else:
         ds = generate_dataset(arch, seed=args.seed, progress=progress)
     data_s = time.perf_counter() - t0
-    settings = TrainSettings(seed=args.seed, use_ghi=args.use_ghi)
+    settings = TrainSettings(seed=args.seed, use_ghi=args.use_ghi, straight_through=args.straight_through)
     if args.node_epochs is not None:
         settings.node.max_epochs = args.node_epochs
     if args.policy_epochs is not None:
