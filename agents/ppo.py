@@ -58,6 +58,7 @@ def _make_vec_env_class():
         def __init__(self, penv, seed: int | None = None):
             self.penv = penv
             self.agent_ids = list(penv.possible_agents)
+            self.render_mode = None  # read by VecEnv.__init__ through get_attr
             n = len(self.agent_ids)
             super().__init__(n, spaces.Box(0.0, 1.0, (OBS_DIM,), dtype=np.float32), spaces.Discrete(2))
             self._seed = seed
