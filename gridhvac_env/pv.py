@@ -20,6 +20,7 @@ import pvlib
 
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY
+from gridhvac_env.scenarios import offsets_for_pv_profile
 from gridhvac_env.weather import DayWeather, day_weather
 
 PV_SCENARIOS = ("nosync", "sync")
@@ -97,7 +98,7 @@ def scenario_pv_kw(
     if scenario not in PV_SCENARIOS:
         raise ValueError(f"unknown PV scenario {scenario!r}; known: {', '.join(PV_SCENARIOS)}")
     ratings = np.asarray(ratings_kw, dtype=float)
-    offsets = np.asarray(offsets_min, dtype=int)
+    offsets = offsets_for_pv_profile(scenario, offsets_min)
     if ratings.ndim != 1 or offsets.shape != ratings.shape:
         raise ValueError("ratings_kw and offsets_min must be 1-D arrays of the same length")
     if np.any(ratings < 0) or not np.all(np.isfinite(ratings)):
@@ -108,8 +109,6 @@ def scenario_pv_kw(
         raise ValueError(f"weather covers {wx.n_minutes} minutes, need {n_minutes}")
     tilts = np.broadcast_to(np.asarray(tilt_deg, float), ratings.shape)
     azims = np.broadcast_to(np.asarray(azimuth_deg, float), ratings.shape)
-    if scenario == "sync":
-        offsets = np.zeros_like(offsets)
     cache: dict[tuple[float, float], np.ndarray] = {}
     out = np.empty((n_minutes, len(ratings)))
     for j in range(len(ratings)):  # 18 systems, once per day

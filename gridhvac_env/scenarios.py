@@ -95,9 +95,18 @@ def get_variant(env_id: str) -> EnvVariant:
 
 def pv_offsets_min(scenario: Scenario, table_offsets_min: np.ndarray) -> np.ndarray:
     """Irradiance time shift of each PV system (minutes, int array like the table's)."""
+    try:
+        return offsets_for_pv_profile(scenario.pv_offsets, table_offsets_min)
+    except ValueError:
+        raise ValueError(f"scenario {scenario.name!r}: unknown pv_offsets {scenario.pv_offsets!r}") from None
+
+
+def offsets_for_pv_profile(pv_profile: str, table_offsets_min: np.ndarray) -> np.ndarray:
+    """The one rule for PV offsets: ``nosync`` uses the table's per-system shifts (minutes),
+    ``sync`` none. ValueError for any other profile name."""
     offsets = np.asarray(table_offsets_min, dtype=np.int64)
-    if scenario.pv_offsets == "nosync":
+    if pv_profile == "nosync":
         return offsets.copy()
-    if scenario.pv_offsets == "sync":
+    if pv_profile == "sync":
         return np.zeros_like(offsets)
-    raise ValueError(f"scenario {scenario.name!r}: unknown pv_offsets {scenario.pv_offsets!r}")
+    raise ValueError(f"unknown PV profile {pv_profile!r}; known: nosync, sync")
