@@ -147,9 +147,14 @@ class Feeder:
         self.node_names: tuple[str, ...] = tuple(n.lower() for n in self._circuit.AllNodeNames)
         self.bus_names: tuple[str, ...] = tuple(dict.fromkeys(n.split(".")[0] for n in self.node_names))
         self.node_bus_index = np.array([self.bus_names.index(n.split(".")[0]) for n in self.node_names])
-        self.customer_node_mask = np.array([n.split(".")[0] != SOURCE_BUS for n in self.node_names])
-
         net = read_network(name)
+        # Customer nodes exclude the source bus and the substation's low-voltage bus, which the
+        # (nearly ideal) substation holds at the source's set point (IEEE 34: bus 800 at 1.05 pu):
+        # no customer sees those voltages, and counting them as violations is an artifact.
+        self.source_held_buses: tuple[str, ...] = (SOURCE_BUS, str(net.circuit["substation"]["bus_low"]).lower())
+        self.customer_node_mask = np.array([n.split(".")[0] not in self.source_held_buses
+                                            for n in self.node_names])
+
         regs = net.regulators
         self.regulator_names: tuple[str, ...] = tuple(
             f"{b}.{'ABC'[int(n) - 1]}" for b, n in zip(regs["bank"], regs["node"]))

@@ -74,8 +74,9 @@ def test_feeder_shapes_and_names(feeder):
     assert feeder.load_voltages_pu().shape == (14,)
     assert feeder.tap_positions().dtype.kind == "i" and feeder.tap_positions().shape == (6,)
     assert feeder.capacitor_states().tolist() == [1, 1]
-    assert not feeder.customer_node_mask[feeder.node_names.index("sourcebus.1")]
-    assert feeder.customer_node_mask.sum() == len(feeder.node_names) - 3
+    for bus in ("sourcebus", "800"):   # the source and the substation bus it holds at 1.05 pu
+        assert not feeder.customer_node_mask[feeder.node_names.index(f"{bus}.1")]
+    assert feeder.customer_node_mask.sum() == len(feeder.node_names) - 6
     assert feeder.bus_names[feeder.node_bus_index[feeder.node_names.index("890.2")]] == "890"
 
 
