@@ -1,8 +1,9 @@
 """GridHVAC: grid-interactive residential HVAC control on the IEEE 34-bus feeder (OpenDSS).
 
-``import gridhvac_env`` registers the Gymnasium ids (``GridHVAC-NoSync-v0``,
-``GridHVAC-Sync-v0``, ``GridHVAC-NoSync-Individual-v0``, ``GridHVAC-Sync-Individual-v0``;
-see :mod:`gridhvac_env.scenarios`) and exposes :func:`parallel_env` for the PettingZoo form.
+``import gridhvac_env`` registers the Gymnasium ids (``GridHVAC-NoSync-v1``,
+``GridHVAC-Sync-v1``, ``GridHVAC-Spread-v1`` and their ``-Individual-v1`` forms, generated
+from the scenario table of :mod:`gridhvac_env.scenarios`, which also lists them as
+``ENV_IDS``) and exposes :func:`parallel_env` for the PettingZoo form.
 """
 
 from __future__ import annotations
@@ -12,12 +13,14 @@ from typing import Any
 from gridhvac_env._version import __version__
 
 
-def parallel_env(scenario: str = "nosync", layout: str = "paper", **kwargs: Any):
-    """The PettingZoo ``ParallelEnv`` (one agent per home); kwargs as ``GridHVACEnv``'s
-    (``day``, ``home_seed``, ``reward``, ``start_minute``, ``episode_minutes``, ``render_mode``)."""
+def parallel_env(**kwargs: Any):
+    """The PettingZoo ``ParallelEnv`` (one agent per home); keyword arguments are the fields
+    of :class:`gridhvac_env.scenarios.EnvConfig` (``scenario``, ``layout``, ``day``,
+    ``home_seed``, ``reward``, ``start_minute``, ``episode_minutes``, ``render_mode``,
+    ``forecast`` and the data options); unknown names raise ValueError listing them."""
     from gridhvac_env.envs.parallel import GridHVACParallelEnv
 
-    return GridHVACParallelEnv(scenario=scenario, layout=layout, **kwargs)
+    return GridHVACParallelEnv(**kwargs)
 
 
 def _register() -> None:

@@ -11,13 +11,22 @@ observation (written in place into a preallocated ``(n_homes, OBS_DIM)`` float32
 Nothing here loops over homes in Python; the only external call per step is the feeder
 solve (plus its bulk reads). The PettingZoo and Gymnasium facades (``envs/``) add only
 input checking and the dict/array packaging.
+
+The configuration is an :class:`gridhvac_env.scenarios.EnvConfig` (validated there once),
+including the data options (``pv_resolution``, ``load_sizing``, ``regulator_delay_s``,
+``pv_timing``, ``pv_spread_max_min``), recorded as :attr:`CoSimulation.data_options`.
+A failed :meth:`CoSimulation.reset` changes nothing before the feeder's reset (the day's data
+are built into locals first); if the feeder's reset fails, the episode is over and
+:meth:`CoSimulation.step` raises ``gymnasium.error.ResetNeeded`` until a reset succeeds.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+from gymnasium.error import ResetNeeded
 
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import (HORIZON_STEPS, PV_THRESHOLD_FRACTION, STEP_MINUTES,
@@ -28,16 +37,17 @@ from gridhvac_env.feeder import Feeder, FeederError, FeederTables
 from gridhvac_env.forecast import NoisyForecast
 from gridhvac_env.homes import (HomePopulation, HomeThermalModel, initial_state, load_archetypes,
                                 make_population)
-from gridhvac_env.pv import scenario_pv_kw
+from gridhvac_env.pv import pv_ac_per_kw, pv_systems_kw, spread_rooftops
 from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
-from gridhvac_env.scenarios import Scenario, check_layout, get_scenario
+from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES, PV_RESOLUTIONS,  # noqa: F401
+                                    PV_SPREAD_SEED_KEY, DataOptions, EnvConfig, Scenario,
+                                    check_episode_window, check_forecast, data_options_dict,
+                                    load_sizing_factors)
 from gridhvac_env.thermostat import CompressorLockout
-from gridhvac_env.weather import day_weather
+from gridhvac_env.weather import block_mean_weather, day_weather
 
 H = HORIZON_STEPS
 T_DAY = STEPS_PER_DAY
-MIN_EPISODE_MINUTES = 2
-"""Shortest episode: the VFI metric compares consecutive minutes."""
 NO_LOCKOUT_MIN = 10**6
 """minutes_in_state given at reset: long since the last switch, so no lockout is pending."""
 
@@ -53,10 +63,13 @@ class DayData:
     internal_w: np.ndarray               # (T + H, n_homes) internal sensible gains, W
     baseload_kw: np.ndarray              # (T + H, n_homes) non-HVAC load of one home, kW
     pv_kw: np.ndarray                    # (T + H, n_pv) PV AC power per PV system, kW
-    pv_fraction_home_major: np.ndarray   # (n_homes, T + H) load's PV / its rated kW, 0..1
+    pv_fraction_home_major: np.ndarray   # (n_homes, T + H) the home's PV / its rated kW, 0..1
     pv_signal_home_major: np.ndarray     # (n_homes, T + H) 0/1: PV >= 80 % of the day's peak
-    obs_exogenous_load: np.ndarray       # (T + 1, n_loads, 91) float32: observation columns
-    #   T_OUT .. TIME_OF_DAY (61-151) of a home of each load at each minute, normalized
+    obs_exogenous: np.ndarray            # (T + 1, n_groups, 91) float32: observation columns
+    #   T_OUT .. TIME_OF_DAY (61-151) of the homes of each group at each minute, normalized
+    obs_group_index: np.ndarray          # (n_homes,) int: the home's row of obs_exogenous
+    #   (pv_timing "paper": its load; "spread": its (load profile, rooftop offset) group)
+    group_pv_fraction: np.ndarray        # (T + H, n_groups) PV / rated kW of each group
 
 
 def pv_signal(pv_fraction: np.ndarray) -> np.ndarray:
@@ -104,30 +117,6 @@ def _exogenous_block_from_windows(t_win: np.ndarray, pvf_win: np.ndarray,
     return block
 
 
-FORECASTS: tuple[str, ...] = ("perfect", "noisy")
-"""Values of the environments' ``forecast`` kwarg (or a dict of NoisyForecast parameters)."""
-_NOISY_PARAMS = ("sigma_pv_fraction", "sigma_t_out_c", "rho")
-
-
-def check_forecast(forecast: str | dict) -> dict | None:
-    """None for ``"perfect"``; the NoisyForecast parameters for ``"noisy"`` (defaults) or a
-    dict of them (``sigma_pv_fraction``, ``sigma_t_out_c``, ``rho``); ValueError otherwise."""
-    if isinstance(forecast, str):
-        if forecast == "perfect":
-            return None
-        if forecast == "noisy":
-            return {}
-    elif isinstance(forecast, dict):
-        unknown = sorted(set(forecast) - set(_NOISY_PARAMS))
-        if unknown:
-            raise ValueError(f"unknown noisy-forecast parameters {unknown}; valid: "
-                             f"{', '.join(_NOISY_PARAMS)}")
-        NoisyForecast(**forecast)                      # validates the values
-        return dict(forecast)
-    raise ValueError(f"unknown forecast {forecast!r}; valid: {', '.join(FORECASTS)} or a dict "
-                     f"of {', '.join(_NOISY_PARAMS)}")
-
-
 def load_pv_fraction(pv_kw: np.ndarray, tables: FeederTables) -> np.ndarray:
     """(..., n_loads) PV of each residential load (sum of its PV systems) over its rated kW,
     clipped to [0, 1], from `pv_kw` (..., n_pv)."""
@@ -139,20 +128,28 @@ def load_pv_fraction(pv_kw: np.ndarray, tables: FeederTables) -> np.ndarray:
 
 
 def noisy_exogenous_block(data: DayData, tables: FeederTables, forecast: NoisyForecast,
-                          perfect_block: np.ndarray) -> np.ndarray:
-    """The day's exogenous observation block (as ``DayData.obs_exogenous_load``) with noisy
-    forecasts of outdoor temperature and PV: per minute, every PV system's window and the
-    temperature window get :class:`NoisyForecast` errors (growing with lead time), the PV is
-    summed per load into ``pv_fraction`` and ``pv_signal`` is recomputed from it with the
-    day's true peak. Lead 0 (the present minute) is copied from `perfect_block`: exact."""
+                          perfect_block: np.ndarray, pv_timing: str = "paper") -> np.ndarray:
+    """The day's exogenous observation block (as ``DayData.obs_exogenous``) with noisy
+    forecasts of outdoor temperature and PV: per minute, the temperature window and every
+    PV window get :class:`NoisyForecast` errors (growing with lead time) and ``pv_signal`` is
+    recomputed from the noisy PV with the day's true peak. ``pv_timing="paper"``: every PV
+    system's window (errors relative to its rating), summed per load into ``pv_fraction``;
+    ``"spread"``: every rooftop group's window (errors relative to the rating). Lead 0 (the
+    present minute) is copied from `perfect_block`: exact."""
     from numpy.lib.stride_tricks import sliding_window_view
 
     t_true = sliding_window_view(data.t_out_c, H)[:T_DAY + 1]                     # (T+1, H)
     t_win = ob.normalize_temperature(forecast.t_out_c_windows(t_true))
-    pv_true = sliding_window_view(data.pv_kw, H, axis=0)[:T_DAY + 1]              # (T+1, n_pv, H)
-    pv_win = forecast.pv_kw_windows(pv_true, tables.pv_kw_rated)
-    pvf_win = np.moveaxis(load_pv_fraction(np.moveaxis(pv_win, 1, -1), tables), -1, 1)  # (T+1, L, H)
-    peak = load_pv_fraction(data.pv_kw, tables)[:T_DAY].max(axis=0)[None, :, None]
+    if pv_timing == "paper":
+        pv_true = sliding_window_view(data.pv_kw, H, axis=0)[:T_DAY + 1]          # (T+1, n_pv, H)
+        pv_win = forecast.pv_kw_windows(pv_true, tables.pv_kw_rated)
+        pvf_win = np.moveaxis(load_pv_fraction(np.moveaxis(pv_win, 1, -1), tables), -1, 1)  # (T+1, L, H)
+        peak = load_pv_fraction(data.pv_kw, tables)[:T_DAY].max(axis=0)[None, :, None]
+    else:
+        group = data.group_pv_fraction                                           # (T+H, G)
+        pv_true = sliding_window_view(group, H, axis=0)[:T_DAY + 1]               # (T+1, G, H)
+        pvf_win = forecast.pv_kw_windows(pv_true, np.ones(group.shape[1]))
+        peak = group[:T_DAY].max(axis=0)[None, :, None]
     pvs_win = ((pvf_win >= PV_THRESHOLD_FRACTION * peak) & (peak > 0)).astype(np.float64)
     block = _exogenous_block_from_windows(t_win, pvf_win, pvs_win)
     off = OBS_EXOGENOUS.start
@@ -172,32 +169,66 @@ def _nbytes(data: DayData) -> int:
 
 
 def cached_day_data(scenario: Scenario, layout: str, population: HomePopulation,
-                    tables: FeederTables, home_seed: int, day: str) -> DayData:
-    """:func:`load_day_data`, memoized on (scenario, layout, home seed, day): the inputs are
-    deterministic in those, and read-only, so environments of one process share them."""
-    key = (scenario, layout, home_seed, day)
+                    tables: FeederTables, home_seed: int, day: str,
+                    options: DataOptions = DataOptions(),
+                    home_pv_offset_min: np.ndarray | None = None) -> DayData:
+    """:func:`load_day_data`, memoized on (scenario, layout, home seed, day, data options):
+    the inputs are deterministic in those, and read-only, so environments of one process
+    share them."""
+    key = (scenario, layout, home_seed, day, options)
     data = _DAY_CACHE.get(key)
     if data is None:
-        data = load_day_data(scenario, population, tables, home_seed, day)
+        data = load_day_data(scenario, population, tables, home_seed, day, options,
+                             home_pv_offset_min)
         _DAY_CACHE[key] = data
         while len(_DAY_CACHE) > 1 and sum(map(_nbytes, _DAY_CACHE.values())) > DAY_CACHE_MAX_BYTES:
             _DAY_CACHE.pop(next(iter(_DAY_CACHE)))
     return data
 
 
-def load_day_data(scenario: Scenario, population: HomePopulation, tables: FeederTables,
-                  home_seed: int, day: str) -> DayData:
-    """Weather (TMY3 + generated clouds, seeded by the scenario), pvlib PV of every PV
-    system with the scenario's offsets, and every home's base load and gains for `day`."""
-    parse_day(day)
+def home_pv_offsets(home_seed: int, n_homes: int, max_min: int) -> np.ndarray:
+    """(n_homes,) int rooftop offsets of ``pv_timing="spread"``: uniform on 0..`max_min`
+    minutes, drawn once from the home seed."""
+    rng = np.random.default_rng([int(home_seed), PV_SPREAD_SEED_KEY])
+    return rng.integers(0, int(max_min) + 1, size=n_homes)
+
+
+def day_weather_of(scenario: Scenario, day: str, pv_resolution: str = "1min"):
+    """The day's weather (TMY3 + generated clouds, seeded by the scenario) at the irradiance
+    resolution `pv_resolution` (:data:`gridhvac_env.scenarios.PV_RESOLUTIONS`)."""
     wx = day_weather(day, seed=scenario.weather_seed, pad_minutes=H)
-    pv_kw = scenario_pv_kw(scenario.pv_offsets, tables.pv_kw_rated, tables.pv_nosync_offset_min,
-                           day=day, weather=wx, horizon=H)
-    pv_fraction = load_pv_fraction(pv_kw, tables)                       # (T + H, n_loads)
+    block = PV_RESOLUTIONS[pv_resolution]
+    return wx if block is None else block_mean_weather(wx, *block)
+
+
+def load_day_data(scenario: Scenario, population: HomePopulation, tables: FeederTables,
+                  home_seed: int, day: str, options: DataOptions = DataOptions(),
+                  home_pv_offset_min: np.ndarray | None = None) -> DayData:
+    """Weather (at ``options.pv_resolution``), pvlib PV of every PV system (the scenario's
+    per-system offsets, or the homes' rooftop offsets `home_pv_offset_min` (n_homes,) under
+    ``pv_timing="spread"``), and every home's base load and gains for `day`."""
+    parse_day(day)
+    wx = day_weather_of(scenario, day, options.pv_resolution)
+    li = population.load_index
+    if options.pv_timing == "paper":
+        pv_kw = pv_systems_kw(tables.pv_kw_rated, scenario.pv_offsets(tables.pv_names),
+                              weather=wx, horizon=H)
+        group_pvf = load_pv_fraction(pv_kw, tables)                    # (T + H, n_loads)
+        group_index = np.asarray(li, dtype=np.int64)
+    else:
+        if home_pv_offset_min is None or len(home_pv_offset_min) != len(li):
+            raise ValueError("pv_timing='spread' needs one rooftop offset per home")
+        # each load's PV per kW without offsets, then one rooftop per home, weighted by the
+        # homes it represents (its share of the load's PV rating)
+        per_kw = np.broadcast_to(pv_ac_per_kw(wx)[:T_DAY + H, None], (T_DAY + H, len(tables.load_names)))
+        weight = np.asarray(population.weight, dtype=np.float64)
+        share = weight / np.bincount(li, weights=weight, minlength=len(tables.load_names))[li]
+        group_pvf, group_index, load_fraction = spread_rooftops(per_kw, li, share, home_pv_offset_min)
+        pv_kw = load_fraction[:, tables.pv_load_index] * tables.pv_kw_rated     # (T + H, n_pv)
+    signal = pv_signal(group_pvf)
     double_wide = load_archetypes()["width"].to_numpy()[population.archetype] == "double"
     base = daily_baseload(population.params.floor_area_m2, double_wide,
                           seed=_day_seed(home_seed, day), n_minutes=T_DAY + H)
-    li = population.load_index
     data = DayData(
         day=day,
         t_out_c=np.ascontiguousarray(wx.t_out_c[:T_DAY + H]),
@@ -205,39 +236,16 @@ def load_day_data(scenario: Scenario, population: HomePopulation, tables: Feeder
         internal_w=np.ascontiguousarray(base.internal_gain_w),
         baseload_kw=np.ascontiguousarray(base.electric_kw),
         pv_kw=np.ascontiguousarray(pv_kw),
-        pv_fraction_home_major=np.ascontiguousarray(pv_fraction.T[li]),
-        pv_signal_home_major=np.ascontiguousarray(pv_signal(pv_fraction).T[li]),
-        obs_exogenous_load=_exogenous_observation_block(wx.t_out_c[:T_DAY + H], pv_fraction,
-                                                        pv_signal(pv_fraction)),
+        pv_fraction_home_major=np.ascontiguousarray(group_pvf.T[group_index]),
+        pv_signal_home_major=np.ascontiguousarray(signal.T[group_index]),
+        obs_exogenous=_exogenous_observation_block(wx.t_out_c[:T_DAY + H], group_pvf, signal),
+        obs_group_index=group_index,
+        group_pv_fraction=np.ascontiguousarray(group_pvf),
     )
-    for arr in (data.t_out_c, data.ghi_w_m2, data.internal_w, data.baseload_kw, data.pv_kw,
-                data.pv_fraction_home_major, data.pv_signal_home_major, data.obs_exogenous_load):
-        arr.flags.writeable = False
+    for arr in vars(data).values():
+        if isinstance(arr, np.ndarray):
+            arr.flags.writeable = False
     return data
-
-
-def check_episode_window(start_minute: int, episode_minutes: int | None) -> tuple[int, int]:
-    """Validate the episode window (minutes of day); returns (start_minute, episode_minutes)."""
-    if isinstance(start_minute, bool) or not isinstance(start_minute, (int, np.integer)):
-        raise ValueError(f"start_minute must be an int, got {start_minute!r}")
-    start_minute = int(start_minute)
-    if not 0 <= start_minute < STEPS_PER_DAY:
-        raise ValueError(f"start_minute must be in [0, {STEPS_PER_DAY - 1}], got {start_minute}")
-    longest = STEPS_PER_DAY - start_minute
-    if longest < MIN_EPISODE_MINUTES:
-        raise ValueError(f"start_minute {start_minute} leaves fewer than {MIN_EPISODE_MINUTES} "
-                         f"minutes before midnight")
-    if episode_minutes is None:
-        return start_minute, longest
-    if isinstance(episode_minutes, bool) or not isinstance(episode_minutes, (int, np.integer)):
-        raise ValueError(f"episode_minutes must be an int or None, got {episode_minutes!r}")
-    episode_minutes = int(episode_minutes)
-    if not MIN_EPISODE_MINUTES <= episode_minutes <= longest:
-        raise ValueError(
-            f"episode_minutes must be in [{MIN_EPISODE_MINUTES}, {longest}] for "
-            f"start_minute={start_minute}, got {episode_minutes}"
-        )
-    return start_minute, episode_minutes
 
 
 @dataclass(frozen=True)
@@ -317,40 +325,42 @@ class EpisodeRecord:
 class CoSimulation:
     """Homes + feeder + one day, stepped one minute at a time (see module docstring).
 
-    Parameters are those of the environments (``scenario``, ``layout``, ``home_seed``,
-    ``reward``, ``start_minute``, ``episode_minutes``, ``forecast``); see ``envs/gym.py``
-    and docs/env.md.
+    Configured by an :class:`EnvConfig` (`config`) or its fields as keyword arguments (the
+    environments' kwargs less ``day`` and ``render_mode``, which only the facades use); see
+    ``envs/gym.py`` and docs/env.md.
     """
 
-    def __init__(
-        self,
-        *,
-        scenario: str = "nosync",
-        layout: str = "paper",
-        home_seed: int | None = None,
-        reward: str | RewardFn = "dpc",
-        start_minute: int = 0,
-        episode_minutes: int | None = None,
-        forecast: str | dict = "perfect",
-    ) -> None:
-        self.scenario: Scenario = get_scenario(scenario)
-        self.forecast = forecast
-        self._noisy_params = check_forecast(forecast)
-        self.layout: str = check_layout(layout)
-        self.start_minute, self.episode_minutes = check_episode_window(start_minute, episode_minutes)
-        if home_seed is None:
-            home_seed = self.scenario.home_seed
-        if isinstance(home_seed, bool) or not isinstance(home_seed, (int, np.integer)):
-            raise ValueError(f"home_seed must be an int or None, got {home_seed!r}")
-        self.home_seed = int(home_seed)
-        self.reward_fn: RewardFn = resolve_reward(reward)
+    def __init__(self, config: EnvConfig | None = None, **kwargs: Any) -> None:
+        if config is None:
+            config = EnvConfig.from_kwargs(kwargs)
+        elif kwargs:
+            raise ValueError("give either an EnvConfig or keyword arguments, not both")
+        self.config = config
+        self.scenario: Scenario = config.scenario_row
+        self.forecast = config.forecast
+        self._noisy_params = check_forecast(config.forecast)
+        self.layout: str = config.layout
+        self.start_minute, self.episode_minutes = config.start_minute, config.episode_minutes
+        self.home_seed = self.scenario.home_seed if config.home_seed is None else config.home_seed
+        self.reward_fn: RewardFn = resolve_reward(config.reward)
+        self.options: DataOptions = config.data_options()
 
-        self.feeder = Feeder(self.scenario.feeder)
+        self.feeder = Feeder(self.scenario.feeder, regulator_delay_s=(
+            None if self.options.regulator_delay_s is None else dict(self.options.regulator_delay_s)))
         self.tables = self.feeder.tables
         t = self.tables
-        self.population: HomePopulation = make_population(
+        population = make_population(
             self.layout, t.load_names, t.n_models, t.scaling, self.home_seed
         )
+        if self.options.load_sizing == "table_iv":   # each load's homes re-weighted (factor per load)
+            factors = load_sizing_factors(self.scenario.feeder, self.layout, t.load_names)
+            population = replace(population, weight=population.weight * factors[population.load_index])
+        self.population: HomePopulation = population
+        self.home_pv_offset_min: np.ndarray | None = None                  # (n,) int minutes
+        if self.options.pv_timing == "spread":
+            self.home_pv_offset_min = home_pv_offsets(self.home_seed, population.n,
+                                                      self.options.pv_spread_max_min)
+            self.home_pv_offset_min.flags.writeable = False
         self.thermal = HomeThermalModel(self.population.params, STEP_MINUTES)
         self.lockout = CompressorLockout()
         pop = self.population
@@ -386,34 +396,71 @@ class CoSimulation:
 
     # -- episode ------------------------------------------------------------------------
     @property
+    def ready(self) -> bool:
+        """True while an episode started by a successful :meth:`reset` is under way."""
+        return self.record is not None
+
+    @property
     def done(self) -> bool:
         """True once the episode's last minute was simulated."""
         return self.steps_done >= self.episode_minutes
 
+    @property
+    def data_options(self) -> dict[str, Any]:
+        """The episode's data options (``pv_resolution``, ``load_sizing``,
+        ``regulator_delay_s`` (the feeder's effective first-tap delay per regulator bank, s),
+        ``pv_timing``, ``pv_spread_max_min`` (None unless spread)), JSON-ready."""
+        out = data_options_dict(self.options)
+        out["regulator_delay_s"] = dict(self.feeder.regulator_delay_s)
+        return out
+
     def reset(self, rng: np.random.Generator, day: str) -> None:
-        """Start an episode on `day` ("MM-DD") with initial home states drawn from `rng`."""
-        if self.data is None or self.data.day != day:
-            self.data = cached_day_data(self.scenario, self.layout, self.population,
-                                        self.tables, self.home_seed, day)
-            self._thermal_day = ThermalDay.build(self.thermal, self.data, self.weight)
-        self.day = day
-        d = self.data
+        """Start an episode on `day` ("MM-DD") with initial home states drawn from `rng`.
+
+        All or nothing: the day's data, the initial state and the observation block are
+        built into locals and installed only after the feeder's reset succeeded. An error
+        before the feeder's reset (bad day, bad data) leaves the env as it was; an error from
+        the feeder's reset ends the episode (``step`` raises ResetNeeded until a reset works).
+        """
+        parse_day(day)
+        if self.data is not None and self.data.day == day:
+            data, thermal_day = self.data, self._thermal_day
+        else:
+            data = cached_day_data(self.scenario, self.layout, self.population, self.tables,
+                                   self.home_seed, day, self.options, self.home_pv_offset_min)
+            thermal_day = ThermalDay.build(self.thermal, data, self.weight)
+        d = data
         n = self.n_homes
         m0 = self.start_minute
         # Initial state (homes.initial_state): air uniform in the comfort band, mass at the
         # air temperature, AC off, no lockout pending; seeded from `rng`.
         t_air, t_mass, ac_on = initial_state(self.population, seed=int(rng.integers(2**63)))
+        ac_on = np.ascontiguousarray(ac_on, dtype=bool)
+        obs_exo = d.obs_exogenous                                         # (T + 1, G, 91)
+        forecast_seed = None
         if self._noisy_params is not None:    # drawn after the state: "perfect" is unchanged
-            self.forecast_seed = int(rng.integers(2**63))
-        self.t_air_c, self.t_mass_c = t_air, t_mass
-        self.ac_on = np.ascontiguousarray(ac_on, dtype=bool)
-        self.minutes_in_state = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
+            forecast_seed = int(rng.integers(2**63))
+            fc = NoisyForecast(**self._noisy_params, seed=forecast_seed)
+            obs_exo = noisy_exogenous_block(d, self.tables, fc, d.obs_exogenous,
+                                            self.options.pv_timing)
         # The regulators settle (static solve) on the homes' load of the start minute.
-        _, _, hvac0 = self.thermal.step(t_air, t_mass, self.ac_on, d.t_out_c[m0],
+        _, _, hvac0 = self.thermal.step(t_air, t_mass, ac_on, d.t_out_c[m0],
                                         d.ghi_w_m2[m0], d.internal_w[m0])
         res0 = np.bincount(self.load_index, weights=(hvac0 + d.baseload_kw[m0]) * self.weight,
                            minlength=self.n_loads)
+        self._check_reward_fn()
+        record = EpisodeRecord.allocate(
+            self.episode_minutes, len(self.feeder.node_names), self.n_loads,
+            len(self.feeder.regulator_names), len(self.feeder.capacitor_names), n,
+        )
+        self.record = None                    # the feeder is about to change: no episode
         self.feeder.reset(res0, d.pv_kw[m0], start_minute=m0)
+        # -- commit (nothing below can fail on valid data) --
+        self.data, self._thermal_day, self.day = data, thermal_day, day
+        if forecast_seed is not None:
+            self.forecast_seed = forecast_seed
+        self.t_air_c, self.t_mass_c, self.ac_on = t_air, t_mass, ac_on
+        self.minutes_in_state = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
         self._v_load_pu = self.feeder.load_voltages_pu()                  # (n_loads,)
         self.v_home_pu = self._v_load_pu[self.load_index]
         self.steps_done = 0
@@ -423,22 +470,16 @@ class CoSimulation:
         self.rewards = np.zeros(n)
         self.reward_mean = 0.0
         self.reward_inputs.ac_on = self.ac_on.astype(np.float64)
-        self._check_reward_fn()
-        self.record = EpisodeRecord.allocate(
-            self.episode_minutes, len(self.feeder.node_names), self.n_loads,
-            len(self.feeder.regulator_names), len(self.feeder.capacitor_names), n,
-        )
-        self.record.tap_positions[0] = self.feeder.tap_positions()
+        record.tap_positions[0] = self.feeder.tap_positions()
         # Static observation fields: the comfort band is constant over the day.
         self.obs[:, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, None]
         self.obs[:, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, None]
         self._pvf_home = d.pv_fraction_home_major                         # (n, T + H)
         self._pvs_home = d.pv_signal_home_major                           # (n, T + H)
-        self._obs_exo = d.obs_exogenous_load                             # (T + 1, L, 91)
-        if self._noisy_params is not None:
-            fc = NoisyForecast(**self._noisy_params, seed=self.forecast_seed)
-            self._obs_exo = noisy_exogenous_block(d, self.tables, fc, d.obs_exogenous_load)
+        self._obs_exo = obs_exo
+        self._obs_group = d.obs_group_index                               # (n,)
         self._write_observation()
+        self.record = record
 
     def _check_reward_fn(self) -> None:
         """A custom reward must return (n_homes,) or a scalar: ValueError at reset otherwise."""
@@ -464,7 +505,7 @@ class CoSimulation:
         t = self.t_air_c - ob.T_MIN_C if ob.T_MIN_C else self.t_air_c   # x - 0.0 == x exactly
         # clipped in float64 and cast into the float32 column by the ufunc itself (one call)
         _CLIP_UFUNC(t / self._t_span, 0.0, 1.0, out=obs[:, ob.T_IN])
-        obs[:, OBS_EXOGENOUS] = self._obs_exo[m].take(self.load_index, axis=0)  # t_out, PV, time
+        obs[:, OBS_EXOGENOUS] = self._obs_exo[m].take(self._obs_group, axis=0)  # t_out, PV, time
         obs[:, ob.AC_ON] = self.ac_on
         self._locked = locked = self.locked()
         obs[:, ob.LOCKED] = locked
@@ -477,8 +518,12 @@ class CoSimulation:
         """Simulate one minute with the requested AC states (n,) bool.
 
         On a :class:`FeederError` the homes are left as before the step (the error names
-        the step and the cause) and the episode can be retried or reset.
+        the step and the cause) and the episode can be retried or reset. Before a successful
+        :meth:`reset` (or after a failed one) raises ``gymnasium.error.ResetNeeded``.
         """
+        rec = self.record
+        if rec is None:
+            raise ResetNeeded("no episode: call reset() (successfully) before step()")
         d, th = self.data, self._thermal_day
         m = self.minute
         k = self.steps_done
@@ -486,7 +531,6 @@ class CoSimulation:
         # == CompressorLockout.apply(requested_on, ac_prev, minutes_in_state) (tested equal),
         # reusing the lockout flag already computed for the observation
         # (written straight into this step's record rows, never overwritten in the episode)
-        rec = self.record
         requested_on = np.asarray(requested_on, dtype=bool)
         overridden = np.not_equal(requested_on, ac_prev, out=rec.overridden[k])
         overridden &= self._locked

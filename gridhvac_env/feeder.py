@@ -12,6 +12,7 @@ a failed step leaves the feeder as it was before the step (time, injections, cac
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 from dss import DSS as _DSS_PRIME
@@ -124,11 +125,15 @@ class Feeder:
     loads or PV: `step` then takes arrays of length 0); `max_control_iter` bounds OpenDSS control
     iterations per step (TIME mode needs 2 when a tap moves), `max_iterations` the power-flow
     iterations per solution; exceeding either raises `FeederError`. Input order: ``tables.load_names`` (kW per residential load, pf 0.9) and
-    ``tables.pv_names`` (kW per PV system, unity pf).
+    ``tables.pv_names`` (kW per PV system, unity pf). `regulator_delay_s` sets the first-tap
+    delay (s) of the named regulator banks (``regulators.csv`` ``bank``, e.g. ``"RG10"``; the
+    others keep the table's ``delay_s``); ``regulator_delay_s`` (attribute) is the effective
+    delay per bank.
     """
 
     def __init__(self, name: str = "ieee34", *, modified: bool = True,
-                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER, max_iterations: int = DEFAULT_MAX_ITERATIONS):
+                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER, max_iterations: int = DEFAULT_MAX_ITERATIONS,
+                 regulator_delay_s: Mapping[str, float] | None = None):
         self.name, self.modified = name, modified
         self.tables: FeederTables = load_feeder_tables(name)
         self._dss = _DSS_PRIME.NewContext()
@@ -162,6 +167,8 @@ class Feeder:
         self.regulator_elements: tuple[str, ...] = self._regulator_elements
         """OpenDSS RegControl element names, `regulator_names` order."""
         self.capacitor_names: tuple[str, ...] = tuple(net.capacitors["capacitor"])
+        self.regulator_delay_s: dict[str, float] = self._set_regulator_delays(
+            tuple(regs["bank"]), regulator_delay_s)
 
         n_load = len(self.tables.load_names) if modified else 0
         n_pv = len(self.tables.pv_names) if modified else 0
@@ -179,6 +186,28 @@ class Feeder:
         self.reset()
 
     # --- construction helpers ---------------------------------------------------------------
+    def _set_regulator_delays(self, banks: tuple[str, ...],
+                              delays: Mapping[str, float] | None) -> dict[str, float]:
+        """Set the RegControl ``Delay`` (s) of every regulator of each bank named in `delays`
+        (through the DSS API, once); return the effective delay per bank (read back)."""
+        valid = tuple(dict.fromkeys(banks))
+        given = dict(delays or {})
+        unknown = sorted(set(given) - set(valid))
+        if unknown:
+            raise ValueError(f"unknown regulator bank(s) {unknown} in regulator_delay_s; valid: "
+                             f"{', '.join(valid)}")
+        for bank, seconds in given.items():
+            if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds >= 0):
+                raise ValueError(f"regulator_delay_s[{bank!r}] must be finite seconds >= 0, got {seconds!r}")
+        regs = self._circuit.RegControls
+        effective: dict[str, float] = {}
+        for element, bank in zip(self._regulator_elements, banks):
+            regs.Name = element
+            if bank in given:
+                regs.Delay = float(given[bank])
+            effective.setdefault(bank, float(regs.Delay))
+        return effective
+
     def _load_node_matrix(self, n_load: int) -> np.ndarray:
         """Averaging weights: load voltage = mean p.u. magnitude of the nodes the load touches."""
         w = np.zeros((n_load, len(self.node_names)))

@@ -41,7 +41,6 @@ class FeederTables:
     pv_names: tuple[str, ...]              # (18,)
     pv_load_index: np.ndarray              # (18,) int index into load_names
     pv_kw_rated: np.ndarray                # (18,) kW rating of each PV system
-    pv_nosync_offset_min: np.ndarray       # (18,) int, irradiance shift in the `nosync` scenario
     ieee_load: tuple[str, ...] = ()        # (14,) the IEEE load each residential load replaces
 
 
@@ -72,7 +71,6 @@ def load_feeder_tables(name: str = "ieee34") -> FeederTables:
         pv_names=tuple(pv["pv"]),
         pv_load_index=pv_load_index,
         pv_kw_rated=load_pv_kw[pv_load_index] / n_pv_on_load[pv_load_index],
-        pv_nosync_offset_min=pv["nosync_offset_min"].astype(int).to_numpy(),
         ieee_load=ieee,
     )
 

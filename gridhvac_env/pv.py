@@ -1,4 +1,4 @@
-"""Rooftop PV power with pvlib, and the scenario PV profiles of the 18 PV systems.
+"""Rooftop PV power with pvlib, per feeder PV system and per home rooftop (arrays in/out).
 
 Chain (pvlib, PVWatts-style): 1-minute GHI/DNI/DHI from :mod:`gridhvac_env.weather` ->
 plane-of-array irradiance (Hay-Davies transposition, fixed tilt and azimuth per system) ->
@@ -6,11 +6,14 @@ cell temperature (SAPM, close-roof-mount glass/glass) -> ``pvsystem.pvwatts_dc``
 PVWatts system losses (14 %) -> ``inverter.pvwatts`` (AC clipped at the rating).
 
 A PV system's rating (kW AC) is its load's ``pv_kw`` divided by the number of PV systems on
-that load (the feeder tables pass them in). Scenarios:
+that load (the feeder tables pass them in). Timing (the scenario decides, see
+:mod:`gridhvac_env.scenarios`):
 
-* ``nosync`` — each system sees the irradiance delayed by its ``nosync_offset_min``
-  (0 / 3 / 6 minutes for the three systems on S844 and on S890);
-* ``sync`` — no offsets anywhere.
+* :func:`pv_systems_kw` — each feeder PV system sees the irradiance delayed by its own
+  offset (``nosync``: 0 / 3 / 6 minutes for the three systems on S844 and on S890; ``sync``:
+  none);
+* :func:`spread_rooftops` — each home's rooftop sees its load's irradiance delayed by the
+  home's own offset; the load's PV is the sum of its rooftops.
 """
 
 from __future__ import annotations
@@ -20,10 +23,8 @@ import pvlib
 
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY
-from gridhvac_env.scenarios import offsets_for_pv_profile
 from gridhvac_env.weather import DayWeather, day_weather
 
-PV_SCENARIOS = ("nosync", "sync")
 PV_TILT_DEG = 18.0
 """Default module tilt: a 4/12 manufactured-home roof pitch (18.4°)."""
 PV_AZIMUTH_DEG = 180.0
@@ -77,8 +78,7 @@ def shift_minutes(profile: np.ndarray, offset_min: int) -> np.ndarray:
     return out
 
 
-def scenario_pv_kw(
-    scenario: str,
+def pv_systems_kw(
     ratings_kw: np.ndarray,
     offsets_min: np.ndarray,
     *,
@@ -91,16 +91,16 @@ def scenario_pv_kw(
 ) -> np.ndarray:
     """PV AC power (kW) of every PV system: (STEPS_PER_DAY + horizon, n_pv).
 
-    `ratings_kw` and `offsets_min` are (n_pv,) (FeederTables.pv_kw_rated and
-    pv_nosync_offset_min); ``sync`` ignores the offsets. `weather` defaults to
-    ``day_weather(day, seed=seed, pad_minutes=horizon)``.
+    `ratings_kw` (n_pv,) kW AC (``FeederTables.pv_kw_rated``); `offsets_min` (n_pv,) int
+    minutes each system's irradiance is delayed (``Scenario.pv_offsets``). `weather`
+    defaults to ``day_weather(day, seed=seed, pad_minutes=horizon)``.
     """
-    if scenario not in PV_SCENARIOS:
-        raise ValueError(f"unknown PV scenario {scenario!r}; known: {', '.join(PV_SCENARIOS)}")
     ratings = np.asarray(ratings_kw, dtype=float)
-    offsets = offsets_for_pv_profile(scenario, offsets_min)
+    offsets = np.asarray(offsets_min)
     if ratings.ndim != 1 or offsets.shape != ratings.shape:
         raise ValueError("ratings_kw and offsets_min must be 1-D arrays of the same length")
+    if offsets.dtype.kind not in "iu":
+        raise ValueError(f"offsets_min must be integer minutes, got dtype {offsets.dtype}")
     if np.any(ratings < 0) or not np.all(np.isfinite(ratings)):
         raise ValueError("ratings_kw must be finite and >= 0")
     n_minutes = STEPS_PER_DAY + horizon
@@ -117,3 +117,36 @@ def scenario_pv_kw(
             cache[key] = pv_ac_per_kw(wx, *key)[:n_minutes]
         out[:, j] = ratings[j] * shift_minutes(cache[key], int(offsets[j]))
     return out
+
+
+def spread_rooftops(
+    load_per_kw: np.ndarray, home_load: np.ndarray, home_share: np.ndarray, offsets_min: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rooftops that see their load's irradiance delayed by their own offset.
+
+    `load_per_kw` (T, n_loads): PV per kW of each load's rating without offsets; per home
+    (n,): `home_load` (index into the loads), `home_share` (the home's share of its load's
+    PV rating, summing to 1 over each load's homes) and `offsets_min` (int minutes).
+
+    Homes with the same (load profile, offset) share one PV curve, a *group*. Returns
+    ``(group_per_kw (T, n_groups), home_group (n,), load_fraction (T, n_loads))``: each
+    group's PV per kW of rating, each home's group, and each load's PV (the sum of its
+    rooftops) over its rating.
+    """
+    load_per_kw = np.asarray(load_per_kw, dtype=float)
+    home_load = np.asarray(home_load, dtype=np.int64)
+    share = np.asarray(home_share, dtype=float)
+    offsets = np.asarray(offsets_min, dtype=np.int64)
+    n_loads = load_per_kw.shape[1]
+    # loads with identical per-kW curves (the same orientation and sky) are one profile
+    _, profile_of_load = np.unique(load_per_kw.T, axis=0, return_inverse=True)
+    profile_of_load = profile_of_load.reshape(-1)
+    keys = np.stack([profile_of_load[home_load], offsets], axis=1)              # (n, 2)
+    group_keys, home_group = np.unique(keys, axis=0, return_inverse=True)
+    home_group = home_group.reshape(-1)
+    first_load = np.array([np.flatnonzero(profile_of_load == p)[0] for p in group_keys[:, 0]])
+    group_per_kw = np.stack([shift_minutes(load_per_kw[:, li], int(off))
+                             for li, off in zip(first_load, group_keys[:, 1])], axis=1)
+    share_matrix = np.zeros((len(group_keys), n_loads))                       # (G, n_loads)
+    np.add.at(share_matrix, (home_group, home_load), share)
+    return group_per_kw, home_group, group_per_kw @ share_matrix

@@ -1,53 +1,124 @@
-"""Named scenarios and the registered environment variants, as data (one table each).
+"""The scenario table, the environments' keyword arguments and the registered ids, as data.
 
-A *scenario* says which feeder is simulated, how the rooftop PV systems see the sun
-(``nosync``: the three PV models of S844 and S890 see irradiance shifted by 0, 3 and 6
-minutes, per ``feeders/ieee34/pv_systems.csv``; ``sync``: no shift, the worst case of the
-paper, Section IV-C), and the seeds of the home population and of the weather.
-A *layout* says how homes are instantiated (``paper``: Table IV building-model instances,
-each representing ``scaling`` homes; ``individual``: every represented home simulated).
+A *scenario* (a row of :data:`SCENARIOS`) names the feeder, how the rooftop PV sees the sun
+and the seeds: ``nosync`` (the paper's IV-C.2: the three PV models of S844 and of S890 see the
+irradiance shifted by 0, 3 and 6 minutes), ``sync`` (IV-C.3: no shift anywhere, the worst
+case) and ``spread`` (every home's rooftop sees its load's irradiance shifted by its own
+offset, drawn once from 0..``pv_spread_max_min`` minutes: a cloud front crossing a
+neighbourhood). A *layout* says how homes are instantiated (``paper``: Table IV
+building-model instances, each representing ``scaling`` homes; ``individual``: every
+represented home simulated).
 
-The Gymnasium ids are rows of :data:`ENV_VARIANTS`: keyword arguments on one class.
+The Gymnasium ids are generated from the table (every scenario × layout, version
+:data:`ENV_VERSION`) into :data:`ENV_VARIANTS`: keyword arguments on one class. Every keyword
+argument of both environment forms is a field of :class:`EnvConfig`, validated once there,
+including the paper's data options (``pv_resolution``, ``load_sizing``,
+``regulator_delay_s``, ``pv_timing``, ``pv_spread_max_min``; docs/env.md).
+
+This module is light (numpy and the standard library): ``import gridhvac_env`` registers
+the ids through it without loading the simulator.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import csv
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any
 
 import numpy as np
+
+from gridhvac_env.constants import STEPS_PER_DAY
+from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, parse_day
 
 LAYOUTS: tuple[str, ...] = ("paper", "individual")
 """Valid home layouts (see module docstring)."""
 
+ENV_VERSION: int = 1
+"""Version of every registered id (v1: issue 10's metrics and data options; v0 removed)."""
+
+# --- data options (the paper's choices the benchmark can reproduce) ----------------------
+PV_RESOLUTIONS: dict[str, tuple[int, str] | None] = {
+    "1min": None,                  # the calibrated 1-minute clouds (default)
+    "5min-hold": (5, "hold"),      # 5-minute block means of the clear-sky index, held
+    "5min-linear": (5, "linear"),  # ... linearly interpolated between block centres
+}
+"""``pv_resolution`` values -> (block minutes, mode) of :func:`weather.block_mean_weather`."""
+LOAD_SIZINGS: tuple[str, ...] = ("instances", "table_iv")
+"""``load_sizing``: instances × Table IV scaling (default), or re-weighted to Table IV's peaks."""
+PV_TIMINGS: tuple[str, ...] = ("paper", "spread")
+"""``pv_timing``: per-PV-system offsets of the scenario row, or per-home rooftop offsets."""
+DEFAULT_PV_SPREAD_MAX_MIN: int = 6
+"""Largest rooftop offset under ``pv_timing="spread"`` unless ``pv_spread_max_min`` says."""
+MAX_PV_SPREAD_MIN: int = 60
+PV_SPREAD_SEED_KEY: int = 0x5EED5
+"""Second entropy word (after the home seed) of the per-home rooftop offsets."""
+LOAD_SIZING_FILE = "load_sizing_table_iv.csv"
+"""Per feeder: factors of ``load_sizing="table_iv"`` (scripts/derive_load_sizing.py)."""
+
+RENDER_MODES: tuple[str, ...] = ("rgb_array",)
+FORECASTS: tuple[str, ...] = ("perfect", "noisy")
+"""Values of the environments' ``forecast`` kwarg (or a dict of NoisyForecast parameters)."""
+_NOISY_PARAMS = ("sigma_pv_fraction", "sigma_t_out_c", "rho")
+MIN_EPISODE_MINUTES = 2
+"""Shortest episode: the VFI metric compares consecutive minutes."""
+DAY_SETS: dict[str, tuple[str, ...]] = {"training": TRAINING_DAYS, "evaluation": EVALUATION_DAYS}
+"""Names accepted for ``day`` that draw one day of a list at every reset."""
+RESET_OPTIONS: tuple[str, ...] = ("day",)
+"""Keys ``reset(options=...)`` accepts."""
+
 
 @dataclass(frozen=True)
 class Scenario:
-    """One named configuration of feeder, PV timing and seeds."""
+    """One named configuration of feeder, PV timing and seeds (a row of :data:`SCENARIOS`)."""
 
     name: str
+    id_name: str
+    """The scenario's part of the Gymnasium id (``GridHVAC-<id_name>[-Individual]-v1``)."""
     description: str
     feeder: str = "ieee34"
-    pv_offsets: str = "nosync"
-    """``"nosync"``: the per-PV-system offsets of the feeder tables; ``"sync"``: all zero."""
+    pv_timing: str = "paper"
+    """Default of the ``pv_timing`` kwarg (:data:`PV_TIMINGS`)."""
+    pv_offsets_min: tuple[tuple[str, int], ...] = ()
+    """(PV system, minutes): irradiance delay of those feeder PV systems under
+    ``pv_timing="paper"``; every other system 0."""
     home_seed: int = 0
     """Seed of the home population (archetypes, setpoints, parameters)."""
     weather_seed: int = 0
     """Seed of the generated 1-minute cloud irradiance (same for every controller)."""
 
+    def pv_offsets(self, pv_names: Sequence[str]) -> np.ndarray:
+        """(n_pv,) int minutes of delay of each PV system of `pv_names` (feeder order)."""
+        given = dict(self.pv_offsets_min)
+        unknown = sorted(set(given) - set(pv_names))
+        if unknown:
+            raise ValueError(f"scenario {self.name!r} offsets PV systems not on feeder "
+                             f"{self.feeder!r}: {unknown}")
+        return np.array([given.get(name, 0) for name in pv_names], dtype=np.int64)
+
 
 SCENARIOS: dict[str, Scenario] = {
     "nosync": Scenario(
-        name="nosync",
+        name="nosync", id_name="NoSync",
         description="PV models of S844/S890 offset by 3 minutes from each other (paper IV-C.2)",
-        pv_offsets="nosync",
+        pv_offsets_min=(("PV_S844_2", 3), ("PV_S844_3", 6), ("PV_S890_2", 3), ("PV_S890_3", 6)),
     ),
     "sync": Scenario(
-        name="sync",
+        name="sync", id_name="Sync",
         description="all PV systems see the same irradiance at the same minute (paper IV-C.3)",
-        pv_offsets="sync",
+    ),
+    "spread": Scenario(
+        name="spread", id_name="Spread",
+        description="each home's rooftop sees its load's irradiance shifted by its own "
+                    "offset of 0..pv_spread_max_min minutes (a cloud front crossing)",
+        pv_timing="spread",
     ),
 }
 """Every named scenario, by name."""
+
+PAPER_SCENARIOS: tuple[str, ...] = ("nosync", "sync")
+"""The two scenarios of the paper's Section IV-C (compare and the leaderboard run these)."""
 
 
 @dataclass(frozen=True)
@@ -59,16 +130,37 @@ class EnvVariant:
     layout: str
 
 
-ENV_VARIANTS: tuple[EnvVariant, ...] = (
-    EnvVariant("GridHVAC-NoSync-v0", "nosync", "paper"),
-    EnvVariant("GridHVAC-Sync-v0", "sync", "paper"),
-    EnvVariant("GridHVAC-NoSync-Individual-v0", "nosync", "individual"),
-    EnvVariant("GridHVAC-Sync-Individual-v0", "sync", "individual"),
+def _make_env_id(scenario: Scenario, layout: str, version: int = ENV_VERSION) -> str:
+    suffix = "" if layout == "paper" else f"-{layout.title()}"
+    return f"GridHVAC-{scenario.id_name}{suffix}-v{version}"
+
+
+ENV_VARIANTS: tuple[EnvVariant, ...] = tuple(
+    EnvVariant(_make_env_id(s, layout), s.name, layout)
+    for layout in LAYOUTS for s in SCENARIOS.values()
 )
-"""The registered ids (``import gridhvac_env`` registers them)."""
+"""The registered ids, generated from :data:`SCENARIOS` × :data:`LAYOUTS`."""
 
 ENV_IDS: tuple[str, ...] = tuple(v.env_id for v in ENV_VARIANTS)
 DEFAULT_ENV_ID: str = ENV_IDS[0]
+REMOVED_ENV_IDS: dict[str, str] = {
+    _make_env_id(SCENARIOS[s], layout, 0): _make_env_id(SCENARIOS[s], layout)
+    for layout in LAYOUTS for s in PAPER_SCENARIOS
+}
+"""v0 id -> the v1 id that replaces it (v1 changed the metrics; v0 is not registered)."""
+
+
+def env_id(scenario: str = "nosync", layout: str = "paper") -> str:
+    """The registered id of `scenario` × `layout` (ValueError naming the valid ones)."""
+    get_scenario(scenario)
+    check_layout(layout)
+    return next(v.env_id for v in ENV_VARIANTS if (v.scenario, v.layout) == (scenario, layout))
+
+
+def env_ids(layout: str | None = None, scenarios: Sequence[str] = PAPER_SCENARIOS) -> tuple[str, ...]:
+    """Ids of `scenarios` (default the paper's two) in `layout` (None: every layout)."""
+    layouts = LAYOUTS if layout is None else (check_layout(layout),)
+    return tuple(env_id(s, lay) for lay in layouts for s in scenarios)
 
 
 def get_scenario(name: str) -> Scenario:
@@ -86,27 +178,284 @@ def check_layout(layout: str) -> str:
 
 
 def get_variant(env_id: str) -> EnvVariant:
-    """The variant registered as `env_id`; ValueError listing the valid ids otherwise."""
+    """The variant registered as `env_id`; ValueError listing the valid ids otherwise (a
+    removed v0 id names its v1 replacement)."""
     for variant in ENV_VARIANTS:
         if variant.env_id == env_id:
             return variant
+    if env_id in REMOVED_ENV_IDS:
+        raise ValueError(f"environment id {env_id!r} was removed (v1 changed the metrics and "
+                         f"added data options); use {REMOVED_ENV_IDS[env_id]!r}")
     raise ValueError(f"unknown environment id {env_id!r}; valid ids: {', '.join(ENV_IDS)}")
 
 
-def pv_offsets_min(scenario: Scenario, table_offsets_min: np.ndarray) -> np.ndarray:
-    """Irradiance time shift of each PV system (minutes, int array like the table's)."""
-    try:
-        return offsets_for_pv_profile(scenario.pv_offsets, table_offsets_min)
-    except ValueError:
-        raise ValueError(f"scenario {scenario.name!r}: unknown pv_offsets {scenario.pv_offsets!r}") from None
+def pv_offsets_min(scenario: Scenario, pv_names: Sequence[str]) -> np.ndarray:
+    """Irradiance delay of each PV system under ``pv_timing="paper"`` (minutes, (n_pv,) int)."""
+    return scenario.pv_offsets(pv_names)
 
 
-def offsets_for_pv_profile(pv_profile: str, table_offsets_min: np.ndarray) -> np.ndarray:
-    """The one rule for PV offsets: ``nosync`` uses the table's per-system shifts (minutes),
-    ``sync`` none. ValueError for any other profile name."""
-    offsets = np.asarray(table_offsets_min, dtype=np.int64)
-    if pv_profile == "nosync":
-        return offsets.copy()
-    if pv_profile == "sync":
-        return np.zeros_like(offsets)
-    raise ValueError(f"unknown PV profile {pv_profile!r}; known: nosync, sync")
+# --- checks of single kwargs (one rule each) ---------------------------------------------
+def _choice(value: Any, valid: Sequence[str], what: str) -> str:
+    if not isinstance(value, str) or value not in valid:
+        raise ValueError(f"unknown {what} {value!r}; valid: {', '.join(valid)}")
+    return value
+
+
+def _int_or_none(value: Any, what: str) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{what} must be an int or None, got {value!r}")
+    return int(value)
+
+
+def resolve_days(day: str | Sequence[str] | None) -> tuple[str, ...]:
+    """The days an episode may be drawn from: None -> the default day; "MM-DD"; a name of
+    :data:`DAY_SETS`; or a sequence of "MM-DD". ValueError for anything else."""
+    if day is None:
+        return (DEFAULT_DAY,)
+    if isinstance(day, str):
+        if day in DAY_SETS:
+            return DAY_SETS[day]
+        parse_day(day)
+        return (day,)
+    if not isinstance(day, Sequence) or len(day) == 0:
+        raise ValueError(
+            f"day must be 'MM-DD', one of {', '.join(DAY_SETS)}, a non-empty list of days or "
+            f"None, got {day!r}"
+        )
+    for d in day:
+        parse_day(d)
+    return tuple(day)
+
+
+def check_reset_options(options: Mapping[str, Any] | None) -> str | None:
+    """The day `options` asks for (None if none); ValueError for unknown keys or a bad day."""
+    if options is None:
+        return None
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
+    unknown = sorted(map(str, set(options) - set(RESET_OPTIONS)))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; valid keys: {', '.join(RESET_OPTIONS)}")
+    day = options.get("day")
+    if day is not None:
+        parse_day(day)
+    return day
+
+
+def check_forecast(forecast: str | Mapping) -> dict | None:
+    """None for ``"perfect"``; the NoisyForecast parameters for ``"noisy"`` (defaults) or a
+    dict of them (``sigma_pv_fraction``, ``sigma_t_out_c``, ``rho``); ValueError otherwise."""
+    if isinstance(forecast, str):
+        if forecast == "perfect":
+            return None
+        if forecast == "noisy":
+            return {}
+    elif isinstance(forecast, Mapping):
+        from gridhvac_env.forecast import NoisyForecast
+
+        unknown = sorted(set(forecast) - set(_NOISY_PARAMS))
+        if unknown:
+            raise ValueError(f"unknown noisy-forecast parameters {unknown}; valid: "
+                             f"{', '.join(_NOISY_PARAMS)}")
+        NoisyForecast(**forecast)                      # validates the values
+        return dict(forecast)
+    raise ValueError(f"unknown forecast {forecast!r}; valid: {', '.join(FORECASTS)} or a dict "
+                     f"of {', '.join(_NOISY_PARAMS)}")
+
+
+def check_episode_window(start_minute: int, episode_minutes: int | None) -> tuple[int, int]:
+    """Validate the episode window (minutes of day); returns (start_minute, episode_minutes)."""
+    if isinstance(start_minute, bool) or not isinstance(start_minute, (int, np.integer)):
+        raise ValueError(f"start_minute must be an int, got {start_minute!r}")
+    start_minute = int(start_minute)
+    if not 0 <= start_minute < STEPS_PER_DAY:
+        raise ValueError(f"start_minute must be in [0, {STEPS_PER_DAY - 1}], got {start_minute}")
+    longest = STEPS_PER_DAY - start_minute
+    if longest < MIN_EPISODE_MINUTES:
+        raise ValueError(f"start_minute {start_minute} leaves fewer than {MIN_EPISODE_MINUTES} "
+                         f"minutes before midnight")
+    if episode_minutes is None:
+        return start_minute, longest
+    episode_minutes = _int_or_none(episode_minutes, "episode_minutes")
+    if not MIN_EPISODE_MINUTES <= episode_minutes <= longest:
+        raise ValueError(
+            f"episode_minutes must be in [{MIN_EPISODE_MINUTES}, {longest}] for "
+            f"start_minute={start_minute}, got {episode_minutes}"
+        )
+    return start_minute, episode_minutes
+
+
+def check_regulator_delays(delays: Mapping[str, float] | None) -> tuple[tuple[str, float], ...] | None:
+    """``regulator_delay_s`` as sorted (bank, seconds) pairs; ValueError unless a mapping of
+    names to finite seconds >= 0 (bank names are checked by the feeder, which knows them)."""
+    if delays is None:
+        return None
+    if not isinstance(delays, Mapping):
+        raise ValueError(f"regulator_delay_s must be a dict of regulator bank -> seconds or None, "
+                         f"got {delays!r}")
+    out = []
+    for bank, seconds in delays.items():
+        if not isinstance(bank, str):
+            raise ValueError(f"regulator_delay_s keys must be regulator bank names, got {bank!r}")
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(seconds) or seconds < 0:
+            raise ValueError(f"regulator_delay_s[{bank!r}] must be finite seconds >= 0, got {seconds!r}")
+        out.append((bank, float(seconds)))
+    return tuple(sorted(out))
+
+
+@dataclass(frozen=True)
+class DataOptions:
+    """The data options of an episode, resolved (the scenario's defaults filled in)."""
+
+    pv_resolution: str = "1min"
+    load_sizing: str = "instances"
+    regulator_delay_s: tuple[tuple[str, float], ...] | None = None
+    """None: the feeder tables' delays."""
+    pv_timing: str = "paper"
+    pv_spread_max_min: int | None = None
+    """Largest rooftop offset (minutes) under ``pv_timing="spread"``; None otherwise."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Every keyword argument of both environment forms (``GridHVACEnv``,
+    ``GridHVACParallelEnv``, ``gridhvac_env.parallel_env``), validated once here.
+
+    See docs/env.md for the meaning of each; :meth:`from_kwargs` refuses unknown names with a
+    ValueError listing these fields. Normalized on construction: ``day`` becomes a tuple of
+    days (:attr:`days`), ``start_minute``/``episode_minutes`` ints (``episode_minutes`` to
+    midnight when None), ``regulator_delay_s`` sorted (bank, seconds) pairs.
+    """
+
+    scenario: str = "nosync"
+    layout: str = "paper"
+    day: str | Sequence[str] | None = None
+    home_seed: int | None = None
+    reward: Any = "dpc"
+    start_minute: int = 0
+    episode_minutes: int | None = None
+    render_mode: str | None = None
+    forecast: str | Mapping = "perfect"
+    pv_resolution: str = "1min"
+    load_sizing: str = "instances"
+    regulator_delay_s: Mapping[str, float] | None = None
+    pv_timing: str | None = None
+    """None: the scenario's (``paper`` for nosync/sync, ``spread`` for spread)."""
+    pv_spread_max_min: int | None = None
+    """None: :data:`DEFAULT_PV_SPREAD_MAX_MIN` under spread timing (refused otherwise)."""
+
+    def __post_init__(self) -> None:
+        from gridhvac_env.rewards import resolve_reward
+
+        set_ = object.__setattr__
+        row = get_scenario(self.scenario)
+        check_layout(self.layout)
+        set_(self, "day", resolve_days(self.day))
+        set_(self, "home_seed", _int_or_none(self.home_seed, "home_seed"))
+        resolve_reward(self.reward)
+        start, minutes = check_episode_window(self.start_minute, self.episode_minutes)
+        set_(self, "start_minute", start)
+        set_(self, "episode_minutes", minutes)
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise ValueError(f"unknown render_mode {self.render_mode!r}; valid: "
+                             f"{', '.join(RENDER_MODES)} or None")
+        check_forecast(self.forecast)
+        if isinstance(self.forecast, Mapping):
+            set_(self, "forecast", dict(self.forecast))
+        _choice(self.pv_resolution, tuple(PV_RESOLUTIONS), "pv_resolution")
+        _choice(self.load_sizing, LOAD_SIZINGS, "load_sizing")
+        set_(self, "regulator_delay_s", check_regulator_delays(self.regulator_delay_s))
+        timing = row.pv_timing if self.pv_timing is None else _choice(self.pv_timing, PV_TIMINGS,
+                                                                      "pv_timing")
+        spread = _int_or_none(self.pv_spread_max_min, "pv_spread_max_min")
+        if spread is not None and timing != "spread":
+            raise ValueError(f"pv_spread_max_min applies only with pv_timing='spread' (this "
+                             f"configuration's pv_timing is {timing!r})")
+        if spread is not None and not 0 <= spread <= MAX_PV_SPREAD_MIN:
+            raise ValueError(f"pv_spread_max_min must be in [0, {MAX_PV_SPREAD_MIN}] minutes, "
+                             f"got {spread}")
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """The valid keyword arguments, in order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def from_kwargs(cls, kwargs: Mapping[str, Any]) -> EnvConfig:
+        """The configuration of `kwargs`; ValueError naming unknown keys and the valid ones."""
+        if isinstance(kwargs, EnvConfig):
+            return kwargs
+        unknown = sorted(set(kwargs) - set(cls.field_names()))
+        if unknown:
+            raise ValueError(f"unknown keyword argument(s) {unknown} for the GridHVAC "
+                             f"environments; valid: {', '.join(cls.field_names())}")
+        return cls(**kwargs)
+
+    @property
+    def days(self) -> tuple[str, ...]:
+        """The days a reset draws from (``day`` resolved)."""
+        return self.day  # type: ignore[return-value]  # normalized in __post_init__
+
+    @property
+    def scenario_row(self) -> Scenario:
+        return SCENARIOS[self.scenario]
+
+    def data_options(self) -> DataOptions:
+        """The data options with the scenario's defaults filled in."""
+        timing = self.pv_timing or self.scenario_row.pv_timing
+        spread = self.pv_spread_max_min
+        if timing == "spread" and spread is None:
+            spread = DEFAULT_PV_SPREAD_MAX_MIN
+        return DataOptions(pv_resolution=self.pv_resolution, load_sizing=self.load_sizing,
+                           regulator_delay_s=self.regulator_delay_s, pv_timing=timing,
+                           pv_spread_max_min=int(spread) if spread is not None else None)
+
+    def as_kwargs(self) -> dict[str, Any]:
+        """The fields as a kwargs dict (``EnvConfig(**cfg.as_kwargs()) == cfg``)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if out["regulator_delay_s"] is not None:
+            out["regulator_delay_s"] = dict(out["regulator_delay_s"])
+        return out
+
+
+def data_options_dict(options: DataOptions) -> dict[str, Any]:
+    """`options` as a JSON-ready dict (delays as {bank: seconds} or None)."""
+    out = asdict(options)
+    if out["regulator_delay_s"] is not None:
+        out["regulator_delay_s"] = dict(out["regulator_delay_s"])
+    return out
+
+
+def load_sizing_factors(feeder: str, layout: str, load_names: Sequence[str]) -> np.ndarray:
+    """(n_loads,) weight factors of ``load_sizing="table_iv"`` for `layout`, in `load_names`
+    order, from ``feeders/<feeder>/load_sizing_table_iv.csv``. ValueError naming the file for
+    a missing load or column, or a factor that is not finite and > 0."""
+    from gridhvac_env.paths import feeder_dir
+
+    path = feeder_dir(feeder) / LOAD_SIZING_FILE
+    if not path.is_file():
+        raise ValueError(f"load_sizing='table_iv' needs {path}, which is missing")
+    with path.open(encoding="utf-8") as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    need = {"layout", "load", "factor"}
+    if not rows or not need <= set(rows[0]):
+        raise ValueError(f"{path}: expected columns {sorted(need)}")
+    factors: dict[str, float] = {}
+    for row in rows:
+        if row["layout"] != layout:
+            continue
+        try:
+            value = float(row["factor"])
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{path}: factor of {row['load']} ({layout}) must be finite and > 0, "
+                             f"got {row['factor']!r}")
+        factors[row["load"]] = value
+    missing = [name for name in load_names if name not in factors]
+    if missing:
+        raise ValueError(f"{path}: no {layout!r} factor for loads {missing}")
+    return np.array([factors[name] for name in load_names])

@@ -254,6 +254,49 @@ def day_weather(
     )
 
 
+def block_mean_weather(weather: DayWeather, block_minutes: int, mode: str) -> DayWeather:
+    """`weather` at a coarser irradiance resolution (the paper's 5-minute NSRDB data).
+
+    The clear-sky index (GHI / clear-sky GHI, over the minutes whose clear sky is > 0) is
+    averaged over blocks of `block_minutes` from midnight, then either held over each block
+    (``mode="hold"``) or linearly interpolated between block centres (``"linear"``, the end
+    blocks held); GHI = clear-sky GHI × that index, DNI and DHI by the Erbs decomposition
+    again. Temperature, wind and geometry are unchanged. Every use of the day's irradiance
+    (PV and the homes' solar gains) sees the coarser series.
+    """
+    if isinstance(block_minutes, bool) or not isinstance(block_minutes, int) or block_minutes < 1:
+        raise ValueError(f"block_minutes must be an int >= 1, got {block_minutes!r}")
+    if mode not in ("hold", "linear"):
+        raise ValueError(f"mode must be 'hold' or 'linear', got {mode!r}")
+    n = weather.n_minutes
+    n_blocks = -(-n // block_minutes)
+    clear = weather.ghi_clear_w_m2
+    lit = clear > 0.0
+    kc = np.zeros(n_blocks * block_minutes)
+    kc[:n] = np.where(lit, weather.ghi_w_m2 / np.where(lit, clear, 1.0), 0.0)
+    count = np.zeros(n_blocks * block_minutes)
+    count[:n] = lit
+    sums = kc.reshape(n_blocks, block_minutes).sum(axis=1)
+    counts = count.reshape(n_blocks, block_minutes).sum(axis=1)
+    block_kc = np.where(counts > 0, sums / np.maximum(counts, 1.0), 1.0)      # (n_blocks,)
+    if mode == "hold":
+        kc_new = np.repeat(block_kc, block_minutes)[:n]
+    else:
+        centres = block_minutes * np.arange(n_blocks) + (block_minutes - 1) / 2.0
+        kc_new = np.interp(np.arange(n, dtype=np.float64), centres, block_kc)
+    ghi = clear * kc_new
+    erbs = pvlib.irradiance.erbs(ghi, weather.solar_zenith_deg, weather.times.day_of_year.to_numpy())
+    return DayWeather(
+        day=weather.day, times=weather.times, t_out_c=weather.t_out_c,
+        relative_humidity_pct=weather.relative_humidity_pct, wind_speed_m_s=weather.wind_speed_m_s,
+        ghi_w_m2=ghi, dni_w_m2=np.nan_to_num(np.asarray(erbs["dni"], float)),
+        dhi_w_m2=np.nan_to_num(np.asarray(erbs["dhi"], float)), ghi_clear_w_m2=clear,
+        clear_sky_index=np.where(clear >= MIN_CLEAR_SKY_W_M2, kc_new, 1.0),
+        solar_zenith_deg=weather.solar_zenith_deg, solar_azimuth_deg=weather.solar_azimuth_deg,
+        hourly_clear_sky_index=weather.hourly_clear_sky_index,
+    )
+
+
 def day_weather_from_measured(
     ghi_w_m2: np.ndarray,
     day: str = DEFAULT_DAY,

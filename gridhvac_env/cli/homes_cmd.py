@@ -47,15 +47,16 @@ def run_day(args: argparse.Namespace) -> int:
     from gridhvac_env.feeder import load_feeder_tables
     from gridhvac_env.homes import make_population
     from gridhvac_env.homes_day import simulate_homes_day
-    from gridhvac_env.pv import scenario_pv_kw
+    from gridhvac_env.pv import pv_systems_kw
+    from gridhvac_env.scenarios import get_scenario
     from gridhvac_env.weather import day_weather
 
     tables = load_feeder_tables()
     pop = make_population(args.layout, tables.load_names, tables.n_models, tables.scaling, args.seed)
     wx = day_weather(args.day, seed=args.seed)
     trace = simulate_homes_day(pop, wx, seed=args.seed, progress=not args.json)
-    pv_kw = scenario_pv_kw(args.scenario, tables.pv_kw_rated, tables.pv_nosync_offset_min,
-                           weather=wx)[: trace.hvac_kw.shape[0]]
+    pv_kw = pv_systems_kw(tables.pv_kw_rated, get_scenario(args.scenario).pv_offsets(tables.pv_names),
+                          weather=wx)[: trace.hvac_kw.shape[0]]
     n_loads = len(tables.load_names)
     onehot = np.zeros((pop.n, n_loads))
     onehot[np.arange(pop.n), pop.load_index] = pop.weight

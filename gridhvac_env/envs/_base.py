@@ -3,7 +3,9 @@ metrics, time series, the privileged oracle view, agent metadata and rendering."
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import dataclasses
+import inspect
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
@@ -12,44 +14,30 @@ import pandas as pd
 
 from gridhvac_env.agents.base import HomeInfo
 from gridhvac_env.core import CoSimulation
-from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, parse_day
 from gridhvac_env.envs import episode
 from gridhvac_env.envs.oracle import OracleView, make_oracle_view
 from gridhvac_env.envs.render import render_frame
-from gridhvac_env.rewards import RewardFn
-
-DAY_SETS: dict[str, tuple[str, ...]] = {"training": TRAINING_DAYS, "evaluation": EVALUATION_DAYS}
-"""Names accepted for ``day`` that draw one day of a list at every reset."""
-
-RENDER_MODES: tuple[str, ...] = ("rgb_array",)
+from gridhvac_env.scenarios import (DAY_SETS, RENDER_MODES, EnvConfig,  # noqa: F401 - re-exported
+                                    check_reset_options, resolve_days)
 
 
 class EpisodeOverError(gymnasium.error.ResetNeeded, ValueError):
     """``step`` was called after the episode ended (call ``reset`` first)."""
 
 
-def resolve_days(day: str | Sequence[str] | None) -> tuple[str, ...]:
-    """The days an episode may be drawn from: None -> the default day; "MM-DD"; a name of
-    :data:`DAY_SETS`; or a sequence of "MM-DD". ValueError for anything else."""
-    if day is None:
-        return (DEFAULT_DAY,)
-    if isinstance(day, str):
-        if day in DAY_SETS:
-            return DAY_SETS[day]
-        parse_day(day)
-        return (day,)
-    if not isinstance(day, Sequence) or len(day) == 0:
-        raise ValueError(
-            f"day must be 'MM-DD', one of {', '.join(DAY_SETS)}, a non-empty list of days or "
-            f"None, got {day!r}"
-        )
-    for d in day:
-        parse_day(d)
-    return tuple(day)
+def config_signature() -> inspect.Signature:
+    """``(self, *, <EnvConfig fields with their defaults>)``: the signature shown for the
+    facades' ``__init__(self, **kwargs)`` (the kwargs are listed once, in EnvConfig)."""
+    kw = inspect.Parameter.KEYWORD_ONLY
+    params = [inspect.Parameter("self", inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+    params += [inspect.Parameter(f.name, kw, default=f.default, annotation=f.type)
+               for f in dataclasses.fields(EnvConfig)]
+    return inspect.Signature(params, return_annotation=None)
 
 
 def check_binary_values(values: np.ndarray, what: str) -> np.ndarray:
-    """(n,) numeric 0/1 -> bool; ValueError naming `what` for NaN, non-numbers, other values."""
+    """(n,) numeric 0/1 -> bool, by value whatever the dtype and byte order; ValueError
+    naming `what` for NaN, non-numbers and any other value."""
     if values.dtype.kind not in "biuf":
         raise ValueError(f"{what} must be numbers 0 or 1, got dtype {values.dtype}")
     if values.dtype.kind == "f":
@@ -62,7 +50,7 @@ def check_binary_values(values: np.ndarray, what: str) -> np.ndarray:
             bad = np.flatnonzero(~ok)[:5].tolist()
             raise ValueError(f"{what} must be 0 (off) or 1 (on); invalid at positions {bad}: "
                              f"{values[bad].tolist()}")
-    return values.astype(bool)
+    return values != 0
 
 
 class GridHVACBase:
@@ -70,46 +58,35 @@ class GridHVACBase:
 
     core: CoSimulation
 
-    def _init_base(
-        self,
-        *,
-        scenario: str,
-        layout: str,
-        day: str | Sequence[str] | None,
-        home_seed: int | None,
-        reward: str | RewardFn,
-        start_minute: int,
-        episode_minutes: int | None,
-        render_mode: str | None,
-        forecast: str | dict = "perfect",
-    ) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"unknown render_mode {render_mode!r}; valid: {', '.join(RENDER_MODES)} or None")
-        self._days = resolve_days(day)
-        self.core = CoSimulation(scenario=scenario, layout=layout, home_seed=home_seed,
-                                 reward=reward, start_minute=start_minute,
-                                 episode_minutes=episode_minutes, forecast=forecast)
-        self.render_mode = render_mode
+    def _init_base(self, kwargs: Mapping[str, Any]) -> None:
+        """Validate every kwarg once (:class:`EnvConfig`) and build the core."""
+        self.config = EnvConfig.from_kwargs(kwargs)
+        self._days = self.config.days
+        self.core = CoSimulation(self.config)
+        self.render_mode = self.config.render_mode
         self.scenario_name = self.core.scenario.name
         self.layout = self.core.layout
         self._metadata = self._build_metadata()
 
-    def _choose_day(self, rng: np.random.Generator, options: dict[str, Any] | None) -> str:
-        if options and options.get("day") is not None:
-            day = options["day"]
-            parse_day(day)
+    def _choose_day(self, rng: np.random.Generator, day: str | None) -> str:
+        """`day` (from the reset options, already checked) or one of the configured days."""
+        if day is not None:
             return day
         if len(self._days) == 1:
             return self._days[0]
         return self._days[int(rng.integers(len(self._days)))]
 
     def _check_can_step(self) -> None:
-        if self.core.data is None:
-            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        if not self.core.ready:
+            raise gymnasium.error.ResetNeeded("call reset() (successfully) before step()")
         if self.core.done:
             raise EpisodeOverError(
                 f"the episode ended after {self.core.steps_done} steps; call reset() before step()"
             )
+
+    def _check_ready(self, what: str) -> None:
+        if not self.core.ready:
+            raise gymnasium.error.ResetNeeded(f"call reset() (successfully) before {what}()")
 
     def _build_metadata(self) -> list[HomeInfo]:
         pop, t = self.core.population, self.core.tables
@@ -126,9 +103,13 @@ class GridHVACBase:
 
     def metrics(self) -> dict[str, Any]:
         """Episode metrics so far (keys of docs/design.md), by ``metrics.episode_metrics``."""
-        if self.core.record is None:
-            raise gymnasium.error.ResetNeeded("call reset() before metrics()")
+        self._check_ready("metrics")
         return episode.episode_metrics_of(self.core)
+
+    def data_options(self) -> dict[str, Any]:
+        """The data options of this env (``pv_resolution``, ``load_sizing``,
+        ``regulator_delay_s``, ``pv_timing``, ``pv_spread_max_min``; docs/env.md)."""
+        return self.core.data_options
 
     def timeseries(self, homes: str = "sample") -> pd.DataFrame:
         """The episode so far, one row per simulated minute (see ``envs/episode.py``).
@@ -136,8 +117,7 @@ class GridHVACBase:
         ``homes="sample"`` adds temperature/AC columns for one home per load; ``"all"``
         for every home.
         """
-        if self.core.record is None:
-            raise gymnasium.error.ResetNeeded("call reset() before timeseries()")
+        self._check_ready("timeseries")
         return episode.timeseries_of(self.core, homes=homes)
 
     def oracle(self) -> OracleView:
@@ -146,8 +126,7 @@ class GridHVACBase:
         A real controller never knows the thermal model or the future weather; agents
         compared on the leaderboard must use observations and ``agent_metadata()`` only.
         """
-        if self.core.data is None:
-            raise gymnasium.error.ResetNeeded("call reset() before oracle()")
+        self._check_ready("oracle")
         return make_oracle_view(self.core)
 
     def render(self) -> np.ndarray | None:
@@ -155,6 +134,5 @@ class GridHVACBase:
         if self.render_mode is None:
             gymnasium.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
-        if self.core.data is None:
-            raise gymnasium.error.ResetNeeded("call reset() before render()")
+        self._check_ready("render")
         return render_frame(self.core)

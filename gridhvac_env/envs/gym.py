@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from gridhvac_env.envs._base import GridHVACBase, check_binary_values
+from gridhvac_env.envs._base import GridHVACBase, check_binary_values, config_signature
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.rewards import RewardFn
-
+from gridhvac_env.scenarios import check_reset_options
 
 _MAX_REDUCE = np.maximum.reduce
 _UNSIGNED = {np.dtype(f"int{b}"): np.dtype(f"uint{b}") for b in (8, 16, 32, 64)}
+"""Native signed integer dtype -> the unsigned one of its size (the fast path's view)."""
 
 
 class GridHVACEnv(GridHVACBase, gymnasium.Env):
@@ -31,7 +30,8 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
     ## Action Space
     ``MultiBinary(n_agents)``: row ``i`` is home ``possible_agents[i]``; 0 = AC off, 1 = on
     for the next minute. The compressor lockout may override a request (``info["overridden"]``).
-    Values must be 0 or 1 (bool, int or float); anything else raises ``ValueError``.
+    Values must be 0 or 1 (bool, int or float of any byte order, checked by value); anything
+    else (-1, 2, 0.5, NaN, ...) raises ``ValueError`` and simulates nothing.
 
     ## Observation Space
     ``Box(0, 1, (n_agents, 155), float32)``; row ``i`` is home ``possible_agents[i]``:
@@ -61,53 +61,50 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
 
     ## Starting State
     Indoor air uniformly inside each home's comfort band (mass at the same temperature),
-    AC on with probability 1/2, no lockout pending, all drawn from the reset seed. The
-    feeder starts from a static solve at the start minute.
+    every AC off, no lockout pending, drawn from the reset seed. The feeder starts from a
+    static solve at the start minute.
 
     ## Episode End
     Never terminated; truncated after ``episode_minutes`` steps (default: to midnight).
     ``info["metrics"]`` on the last step holds the episode metrics (also ``metrics()``).
 
     ## Arguments
-    ``scenario`` ("nosync" | "sync"), ``layout`` ("paper" | "individual"), ``day`` ("MM-DD",
-    "training", "evaluation", a list of days drawn per reset, or None = the default day;
-    ``reset(options={"day": ...})`` overrides it once), ``home_seed`` (population seed,
-    None = the scenario's), ``reward``, ``start_minute`` and ``episode_minutes`` (shorten an
-    episode, e.g. for tests), ``render_mode`` (None | "rgb_array"), ``forecast`` ("perfect"
-    (default) | "noisy" | a dict of ``NoisyForecast`` parameters ``sigma_pv_fraction``,
-    ``sigma_t_out_c``, ``rho``; the noise is drawn from the reset seed).
+    Keyword only, the fields of :class:`gridhvac_env.scenarios.EnvConfig` (unknown names raise
+    ``ValueError`` listing these): ``scenario`` ("nosync" | "sync" | "spread"), ``layout``
+    ("paper" | "individual"), ``day`` ("MM-DD", "training", "evaluation", a list of days drawn
+    per reset, or None = the default day; ``reset(options={"day": ...})`` overrides it once),
+    ``home_seed`` (population seed, None = the scenario's), ``reward``, ``start_minute`` and
+    ``episode_minutes`` (shorten an episode, e.g. for tests), ``render_mode`` (None |
+    "rgb_array"), ``forecast`` ("perfect" (default) | "noisy" | a dict of ``NoisyForecast``
+    parameters ``sigma_pv_fraction``, ``sigma_t_out_c``, ``rho``; the noise is drawn from the
+    reset seed), and the data options ``pv_resolution`` ("1min" | "5min-hold" |
+    "5min-linear"), ``load_sizing`` ("instances" | "table_iv"), ``regulator_delay_s`` (dict
+    bank -> first-tap delay in s, e.g. ``{"RG11": 60}``), ``pv_timing`` (None = the
+    scenario's | "paper" | "spread") and ``pv_spread_max_min`` (spread only, default 6);
+    see docs/env.md.
 
     ## Version History
-    * v0: initial release.
+    * v1: customer-node violations exclude the substation bus (800); the data options;
+      ``GridHVAC-Spread-v1``; actions checked by value; failed resets leave nothing half-done.
+    * v0: initial release (removed: ``gym.make("...-v0")`` names the v1 id).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(
-        self,
-        scenario: str = "nosync",
-        layout: str = "paper",
-        day: str | Sequence[str] | None = None,
-        home_seed: int | None = None,
-        reward: str | RewardFn = "dpc",
-        start_minute: int = 0,
-        episode_minutes: int | None = None,
-        render_mode: str | None = None,
-        forecast: str | dict = "perfect",
-    ) -> None:
-        self._init_base(scenario=scenario, layout=layout, day=day, home_seed=home_seed,
-                        reward=reward, start_minute=start_minute,
-                        episode_minutes=episode_minutes, render_mode=render_mode,
-                        forecast=forecast)
+    def __init__(self, **kwargs: Any) -> None:
+        self._init_base(kwargs)
         n = self.core.n_homes
         self.possible_agents: list[str] = list(self.core.population.names)
         self.n_agents = n
         self.action_space = spaces.MultiBinary(n)
         self.observation_space = spaces.Box(0.0, 1.0, (n, OBS_DIM), dtype=np.float32)
 
+    __init__.__signature__ = config_signature()  # type: ignore[attr-defined]
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        day = check_reset_options(options)          # before anything changes
         super().reset(seed=seed)
-        day = self._choose_day(self.np_random, options)
+        day = self._choose_day(self.np_random, day)
         self.core.reset(self.np_random, day)
         return self.core.obs.copy(), self._info()
 
@@ -122,12 +119,14 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
 
     def _check_action(self, action: Any) -> np.ndarray:
         if (isinstance(action, np.ndarray) and action.dtype.kind in "biu"
-                and action.shape == (self.n_agents,)):  # fast path: 0/1 integer arrays
+                and action.dtype.isnative and action.shape == (self.n_agents,)):
+            # fast path, native 0/1 integer arrays: viewed as unsigned, -1 becomes huge
             if action.dtype.kind == "b":
                 return action
-            unsigned = action.view(_UNSIGNED.get(action.dtype, action.dtype))  # -1 -> huge
+            unsigned = action.view(_UNSIGNED.get(action.dtype, action.dtype))
             if _MAX_REDUCE(unsigned) <= 1:
                 return unsigned.astype(bool)
+        # every other dtype and byte order: checked by value
         try:
             values = np.asarray(action)
         except (TypeError, ValueError) as exc:
@@ -148,3 +147,27 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
             "n_overridden": int(np.count_nonzero(c.overridden)),
         }
 
+
+
+class ResetSafeEnvChecker(gymnasium.wrappers.PassiveEnvChecker):
+    """Gymnasium's passive env checker, except that a first ``reset`` that raises is checked
+    again at the next reset.
+
+    Gymnasium 1.4's checker marks the reset as checked *before* calling the env, so after a
+    failed first reset (a bad day, a FeederError) its first ``step`` compares against a reset
+    result that never came and raises ``TypeError: cannot unpack non-iterable NoneType``
+    for good. The GridHVAC ids are registered with this wrapper in place of the default one
+    (``disable_env_checker=True`` plus this as an additional wrapper), so that a failed reset
+    followed by a good one works through ``gym.make``.
+    """
+
+    spec = gymnasium.Wrapper.spec     # record this wrapper in env.spec (re-made by gym.make)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        first = not self.checked_reset
+        try:
+            return super().reset(seed=seed, options=options)
+        except BaseException:
+            if first:
+                self.checked_reset = False
+            raise

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -10,9 +9,9 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from gridhvac_env.envs._base import GridHVACBase, check_binary_values
+from gridhvac_env.envs._base import GridHVACBase, check_binary_values, config_signature
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.rewards import RewardFn
+from gridhvac_env.scenarios import check_reset_options
 
 
 class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
@@ -31,27 +30,15 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
     * infos per agent: ``comfort_violation_c`` (°C outside the band after the minute),
       ``overridden`` (the lockout overrode the request), ``ac_on``; on the last step also
       ``metrics`` (the same dict for every agent).
+    * keyword arguments: the fields of :class:`gridhvac_env.scenarios.EnvConfig` (unknown
+      names raise ``ValueError`` listing them); ``reset(options=...)`` accepts ``day`` only.
     """
 
     metadata = {"name": "gridhvac_parallel_v0", "render_modes": ["rgb_array"],
                 "render_fps": 4, "is_parallelizable": True}
 
-    def __init__(
-        self,
-        scenario: str = "nosync",
-        layout: str = "paper",
-        day: str | Sequence[str] | None = None,
-        home_seed: int | None = None,
-        reward: str | RewardFn = "dpc",
-        start_minute: int = 0,
-        episode_minutes: int | None = None,
-        render_mode: str | None = None,
-        forecast: str | dict = "perfect",
-    ) -> None:
-        self._init_base(scenario=scenario, layout=layout, day=day, home_seed=home_seed,
-                        reward=reward, start_minute=start_minute,
-                        episode_minutes=episode_minutes, render_mode=render_mode,
-                        forecast=forecast)
+    def __init__(self, **kwargs: Any) -> None:
+        self._init_base(kwargs)
         self.possible_agents: list[str] = list(self.core.population.names)
         self.agents: list[str] = []
         self._agent_set = frozenset(self.possible_agents)
@@ -62,6 +49,8 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
         }
         self.action_spaces = {a: spaces.Discrete(2) for a in self.possible_agents}
 
+    __init__.__signature__ = config_signature()  # type: ignore[attr-defined]
+
     def observation_space(self, agent: str) -> spaces.Box:
         """``Box(0, 1, (155,), float32)`` (see the observation table)."""
         return self.observation_spaces[agent]
@@ -71,9 +60,10 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        day = check_reset_options(options)          # before anything changes
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
-        day = self._choose_day(self._np_random, options)
+        day = self._choose_day(self._np_random, day)
         self.core.reset(self._np_random, day)
         self.agents = list(self.possible_agents)
         obs = self._obs_dict()
