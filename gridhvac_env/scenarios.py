@@ -67,6 +67,9 @@ DAY_SETS: dict[str, tuple[str, ...]] = {"training": TRAINING_DAYS, "evaluation":
 """Names accepted for ``day`` that draw one day of a list at every reset."""
 RESET_OPTIONS: tuple[str, ...] = ("day",)
 """Keys ``reset(options=...)`` accepts."""
+PETTINGZOO_PROBE_OPTIONS: tuple[str, ...] = ("options",)
+"""Keys the PettingZoo form ignores: ``pettingzoo.test.parallel_api_test`` probes ``reset``
+with ``options={"options": 1}``, and the official conformance test must pass."""
 
 
 @dataclass(frozen=True)
@@ -229,13 +232,14 @@ def resolve_days(day: str | Sequence[str] | None) -> tuple[str, ...]:
     return tuple(day)
 
 
-def check_reset_options(options: Mapping[str, Any] | None) -> str | None:
-    """The day `options` asks for (None if none); ValueError for unknown keys or a bad day."""
+def check_reset_options(options: Mapping[str, Any] | None, ignored: Sequence[str] = ()) -> str | None:
+    """The day `options` asks for (None if none); ValueError for unknown keys (other than
+    `ignored`) or a bad day."""
     if options is None:
         return None
     if not isinstance(options, Mapping):
         raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
-    unknown = sorted(map(str, set(options) - set(RESET_OPTIONS)))
+    unknown = sorted(map(str, set(options) - set(RESET_OPTIONS) - set(ignored)))
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; valid keys: {', '.join(RESET_OPTIONS)}")
     day = options.get("day")

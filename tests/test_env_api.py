@@ -13,7 +13,8 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gridhvac_env
 from gridhvac_env.envs._base import EpisodeOverError
-from gridhvac_env.scenarios import ENV_IDS, ENV_VARIANTS
+from gridhvac_env.envs.parallel import GridHVACParallelEnv
+from gridhvac_env.scenarios import DEFAULT_ENV_ID, ENV_IDS, ENV_VARIANTS
 
 SHORT = 6  # minutes per test episode (episodes are shortened by `episode_minutes`)
 START = 720  # noon: PV is up, so observations and rewards are not trivial
@@ -42,7 +43,8 @@ def gym_env(env_id):
 @pytest.fixture(scope="module")
 def par_env(env_id):
     v = next(v for v in ENV_VARIANTS if v.env_id == env_id)
-    return gridhvac_env.parallel_env(v.scenario, v.layout, start_minute=START, episode_minutes=SHORT)
+    return gridhvac_env.parallel_env(scenario=v.scenario, layout=v.layout, start_minute=START,
+                                     episode_minutes=SHORT)
 
 
 def test_gymnasium_check_env_passes_without_warnings(gym_env):
@@ -71,8 +73,8 @@ def test_pettingzoo_parallel_api_test(par_env):
 
 def test_pettingzoo_parallel_seed_test(env_id):
     v = next(v for v in ENV_VARIANTS if v.env_id == env_id)
-    parallel_seed_test(lambda: gridhvac_env.parallel_env(v.scenario, v.layout, start_minute=START,
-                                                         episode_minutes=3))
+    parallel_seed_test(lambda: gridhvac_env.parallel_env(scenario=v.scenario, layout=v.layout,
+                                                         start_minute=START, episode_minutes=3))
 
 
 def _rollout(env, seed: int, actions: np.ndarray):
@@ -194,7 +196,7 @@ def test_parallel_step_after_end_raises(par_env):
 @pytest.mark.parametrize(
     "kwargs, needle",
     [
-        ({"scenario": "foo"}, "unknown scenario 'foo'; valid scenarios: nosync, sync"),
+        ({"scenario": "foo"}, "unknown scenario 'foo'; valid scenarios: nosync, sync, spread"),
         ({"layout": "bar"}, "unknown layout 'bar'; valid layouts: paper, individual"),
         ({"home_seed": "x"}, "home_seed"),
         ({"day": "13-45"}, "unknown day"),
@@ -205,14 +207,28 @@ def test_parallel_step_after_end_raises(par_env):
         ({"render_mode": "bogus"}, "render_mode"),
         ({"forecast": "psychic"}, "unknown forecast 'psychic'; valid: perfect, noisy"),
         ({"forecast": {"sigma": 1.0}}, "unknown noisy-forecast parameters"),
+        ({"foo": 1}, r"unknown keyword argument\(s\) \['foo'\].*valid: scenario, layout, day"),
+        ({"dya": "07-15"}, r"\['dya'\].*valid: .*day.*pv_resolution"),
+        ({"pv_resolution": "5min"}, "unknown pv_resolution '5min'; valid: 1min, 5min-hold, 5min-linear"),
+        ({"load_sizing": "peak"}, "unknown load_sizing 'peak'; valid: instances, table_iv"),
+        ({"pv_timing": "late"}, "unknown pv_timing 'late'; valid: paper, spread"),
+        ({"pv_spread_max_min": 3}, "pv_spread_max_min applies only with pv_timing='spread'"),
+        ({"pv_timing": "spread", "pv_spread_max_min": 61}, r"pv_spread_max_min must be in \[0, 60\]"),
+        ({"pv_timing": "spread", "pv_spread_max_min": 2.5}, "pv_spread_max_min must be an int"),
+        ({"regulator_delay_s": {"RG12": 30}}, r"unknown regulator bank\(s\) \['RG12'\].*valid: RG10, RG11"),
+        ({"regulator_delay_s": {"RG10": -1}}, r"regulator_delay_s\['RG10'\] must be finite seconds >= 0"),
+        ({"regulator_delay_s": {"RG10": float("nan")}}, "must be finite seconds"),
+        ({"regulator_delay_s": 30}, "regulator_delay_s must be a dict"),
     ],
 )
 @pytest.mark.filterwarnings("ignore:.*render_mode:UserWarning")
 def test_bad_configuration_raises_value_error_naming_it(kwargs, needle):
     with pytest.raises(ValueError, match=needle):
-        gym.make("GridHVAC-NoSync-v0", **kwargs)
+        gym.make(DEFAULT_ENV_ID, **kwargs)
     with pytest.raises(ValueError, match=needle):
         gridhvac_env.parallel_env(**kwargs)
+    with pytest.raises(ValueError, match=needle):
+        GridHVACParallelEnv(**kwargs)
 
 
 def test_episode_over_error_is_both_value_error_and_reset_needed():
@@ -221,7 +237,7 @@ def test_episode_over_error_is_both_value_error_and_reset_needed():
 
 
 def _noon_observations(forecast, seed: int, steps: int = 3) -> list[np.ndarray]:
-    env = gym.make("GridHVAC-NoSync-v0", start_minute=START, episode_minutes=SHORT,
+    env = gym.make(DEFAULT_ENV_ID, start_minute=START, episode_minutes=SHORT,
                    forecast=forecast)
     obs, _ = env.reset(seed=seed)
     out = [obs]
@@ -236,12 +252,12 @@ def test_forecast_perfect_is_the_default_and_unchanged():
     from gridhvac_env import observation as ob
 
     default = _noon_observations("perfect", seed=4)
-    env = gym.make("GridHVAC-NoSync-v0", start_minute=START, episode_minutes=SHORT)
+    env = gym.make(DEFAULT_ENV_ID, start_minute=START, episode_minutes=SHORT)
     obs, _ = env.reset(seed=4)
     assert np.array_equal(obs, default[0])                     # kwarg default is "perfect"
     core = env.unwrapped.core
     li, m = core.load_index, core.minute
-    want = core.data.obs_exogenous_load[m][li]                  # the true future windows
+    want = core.data.obs_exogenous[m][li]                       # the true future windows
     assert np.array_equal(obs[:, ob.T_OUT], want[:, :ob.T_OUT.stop - ob.T_OUT.start])
     env.close()
 
@@ -270,7 +286,7 @@ def test_forecast_noisy_is_seeded_differs_from_perfect_and_exact_at_lead_0():
 
 def test_forecast_noisy_leaves_the_simulation_and_rewards_unchanged():
     def run(forecast):
-        env = gym.make("GridHVAC-NoSync-v0", start_minute=START, episode_minutes=SHORT,
+        env = gym.make(DEFAULT_ENV_ID, start_minute=START, episode_minutes=SHORT,
                        forecast=forecast)
         env.reset(seed=2)
         rewards = [env.step(np.ones(env.unwrapped.n_agents, dtype=np.int64))[1] for _ in range(SHORT)]

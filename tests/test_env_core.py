@@ -14,7 +14,7 @@ from gridhvac_env.envs.episode import columns
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.feeder import FeederError
 from gridhvac_env.rewards import RewardInputs, dpc_cost
-from gridhvac_env.scenarios import ENV_IDS
+from gridhvac_env.scenarios import ENV_IDS, env_id
 
 START, SHORT = 700, 8
 
@@ -52,7 +52,9 @@ def test_metrics_equal_recomputation_from_timeseries(env_id):
         home_weight=np.array([ts.attrs["home_weight"][h] for h in homes]),
         hvac_kw=columns(ts, "hvac_kw").to_numpy(),
     )
-    assert info["metrics"] == recomputed == env.metrics()
+    # the env's metrics are the recomputation plus the episode's data options
+    assert info["metrics"] == {**recomputed, "data_options": env.data_options()} == env.metrics()
+    assert ts.attrs["data_options"] == env.data_options()
     assert set(recomputed) == {
         "net_energy_kwh", "net_energy_kwh_by_bus", "self_consumption", "vfi_mean", "vfi_by_bus",
         "violations", "tap_changes_total", "tap_changes_by_regulator",
@@ -185,7 +187,7 @@ def test_agent_metadata_matches_possible_agents_and_table_iv():
 
 
 def test_gym_make_passes_kwargs_through():
-    env = gym.make("GridHVAC-Sync-v0", layout="individual", day="08-04", home_seed=3,
+    env = gym.make(env_id("sync"), layout="individual", day="08-04", home_seed=3,
                    reward="grid", episode_minutes=5).unwrapped
     assert (env.scenario_name, env.layout, env.core.home_seed) == ("sync", "individual", 3)
     assert env.core.episode_minutes == 5

@@ -1,4 +1,4 @@
-"""The scenario table, variants and agent registry are data with clear errors."""
+"""The scenario table, variants, load sizing and agent registry are data with clear errors."""
 
 from __future__ import annotations
 
@@ -14,8 +14,9 @@ from gridhvac_env.core import load_day_data
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.feeder import load_feeder_tables
 from gridhvac_env.homes import make_population
-from gridhvac_env.scenarios import (ENV_IDS, ENV_VARIANTS, LAYOUTS, SCENARIOS, check_layout,
-                                    get_scenario, get_variant, pv_offsets_min)
+from gridhvac_env.scenarios import (DEFAULT_ENV_ID, ENV_IDS, ENV_VARIANTS, LAYOUTS, SCENARIOS,
+                                    check_layout, env_id, env_ids, get_scenario, get_variant,
+                                    load_sizing_factors, pv_offsets_min)
 
 
 def test_every_scenario_times_every_layout_is_registered():
@@ -26,23 +27,41 @@ def test_every_scenario_times_every_layout_is_registered():
         assert spec.entry_point == "gridhvac_env.envs.gym:GridHVACEnv"
         assert spec.kwargs == {"scenario": get_variant(env_id).scenario,
                                "layout": get_variant(env_id).layout}
+        assert [w.entry_point for w in spec.additional_wrappers] == [
+            "gridhvac_env.envs.gym:ResetSafeEnvChecker"]
+
+
+def test_ids_are_generated_from_the_table_and_found_by_helpers():
+    assert ENV_IDS == ("GridHVAC-NoSync-v1", "GridHVAC-Sync-v1", "GridHVAC-Spread-v1",
+                       "GridHVAC-NoSync-Individual-v1", "GridHVAC-Sync-Individual-v1",
+                       "GridHVAC-Spread-Individual-v1")
+    assert DEFAULT_ENV_ID == env_id() == "GridHVAC-NoSync-v1"
+    assert env_id("spread", "individual") == "GridHVAC-Spread-Individual-v1"
+    assert env_ids("paper") == ("GridHVAC-NoSync-v1", "GridHVAC-Sync-v1")
+    assert env_ids() == env_ids("paper") + env_ids("individual")
+    with pytest.raises(ValueError, match="valid layouts"):
+        env_ids("paperr")
 
 
 @pytest.mark.parametrize("call, arg, needle", [
-    (get_scenario, "Sync", "valid scenarios: nosync, sync"),
+    (get_scenario, "Sync", "valid scenarios: nosync, sync, spread"),
     (check_layout, "paperr", "valid layouts: paper, individual"),
-    (get_variant, "GridHVAC-Foo-v0", "valid ids: GridHVAC-NoSync-v0"),
+    (get_variant, "GridHVAC-Foo-v1", "valid ids: GridHVAC-NoSync-v1"),
 ])
 def test_unknown_names_raise_value_error_listing_valid_ones(call, arg, needle):
     with pytest.raises(ValueError, match=needle):
         call(arg)
 
 
-def test_pv_offsets_nosync_uses_the_table_and_sync_none():
-    table = load_feeder_tables().pv_nosync_offset_min
-    assert pv_offsets_min(get_scenario("nosync"), table).tolist() == table.tolist()
-    assert sorted(set(table.tolist())) == [0, 3, 6]
-    assert not pv_offsets_min(get_scenario("sync"), table).any()
+def test_pv_offsets_are_scenario_rows_nosync_0_3_6_on_s844_and_s890_sync_none():
+    names = load_feeder_tables().pv_names
+    nosync = dict(zip(names, pv_offsets_min(get_scenario("nosync"), names).tolist()))
+    assert {k: v for k, v in nosync.items() if v} == {
+        "PV_S844_2": 3, "PV_S844_3": 6, "PV_S890_2": 3, "PV_S890_3": 6}
+    assert nosync["PV_S844_1"] == nosync["PV_S890_1"] == 0
+    for name in ("sync", "spread"):
+        assert not pv_offsets_min(get_scenario(name), names).any()
+    assert get_scenario("spread").pv_timing == "spread"
 
 
 def test_nosync_pv_systems_of_s890_lag_each_other_by_three_minutes_sync_do_not():
@@ -63,7 +82,7 @@ def test_make_agent_builds_deadband_and_module_class_specs():
     env = GridHVACEnv(episode_minutes=2)
     agent = make_agent("deadband", env)
     assert isinstance(agent, DeadbandAgent) and agent.agent_ids == tuple(env.possible_agents)
-    same = make_agent("gridhvac_env.agents.deadband:DeadbandAgent", gym.make("GridHVAC-NoSync-v0", episode_minutes=2))
+    same = make_agent("gridhvac_env.agents.deadband:DeadbandAgent", gym.make(DEFAULT_ENV_ID, episode_minutes=2))
     assert isinstance(same, DeadbandAgent)
     assert set(BUILTIN_AGENTS) == {"deadband", "dpc", "ppo", "mpc"}
 
@@ -98,8 +117,61 @@ def test_import_registers_ids_without_loading_the_simulator():
     import sys
 
     code = ("import sys, gymnasium, gridhvac_env; "
-            "assert 'GridHVAC-Sync-Individual-v0' in gymnasium.registry; "
+            "assert 'GridHVAC-Spread-Individual-v1' in gymnasium.registry; "
             "heavy = [m for m in ('dss', 'pvlib', 'gridhvac_env.core', 'gridhvac_env.feeder') "
             "if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def _design_day_peaks(layout: str):
+    from gridhvac_env.agents.deadband import DeadbandAgent
+
+    env = GridHVACEnv(layout=layout, load_sizing="table_iv")    # the design day, default seeds
+    agent = DeadbandAgent(env.agent_metadata())
+    obs, _ = env.reset(seed=0)
+    done = False
+    while not done:
+        obs, _, _, done, info = env.step(agent.act_array(obs))
+    core = env.core
+    assert info["metrics"]["data_options"]["load_sizing"] == "table_iv"
+    return core.record.residential_kw[:core.steps_done].max(axis=0), core.tables.max_load_kw, env
+
+
+def _check_peaks(layout: str) -> None:
+    peak, max_kw, env = _design_day_peaks(layout)
+    ratio = peak / max_kw
+    assert np.all(np.abs(ratio - 1.0) <= 0.02), dict(zip(env.core.tables.load_names, ratio.round(4)))
+    # the homes were re-weighted per load, by the table's factor
+    base = GridHVACEnv(layout=layout, episode_minutes=2)
+    factors = load_sizing_factors("ieee34", layout, env.core.tables.load_names)
+    np.testing.assert_allclose(env.core.weight, base.core.weight * factors[base.core.load_index])
+    assert [h.weight for h in env.agent_metadata()] == env.core.weight.tolist()
+
+
+def test_load_sizing_table_iv_puts_every_peak_at_table_iv_max_load_paper():
+    """Design day (07-15), deadband, default seeds: each of the 14 residential loads peaks
+    within 2 % of Table IV's Max Load (today's instances give 0.52-5.19 times it)."""
+    _check_peaks("paper")
+
+
+@pytest.mark.slow
+def test_load_sizing_table_iv_puts_every_peak_at_table_iv_max_load_individual():
+    _check_peaks("individual")
+
+
+def test_load_sizing_table_errors_name_the_file(tmp_path, monkeypatch):
+    import gridhvac_env.paths as paths
+
+    names = load_feeder_tables().load_names
+    monkeypatch.setattr(paths, "feeder_dir", lambda name: tmp_path)
+    with pytest.raises(ValueError, match="load_sizing_table_iv.csv, which is missing"):
+        load_sizing_factors("ieee34", "paper", names)
+    (tmp_path / "load_sizing_table_iv.csv").write_text(
+        "# x\nlayout,load,factor\npaper,S860,nan\n", encoding="utf-8")
+    with pytest.raises(ValueError, match=r"load_sizing_table_iv.csv: factor of S860 .*finite"):
+        load_sizing_factors("ieee34", "paper", names)
+    (tmp_path / "load_sizing_table_iv.csv").write_text(
+        "layout,load,factor\npaper,S860,1.0\n", encoding="utf-8")
+    with pytest.raises(ValueError, match=r"load_sizing_table_iv.csv: no 'paper' factor for loads \['S840'"):
+        load_sizing_factors("ieee34", "paper", names)

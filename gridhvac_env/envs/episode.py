@@ -27,7 +27,7 @@ column                     meaning
 ``DataFrame.attrs`` carries what is constant over the episode: ``initial_taps`` (taps
 before the first step), ``comfort_low_c`` / ``comfort_high_c`` / ``home_weight`` of the
 homes in the columns (dicts by agent), ``load_bus`` (load -> bus), ``day``, ``scenario``,
-``layout``.
+``layout``, ``data_options``.
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
                          f"the episode has {k}")
     rec, f, t = core.record, core.feeder, core.tables
     minutes = rec.minute[:k]
-    return gm.episode_metrics(
+    return {**gm.episode_metrics(
         voltages_pu=rec.node_v_pu[:k],
         node_bus_index=f.node_bus_index,
         bus_names=f.bus_names,
@@ -73,7 +73,7 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
         home_weight=core.weight,
         hvac_kw=rec.hvac_kw[:k],
         step_minutes=STEP_MINUTES,
-    )
+    ), "data_options": core.data_options}
 
 
 def sample_home_index(core: CoSimulation) -> np.ndarray:
@@ -120,6 +120,7 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "day": core.day,
         "scenario": core.scenario.name,
         "layout": core.layout,
+        "data_options": core.data_options,
         "load_bus": dict(zip(t.load_names, t.load_bus)),
         "initial_taps": dict(zip(f.regulator_names, rec.tap_positions[0].tolist())),
         "comfort_low_c": dict(zip(names, core.comfort_low_c[idx].tolist())),

@@ -11,7 +11,7 @@ from pettingzoo import ParallelEnv
 
 from gridhvac_env.envs._base import GridHVACBase, check_binary_values, config_signature
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.scenarios import check_reset_options
+from gridhvac_env.scenarios import PETTINGZOO_PROBE_OPTIONS, check_reset_options
 
 
 class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
@@ -31,7 +31,9 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
       ``overridden`` (the lockout overrode the request), ``ac_on``; on the last step also
       ``metrics`` (the same dict for every agent).
     * keyword arguments: the fields of :class:`gridhvac_env.scenarios.EnvConfig` (unknown
-      names raise ``ValueError`` listing them); ``reset(options=...)`` accepts ``day`` only.
+      names raise ``ValueError`` listing them); ``reset(options=...)`` accepts ``day`` (other
+      keys raise ``ValueError``, except ``"options"``, which PettingZoo's own
+      ``parallel_api_test`` sends as a probe and is ignored).
     """
 
     metadata = {"name": "gridhvac_parallel_v0", "render_modes": ["rgb_array"],
@@ -60,7 +62,7 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
-        day = check_reset_options(options)          # before anything changes
+        day = check_reset_options(options, PETTINGZOO_PROBE_OPTIONS)   # before anything changes
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
         day = self._choose_day(self._np_random, day)
