@@ -43,6 +43,7 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
     | 31-60   | comfort_high   | upper comfort bound, °C       | as t_in                  |
     | 61-90   | t_out          | outdoor temperature t..t+29   | as t_in                  |
     | 91-120  | pv_fraction    | load's PV / rated kW, t..t+29 | as is (0..1)             |
+    |         |                | (spread timing: own rooftop)  |                          |
     | 121-150 | pv_signal      | 1 if PV >= 80 % of day's peak | as is (0/1)              |
     | 151     | time_of_day    | minute of day                 | minute / 1440            |
     | 152     | ac_on          | AC state now                  | 0/1                      |
