@@ -72,10 +72,12 @@ class DayData:
     group_pv_fraction: np.ndarray        # (T + H, n_groups) PV / rated kW of each group
 
 
-def pv_signal(pv_fraction: np.ndarray) -> np.ndarray:
-    """The paper's binary PV signal per load: 1 where PV >= 80 % of that load's peak over
-    the day (minutes 0 .. T - 1); `pv_fraction` (T + H, n_loads)."""
-    peak = pv_fraction[:T_DAY].max(axis=0)
+def pv_signal(pv_fraction: np.ndarray, peak: np.ndarray | None = None) -> np.ndarray:
+    """The paper's binary PV signal (the one rule): 1 where PV >= 80 % of the day's peak
+    (and the peak > 0). `pv_fraction` (T + H, n) per load or rooftop group; `peak` defaults
+    to its maximum over the day's minutes 0 .. T - 1 (pass it, broadcastable, for windows)."""
+    if peak is None:
+        peak = pv_fraction[:T_DAY].max(axis=0)
     return ((pv_fraction >= PV_THRESHOLD_FRACTION * peak) & (peak > 0)).astype(np.float64)
 
 
@@ -150,7 +152,7 @@ def noisy_exogenous_block(data: DayData, tables: FeederTables, forecast: NoisyFo
         pv_true = sliding_window_view(group, H, axis=0)[:T_DAY + 1]               # (T+1, G, H)
         pvf_win = forecast.pv_kw_windows(pv_true, np.ones(group.shape[1]))
         peak = group[:T_DAY].max(axis=0)[None, :, None]
-    pvs_win = ((pvf_win >= PV_THRESHOLD_FRACTION * peak) & (peak > 0)).astype(np.float64)
+    pvs_win = pv_signal(pvf_win, peak)
     block = _exogenous_block_from_windows(t_win, pvf_win, pvs_win)
     off = OBS_EXOGENOUS.start
     for field in (ob.T_OUT, ob.PV_FRACTION, ob.PV_SIGNAL):   # lead 0 exact

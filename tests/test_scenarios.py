@@ -175,3 +175,25 @@ def test_load_sizing_table_errors_name_the_file(tmp_path, monkeypatch):
         "layout,load,factor\npaper,S860,1.0\n", encoding="utf-8")
     with pytest.raises(ValueError, match=r"load_sizing_table_iv.csv: no 'paper' factor for loads \['S840'"):
         load_sizing_factors("ieee34", "paper", names)
+
+
+def test_env_kwargs_are_listed_once_in_env_config_and_shown_as_the_signatures():
+    import inspect
+
+    from gridhvac_env.envs.parallel import GridHVACParallelEnv
+    from gridhvac_env.scenarios import EnvConfig
+
+    names = EnvConfig.field_names()
+    assert names[:2] == ("scenario", "layout") and {"pv_resolution", "load_sizing",
+                                                   "regulator_delay_s", "pv_timing",
+                                                   "pv_spread_max_min"} <= set(names)
+    for cls in (GridHVACEnv, GridHVACParallelEnv):
+        params = inspect.signature(cls).parameters
+        assert tuple(params) == names
+        assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for p in params.values())
+        assert params["forecast"].default == "perfect" and params["day"].default is None
+    cfg = EnvConfig(day="training", regulator_delay_s={"RG11": 60}, forecast={"rho": 0.5},
+                    scenario="spread", pv_spread_max_min=3)
+    assert EnvConfig(**cfg.as_kwargs()) == cfg
+    assert cfg.data_options().pv_spread_max_min == 3 and cfg.regulator_delay_s == (("RG11", 60.0),)
+    assert len(cfg.days) == 40 and cfg.episode_minutes == 1440

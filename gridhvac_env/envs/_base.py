@@ -124,7 +124,8 @@ class GridHVACBase:
         """PRIVILEGED read-only view of the simulator (for the MPC oracle only).
 
         A real controller never knows the thermal model or the future weather; agents
-        compared on the leaderboard must use observations and ``agent_metadata()`` only.
+        ranked on the leaderboard use observations and ``agent_metadata()`` only (an agent
+        that calls this is listed as an oracle, outside the ranking).
         """
         self._check_ready("oracle")
         return make_oracle_view(self.core)

@@ -3,7 +3,8 @@
 ``env.unwrapped.oracle()`` (Gymnasium) / ``penv.oracle()`` (PettingZoo) return an
 :class:`OracleView`: the true thermal model, the whole day's exogenous inputs including the
 horizon tail, and the current physical state. A real controller has none of this; an agent
-that uses it is an *oracle* (an upper bound), never a leaderboard entry.
+that uses it is an *oracle* (a bound on what a controller could reach on its objective): the
+leaderboard lists it as an oracle (``mpc-oracle``), outside the controllers' ranking.
 
 Every array is read-only (``flags.writeable`` is False): day arrays are views of the
 episode's data, state arrays are copies taken at the call. Index ``m`` of a day array is
