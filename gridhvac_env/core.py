@@ -39,10 +39,11 @@ from gridhvac_env.homes import (HomePopulation, HomeThermalModel, initial_state,
                                 make_population)
 from gridhvac_env.pv import pv_ac_per_kw, pv_systems_kw, spread_rooftops
 from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
-from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES, PV_RESOLUTIONS,  # noqa: F401
-                                    PV_SPREAD_SEED_KEY, DataOptions, EnvConfig, Scenario,
-                                    check_episode_window, check_forecast, data_options_dict,
+from gridhvac_env.scenarios import (PV_RESOLUTIONS, PV_SPREAD_SEED_KEY, DataOptions, EnvConfig,
+                                    Scenario, check_forecast, data_options_dict,
                                     load_sizing_factors)
+from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
+                                    check_episode_window)
 from gridhvac_env.thermostat import CompressorLockout
 from gridhvac_env.weather import block_mean_weather, day_weather
 

@@ -17,8 +17,8 @@ from gridhvac_env.core import CoSimulation
 from gridhvac_env.envs import episode
 from gridhvac_env.envs.oracle import OracleView, make_oracle_view
 from gridhvac_env.envs.render import render_frame
-from gridhvac_env.scenarios import (DAY_SETS, RENDER_MODES, EnvConfig,  # noqa: F401 - re-exported
-                                    check_reset_options, resolve_days)
+from gridhvac_env.scenarios import EnvConfig
+from gridhvac_env.scenarios import DAY_SETS, RENDER_MODES, resolve_days  # noqa: F401 - re-exported
 
 
 class EpisodeOverError(gymnasium.error.ResetNeeded, ValueError):

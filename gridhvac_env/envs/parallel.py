@@ -11,7 +11,7 @@ from pettingzoo import ParallelEnv
 
 from gridhvac_env.envs._base import GridHVACBase, check_binary_values, config_signature
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.scenarios import PETTINGZOO_PROBE_OPTIONS, check_reset_options
+from gridhvac_env.scenarios import ENV_VERSION, PETTINGZOO_PROBE_OPTIONS, check_reset_options
 
 
 class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
@@ -36,7 +36,7 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
       ``parallel_api_test`` sends as a probe and is ignored).
     """
 
-    metadata = {"name": "gridhvac_parallel_v0", "render_modes": ["rgb_array"],
+    metadata = {"name": f"gridhvac_parallel_v{ENV_VERSION}", "render_modes": ["rgb_array"],
                 "render_fps": 4, "is_parallelizable": True}
 
     def __init__(self, **kwargs: Any) -> None:
