@@ -1,17 +1,21 @@
 """The OpenDSS bridge of GridHVAC: arrays in, arrays out (owned by the feeder area).
 
-`Feeder` holds one IEEE 34-bus circuit in its own OpenDSS context (``DSS.NewContext()``), so many
-feeders can live in one process. Each `step` sets the residential kW of the 14 Table IV loads and
-the kW of the 18 PV systems in bulk (DSS C-API batch setters on pre-resolved element pointers),
-solves one 1-minute time step in daily mode with ``ControlMode=TIME`` and caches the readings
-(node voltages, regulator taps, substation power, losses) read in bulk. No text command and no
-name lookup happens per step. OpenDSS errors raise `FeederError` naming the cause and the step;
-a failed step leaves the feeder as it was before the step (time, injections, cached readings).
+`Feeder` holds one feeder (any `FeederSpec`: IEEE 34, IEEE 123, ...) in its own OpenDSS context
+(``DSS.NewContext()``), so many feeders can live in one process. Each `step` sets the kW of the
+residential loads and of the PV systems in bulk (DSS C-API batch setters on pre-resolved element
+pointers), solves one 1-minute time step in daily mode with ``ControlMode=TIME`` and caches the
+readings (node voltages, regulator taps, substation power, losses) read in bulk. No text command
+and no name lookup happens per step. OpenDSS errors, and solutions with a node voltage outside
+the physical range [0.5, 1.5] p.u., raise `FeederError` naming the cause and the step; a failed
+step leaves the feeder exactly as it was before the step (OpenDSS re-run from the last reset
+with the recorded injections), and a failed reset leaves it refusing to step until a reset
+succeeds.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 from dss import DSS as _DSS_PRIME
@@ -19,21 +23,30 @@ from dss import DSSException
 
 from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
 from gridhvac_env.feeder_build import (
+    FeederTableError,
     FeederTables,
+    as_spec,
     circuit_commands,
     load_feeder_tables,
     read_network,
 )
+from gridhvac_env.types import FeederSpec
 
-__all__ = ["Feeder", "FeederError", "FeederTables", "load_feeder_tables"]
+__all__ = ["Feeder", "FeederError", "FeederTableError", "FeederTables", "ImplausibleSolution",
+           "load_feeder_tables"]
 
-SOURCE_BUS = "sourcebus"
 TAP_STEP_PU = 0.00625          # 5/8 % per regulator step
 DEFAULT_MAX_CONTROL_ITER = 100
 DEFAULT_MAX_ITERATIONS = 30          # power-flow iterations per solution
 RESET_MAX_CONTROL_ITER = 100         # the STATIC settling solve of reset() may need many
+INJECTION_LIMIT_FACTOR = 10.0        # step(validate=True) refuses kW above this x the rating
+V_PHYSICAL_PU = (0.5, 1.5)           # a solved node voltage outside this range is not physical
 _MAX_REDUCE = np.maximum.reduce
 _INF_BITS = np.float64(np.inf).view(np.uint64)   # 0x7FF0000000000000
+# As unsigned integers, non-negative doubles order like their values: v - bits(0.5) wraps
+# around below 0.5, so one subtraction and one max test [0.5, 1.5] (NaN lies above 1.5).
+_V_LO_BITS = np.float64(V_PHYSICAL_PU[0]).view(np.uint64)
+_V_SPAN_BITS = np.float64(V_PHYSICAL_PU[1]).view(np.uint64) - _V_LO_BITS
 
 
 class FeederError(RuntimeError):
@@ -44,6 +57,10 @@ class FeederError(RuntimeError):
         self.step = step
         where = f" at step {step} (minute {step * STEP_MINUTES})" if step is not None else ""
         super().__init__(f"OpenDSS failed{where}: {cause}")
+
+
+class ImplausibleSolution(FeederError):
+    """OpenDSS "converged" on node voltages outside `V_PHYSICAL_PU` (absurd injections)."""
 
 
 class _Batch:
@@ -117,29 +134,39 @@ class _Batch:
 
 
 class Feeder:
-    """One IEEE 34-bus feeder in its own OpenDSS context, stepped one minute at a time.
+    """One feeder in its own OpenDSS context, stepped one minute at a time.
 
-    Arguments: `name` of the feeder tables (``"ieee34"``); `modified` builds the paper's feeder
-    (Table IV residential loads and PV) instead of the unmodified IEEE one (which has no residential
-    loads or PV: `step` then takes arrays of length 0); `max_control_iter` bounds OpenDSS control
-    iterations per step (TIME mode needs 2 when a tap moves), `max_iterations` the power-flow
-    iterations per solution; exceeding either raises `FeederError`. Input order: ``tables.load_names`` (kW per residential load, pf 0.9) and
-    ``tables.pv_names`` (kW per PV system, unity pf).
+    Arguments: `feeder`, a feeder name (``"ieee34"``, ``"ieee123"``; see
+    ``gridhvac_env.feeders.feeder_names()``) or a `FeederSpec`; `modified` builds the feeder with
+    its residential loads and PV (else the unmodified IEEE one, whose `step` takes arrays of
+    length 0); `max_control_iter` bounds OpenDSS control iterations per step (TIME mode needs 2
+    when a tap moves), `max_iterations` the power-flow iterations per solution; exceeding either
+    raises `FeederError`. `regulator_delay_s` ``{bank: seconds}`` overrides the first-tap delay
+    of the named regulator banks (keys: ``regulator_banks``; default: the tables' ``delay_s``).
+    Input order: ``tables.load_names`` (kW per residential load, pf 0.9) and ``tables.pv_names``
+    (kW per PV system, unity pf).
     """
 
-    def __init__(self, name: str = "ieee34", *, modified: bool = True,
-                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER, max_iterations: int = DEFAULT_MAX_ITERATIONS):
-        self.name, self.modified = name, modified
-        self.tables: FeederTables = load_feeder_tables(name)
-        self._dss = _DSS_PRIME.NewContext()
-        self._dss.AllowForms = False
-        self._dss.Text.Commands(circuit_commands(name, modified=modified))
-        self._circuit = self._dss.ActiveCircuit
-        self._solution = self._circuit.Solution
+    def __init__(self, feeder: str | FeederSpec = "ieee34", *, modified: bool = True,
+                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER, max_iterations: int = DEFAULT_MAX_ITERATIONS,
+                 regulator_delay_s: Mapping[str, float] | None = None):
         if max_control_iter < 1 or max_iterations < 1:
             raise ValueError("max_control_iter and max_iterations must be >= 1")
-        self._max_control_iter = int(max_control_iter)
-        self._solution.MaxIterations = int(max_iterations)
+        self.spec: FeederSpec = as_spec(feeder)
+        self.name, self.modified = self.spec.name, modified
+        self.tables: FeederTables = load_feeder_tables(self.spec)
+        net = read_network(self.spec)
+        self.regulator_banks: tuple[str, ...] = tuple(self.spec.regulator_banks)
+        self.regulator_delay_s: dict[str, float] = self._check_delays(regulator_delay_s, net)
+        """First-tap delay of every regulator bank in effect (s)."""
+        self._max_control_iter, self._max_iterations = int(max_control_iter), int(max_iterations)
+
+        self._dss = _DSS_PRIME.NewContext()
+        self._dss.AllowForms = False
+        self._dss.Text.Commands(circuit_commands(self.spec, modified=modified))
+        self._circuit = self._dss.ActiveCircuit
+        self._solution = self._circuit.Solution
+        self._solution.MaxIterations = self._max_iterations
         self._lib = self._dss._api_util.lib  # noqa: SLF001
         self._ffi = self._dss._api_util.ffi  # noqa: SLF001
         self._gr_ptr, self._gr_cnt = self._dss._api_util.gr_float64_pointers  # noqa: SLF001
@@ -147,47 +174,86 @@ class Feeder:
         self.node_names: tuple[str, ...] = tuple(n.lower() for n in self._circuit.AllNodeNames)
         self.bus_names: tuple[str, ...] = tuple(dict.fromkeys(n.split(".")[0] for n in self.node_names))
         self.node_bus_index = np.array([self.bus_names.index(n.split(".")[0]) for n in self.node_names])
-        net = read_network(name)
-        # Customer nodes exclude the source bus and the substation's low-voltage bus, which the
-        # (nearly ideal) substation holds at the source's set point (IEEE 34: bus 800 at 1.05 pu):
-        # no customer sees those voltages, and counting them as violations is an artifact.
-        self.source_held_buses: tuple[str, ...] = (SOURCE_BUS, str(net.circuit["substation"]["bus_low"]).lower())
-        self.customer_node_mask = np.array([n.split(".")[0] not in self.source_held_buses
-                                            for n in self.node_names])
+        # Customer nodes exclude the buses the (nearly ideal) source holds at its set point (IEEE 34:
+        # sourcebus and 800 at 1.05 pu) and model-only buses (open switch ends): no customer sees
+        # those voltages, and counting them as violations is an artifact.
+        self.source_held_buses: tuple[str, ...] = self.spec.source_held_buses
+        self.customer_node_mask = np.array([self.spec.is_customer_node(n) for n in self.node_names])
 
-        regs = net.regulators
-        self.regulator_names: tuple[str, ...] = tuple(
-            f"{b}.{'ABC'[int(n) - 1]}" for b, n in zip(regs["bank"], regs["node"]))
-        self._regulator_elements = tuple(f"c{r}".lower() for r in regs["regulator"])
+        self.regulator_names: tuple[str, ...] = self.spec.regulator_names
+        self._regulator_elements = tuple(self.spec.regulator_aliases.values())
         self.regulator_elements: tuple[str, ...] = self._regulator_elements
         """OpenDSS RegControl element names, `regulator_names` order."""
         self.capacitor_names: tuple[str, ...] = tuple(net.capacitors["capacitor"])
+        self._apply_delays(regulator_delay_s or {})
 
         n_load = len(self.tables.load_names) if modified else 0
         n_pv = len(self.tables.pv_names) if modified else 0
         self._loads = _Batch(self._dss, "Load", self.tables.load_names[:n_load], "kW")
         self._pvs = _Batch(self._dss, "Generator", self.tables.pv_names[:n_pv], "kW")
         self._regs = _Batch(self._dss, "RegControl", self._regulator_elements, "TapNum")
-        self._load_node_weights = self._load_node_matrix(n_load)          # (14, n_nodes)
+        self._load_node_weights = self._load_node_matrix(n_load)          # (n_loads, n_nodes)
+        self._res_limit_kw = INJECTION_LIMIT_FACTOR * self.tables.max_load_kw[:n_load]   # (n_loads,)
+        self._pv_limit_kw = INJECTION_LIMIT_FACTOR * self.tables.pv_kw_rated[:n_pv]      # (n_pv,)
 
         self._v_pu = np.zeros(len(self.node_names))                        # (n_nodes,)
-        self._taps = np.zeros(len(self.regulator_names), dtype=np.int64)   # (6,)
+        self._v_bits = np.zeros(len(self.node_names), dtype=np.uint64)     # (n_nodes,) range test
+        self._taps = np.zeros(len(self.regulator_names), dtype=np.int64)   # (n_regs,)
         self._caps = np.zeros(len(self.capacitor_names), dtype=np.int64)
         self._power = (0.0, 0.0)
         self._losses_kw = 0.0
+        # What the last reset settled on and every step since (rows), to re-run after a failure.
+        self._hist_res = np.zeros((STEPS_PER_DAY, n_load))                # (rows, n_loads)
+        self._hist_pv = np.zeros((STEPS_PER_DAY, n_pv))                   # (rows, n_pv)
+        self._reset_inputs = (np.zeros(n_load), np.zeros(n_pv))
+        self._start_step = 0
+        self._needs_reset = True
         self.step_count = 0
         self.reset()
 
     # --- construction helpers ---------------------------------------------------------------
+    def _check_delays(self, delays: Mapping[str, float] | None, net) -> dict[str, float]:
+        """Effective {bank: first-tap delay (s)}; ValueError on an unknown bank or a bad value."""
+        regs = net.regulators
+        out = {b: float(d) for b, d in zip(regs["bank"][::-1], regs["delay_s"][::-1])}   # first row wins
+        out = {b: out[b] for b in self.regulator_banks}
+        if delays is None:
+            return out
+        if not isinstance(delays, Mapping):
+            raise ValueError(f"regulator_delay_s must be a mapping {{bank: seconds}}, got {delays!r}")
+        unknown = sorted(set(delays) - set(self.regulator_banks), key=str)
+        if unknown:
+            raise ValueError(f"regulator_delay_s names unknown regulator bank(s) {unknown}; "
+                             f"valid: {', '.join(self.regulator_banks)}")
+        for bank, d in delays.items():
+            try:
+                d = float(d)
+            except (TypeError, ValueError):
+                d = math.nan
+            if not (math.isfinite(d) and d >= 0.0):
+                raise ValueError(f"regulator_delay_s[{bank!r}] must be a finite number of seconds >= 0, "
+                                 f"got {delays[bank]!r}")
+            out[bank] = d
+        return out
+
+    def _apply_delays(self, delays: Mapping[str, float]) -> None:
+        """RegControl Delay of the given banks through the DSS API (construction only)."""
+        rc = self._circuit.RegControls
+        for bank in delays:
+            for element in self.spec.regulator_banks[bank]:
+                rc.Name = element
+                rc.Delay = self.regulator_delay_s[bank]
+
     def _load_node_matrix(self, n_load: int) -> np.ndarray:
         """Averaging weights: load voltage = mean p.u. magnitude of the nodes the load touches."""
         w = np.zeros((n_load, len(self.node_names)))
+        index = {n: i for i, n in enumerate(self.node_names)}
         for i, load in enumerate(self.tables.load_names[:n_load]):
             self._circuit.Loads.Name = load
             bus, *nodes = self._circuit.ActiveCktElement.BusNames[0].lower().split(".")
             nodes = nodes or ["1", "2", "3"]
             for nd in nodes:
-                w[i, self.node_names.index(f"{bus}.{nd}")] = 1.0 / len(nodes)
+                w[i, index[f"{bus}.{nd}"]] = 1.0 / len(nodes)
         return w
 
     def _read_state(self) -> None:
@@ -204,11 +270,30 @@ class Feeder:
         self._losses_kw = ptr[0][0] / 1000.0
         self._circuit._check_for_error()  # noqa: SLF001 - raises DSSException like the properties
 
+    def _check_voltage_range(self, step: int | None) -> None:
+        """ImplausibleSolution if a node voltage is outside `V_PHYSICAL_PU` (or NaN); the test
+        is one subtraction and one reduction on the bit patterns (see `_V_LO_BITS`)."""
+        np.subtract(self._v_pu.view(np.uint64), _V_LO_BITS, out=self._v_bits)
+        if _MAX_REDUCE(self._v_bits) <= _V_SPAN_BITS:
+            return
+        v = self._v_pu
+        bad = np.flatnonzero(~((v >= V_PHYSICAL_PU[0]) & (v <= V_PHYSICAL_PU[1])))
+        worst = bad[np.argmax(np.nan_to_num(np.abs(v[bad] - 1.0), nan=np.inf))]
+        raise ImplausibleSolution(
+            f"{len(bad)} node voltage(s) outside the physical range [{V_PHYSICAL_PU[0]}, {V_PHYSICAL_PU[1]}] "
+            f"p.u. (e.g. {self.node_names[worst]} at {v[worst]:.4g} p.u.): the injections are not physical",
+            step)
+
     # --- public API ---------------------------------------------------------------------------
     @property
     def minute(self) -> int:
         """Minutes since midnight of the next step."""
         return self.step_count * STEP_MINUTES
+
+    @property
+    def needs_reset(self) -> bool:
+        """True after a failed `reset` (and before a successful one): `step` refuses."""
+        return self._needs_reset
 
     def reset(self, residential_kw: np.ndarray | None = None, pv_kw: np.ndarray | None = None,
               *, start_minute: int = 0) -> None:
@@ -216,61 +301,82 @@ class Feeder:
 
         The settling solve is a daily-mode solution at `start_minute` with ``ControlMode=STATIC``
         (regulators move as far as needed), so the non-residential loads sit at their default-shape
-        value of that minute. Optional `residential_kw` (14,) and `pv_kw` (18,) are the injections
-        the regulators settle on (default zeros). The next `step` then solves `start_minute`.
+        value of that minute. Optional `residential_kw` (n_loads,) and `pv_kw` (n_pv,) are the
+        injections the regulators settle on (default zeros). The next `step` then solves
+        `start_minute`. Bad input: ValueError, nothing changed. If OpenDSS fails, the solution
+        mode and iteration limits are restored anyway (TIME mode, the per-step limits), the
+        error is raised as `FeederError`, and `step` refuses until a reset succeeds; that next
+        good reset gives what a fresh feeder gives, bit for bit.
         """
         if not 0 <= int(start_minute) < STEPS_PER_DAY * STEP_MINUTES or int(start_minute) % STEP_MINUTES:
             raise ValueError(f"start_minute must be a multiple of {STEP_MINUTES} in [0, 1440), got {start_minute}")
-        res = self._check(residential_kw, self._loads.n, "residential_kw", default=0.0)
-        pv = self._check(pv_kw, self._pvs.n, "pv_kw", default=0.0)
-        self._loads.set(res)
-        self._pvs.set(pv)
-        sol = self._solution
+        res = self._check(residential_kw, self._loads.n, "residential_kw", self._res_limit_kw,
+                          self.tables.load_names, default=0.0).copy()
+        pv = self._check(pv_kw, self._pvs.n, "pv_kw", self._pv_limit_kw, self.tables.pv_names, default=0.0).copy()
         start_step = int(start_minute) // STEP_MINUTES
-        self._set_taps(np.zeros(len(self._regulator_elements), dtype=np.int64))  # identical resets
-        self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=static"
-        self._circuit.CtrlQueue.ClearQueue()
-        sol.MaxControlIterations = RESET_MAX_CONTROL_ITER
-        self._set_clock(start_step)
-        self._solve(step=None)
-        sol.MaxControlIterations = self._max_control_iter
-        self._time_mode()
-        self._set_clock(start_step)
-        self.step_count = start_step
-        self._read_state()
-        self._caps = self._read_capacitors()
+        self._needs_reset = True                  # until this reset has succeeded
+        try:
+            self._settle(res, pv, start_step)
+            self.step_count = start_step
+            self._read_state()
+            self._check_voltage_range(None)
+            self._caps = self._read_capacitors()
+        except FeederError as exc:
+            raise FeederError(f"{exc.cause} (during reset to minute {start_minute})") from exc
+        except DSSException as exc:
+            raise FeederError(f"{exc} (during reset to minute {start_minute})") from exc
+        self._reset_inputs, self._start_step = (res, pv), start_step
+        self._needs_reset = False
 
     def step(self, residential_kw: np.ndarray, pv_kw: np.ndarray, *, validate: bool = True) -> None:
-        """Solve the next 1-minute step with residential kW (14,) and PV kW (18,) (both >= 0).
+        """Solve the next 1-minute step with residential kW (n_loads,) and PV kW (n_pv,).
 
-        ``validate=False`` skips the input checks (shape, finite, >= 0) for callers that
-        guarantee them (the environment validates its day's inputs once); invalid input then
-        reaches OpenDSS (a wrong shape still fails in the copy)."""
+        ``validate=True`` checks shape, finite, >= 0 and at most `INJECTION_LIMIT_FACTOR` x the
+        rating (``tables.max_load_kw``, ``tables.pv_kw_rated``): ValueError, nothing changed.
+        ``validate=False`` skips these checks for callers that guarantee them (the environment
+        validates its day's inputs once); invalid input then reaches OpenDSS (a wrong shape
+        still fails in the copy). Either way a solution outside `V_PHYSICAL_PU` raises
+        `ImplausibleSolution`; any `FeederError` leaves the feeder as before the step.
+        """
+        if self._needs_reset:
+            raise FeederError("the last reset() failed: call reset() before step()", self.step_count)
         if validate:
-            res = self._check(residential_kw, self._loads.n, "residential_kw")
-            pv = self._check(pv_kw, self._pvs.n, "pv_kw")
+            res = self._check(residential_kw, self._loads.n, "residential_kw", self._res_limit_kw,
+                              self.tables.load_names)
+            pv = self._check(pv_kw, self._pvs.n, "pv_kw", self._pv_limit_kw, self.tables.pv_names)
         else:
             res, pv = residential_kw, pv_kw
+        k = self.step_count
         self._loads.set(res)
         self._pvs.set(pv)
         try:
-            self._solve(self.step_count)
-        except FeederError:
-            self._recover(self._loads.previous.copy(), self._pvs.previous.copy())
+            self._solve(k)
+            self._read_state()
+            self._check_voltage_range(k)
+        except FeederError as exc:
+            self._restore(exc)
             raise
-        self.step_count += 1
-        self._read_state()
+        except DSSException as exc:
+            err = FeederError(str(exc), k)
+            self._restore(err)
+            raise err from exc
+        i = k - self._start_step
+        if i >= self._hist_res.shape[0]:
+            self._grow_history()
+        self._hist_res[i] = self._loads.values
+        self._hist_pv[i] = self._pvs.values
+        self.step_count = k + 1
 
     def voltages_pu(self) -> np.ndarray:
         """(n_nodes,) line-to-neutral voltage magnitude of every node (p.u.), `node_names` order."""
         return self._v_pu.copy()
 
     def load_voltages_pu(self) -> np.ndarray:
-        """(14,) voltage at each residential load: mean p.u. magnitude over the load's nodes."""
+        """(n_loads,) voltage at each residential load: mean p.u. magnitude over the load's nodes."""
         return self._load_node_weights @ self._v_pu
 
     def tap_positions(self) -> np.ndarray:
-        """(6,) regulator tap positions (steps of 0.625 %, -16..16), `regulator_names` order."""
+        """(n_regs,) regulator tap positions (steps of 0.625 %, -16..16), `regulator_names` order."""
         return self._taps.copy()
 
     def capacitor_states(self) -> np.ndarray:
@@ -279,7 +385,7 @@ class Feeder:
 
     def read_into(self, v_pu: np.ndarray, taps: np.ndarray, caps: np.ndarray) -> None:
         """Copy `voltages_pu()`, `tap_positions()` and `capacitor_states()` into the given
-        arrays (shapes (n_nodes,), (6,), (n_caps,)), e.g. rows of a preallocated record,
+        arrays (shapes (n_nodes,), (n_regs,), (n_caps,)), e.g. rows of a preallocated record,
         without making new arrays."""
         np.copyto(v_pu, self._v_pu)
         np.copyto(taps, self._taps)
@@ -306,7 +412,7 @@ class Feeder:
 
     # --- internals ------------------------------------------------------------------------------
     @staticmethod
-    def _check(values, n: int, what: str, default: float | None = None) -> np.ndarray:
+    def _check(values, n: int, what: str, limit: np.ndarray, names, default: float | None = None) -> np.ndarray:
         if values is None:
             if default is None:
                 raise ValueError(f"{what} is required")
@@ -320,7 +426,53 @@ class Feeder:
         if n and not _MAX_REDUCE(arr.view(np.uint64)) < _INF_BITS:
             if not (arr.min() >= 0.0 and math.isfinite(arr.sum())):  # NaN fails the first test
                 raise ValueError(f"{what} must be finite and >= 0 kW, got {arr}")
+        if n and not (arr <= limit).all():
+            i = int(np.argmax(arr > limit))
+            raise ValueError(f"{what}: {names[i]} = {arr[i]:.6g} kW is above {INJECTION_LIMIT_FACTOR:g} x its "
+                             f"rating ({limit[i] / INJECTION_LIMIT_FACTOR:.6g} kW): not a physical injection")
         return arr
+
+    def _settle(self, res: np.ndarray, pv: np.ndarray, start_step: int) -> None:
+        """Set `res`, `pv`, taps to neutral, STATIC daily solve at `start_step`; TIME mode, the
+        per-step iteration limits and the clock are restored whatever happens."""
+        self._loads.set(res)
+        self._pvs.set(pv)
+        sol = self._solution
+        self._set_taps(np.zeros(len(self._regulator_elements), dtype=np.int64))  # identical resets
+        try:
+            self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=static"
+            self._circuit.CtrlQueue.ClearQueue()
+            sol.MaxControlIterations = RESET_MAX_CONTROL_ITER
+            self._set_clock(start_step)
+            self._solve(step=None)
+        finally:
+            sol.MaxControlIterations = self._max_control_iter
+            sol.MaxIterations = self._max_iterations
+            self._time_mode()                 # re-setting the mode also clears OpenDSS's abort flag
+            self._set_clock(start_step)
+
+    def _restore(self, error: FeederError) -> None:
+        """After a failed step: the state before it, exactly. OpenDSS keeps control state that
+        the API cannot set back (the control queue, the regulators' armed timers), so the
+        episode is re-run from its reset with the recorded injections: the same operations,
+        hence the same state bit for bit (cost: one solve per step since the reset, on failure
+        only). If even that fails, the feeder needs a reset (noted on `error`)."""
+        n = self.step_count - self._start_step
+        try:
+            self._settle(*self._reset_inputs, self._start_step)
+            self._read_state()
+            for i in range(n):
+                self._loads.set(self._hist_res[i])
+                self._pvs.set(self._hist_pv[i])
+                self._solve(self._start_step + i)
+                self._read_state()
+        except (FeederError, DSSException) as exc:
+            self._needs_reset = True
+            error.add_note(f"the feeder could not be restored ({exc}): call reset() before step()")
+
+    def _grow_history(self) -> None:
+        self._hist_res = np.concatenate([self._hist_res, np.zeros_like(self._hist_res)])
+        self._hist_pv = np.concatenate([self._hist_pv, np.zeros_like(self._hist_pv)])
 
     def _time_mode(self) -> None:
         """Daily solution mode, one step of STEP_MINUTES per Solve, controls in TIME mode."""
@@ -329,20 +481,9 @@ class Feeder:
 
     def _set_taps(self, taps: np.ndarray) -> None:
         regs = self._circuit.RegControls
-        for i, tap in enumerate(taps):        # not on the per-step path (reset / failure only)
-            regs.idx = i + 1
+        for element, tap in zip(self._regulator_elements, taps):   # reset / failure only
+            regs.Name = element
             regs.TapNumber = int(tap)
-
-    def _recover(self, prev_res: np.ndarray, prev_pv: np.ndarray) -> None:
-        """After a failed step: clear OpenDSS's abort state, restore injections, taps and clock.
-
-        Pending control actions are dropped; the regulators re-sample at the next step.
-        """
-        self._time_mode()                     # re-setting the mode clears OpenDSS's abort flag
-        self._loads.set(prev_res)
-        self._pvs.set(prev_pv)
-        self._set_taps(self._taps)
-        self._set_clock(self.step_count)
 
     def _set_clock(self, step: int) -> None:
         """Place OpenDSS time so that the next Solve (which first adds one step) lands on `step`."""
@@ -365,4 +506,3 @@ class Feeder:
             raise FeederError(str(exc), step) from exc
         if not self._solution.Converged:
             raise FeederError("power flow did not converge", step)
-

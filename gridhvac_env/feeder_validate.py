@@ -1,10 +1,11 @@
-"""Validation of the unmodified feeder against the IEEE published power flow (feeder area).
+"""Validation of an unmodified feeder against its reference power flow (feeder area).
 
-`validate` builds the unmodified IEEE 34-bus feeder from the project's tables, fixes the regulator
-taps at the published positions (RG10 12/5/5, RG11 13/11/12), solves one snapshot and compares every
-node of the published voltage profile (``feeders/ieee34/ieee_published_voltages.csv``) except the
-internal transformer node XF10. It also solves once with the regulator controls running free and
-reports the taps they settle on.
+`validate` builds the unmodified feeder from the project's tables, fixes the regulator taps at
+``published_tap`` (regulators.csv), solves one snapshot and compares every node of the feeder's
+reference voltage profile (``FeederSpec.validation``: IEEE 34 the IEEE published results, IEEE 123
+the EPRI OpenDSS model solved the same way) except the nodes the spec marks as not modelled. It
+also solves once with the regulator controls running free and reports the taps they settle on
+(and, where the reference has them, whether they are the reference's free-running taps).
 """
 
 from __future__ import annotations
@@ -14,40 +15,59 @@ import pandas as pd
 from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.feeder import TAP_STEP_PU
-from gridhvac_env.feeder_build import circuit_commands, read_network
-from gridhvac_env.paths import feeder_dir
-
-# IEEE document node name -> OpenDSS bus (regulator outputs); nodes without a model counterpart.
-IEEE_TO_MODEL_BUS = {"RG10": "814r", "RG11": "852r"}
-NOT_MODELLED = ("XF10",)
-VALIDATION_BOUND_PU = 0.001
+from gridhvac_env.feeder_build import as_spec, circuit_commands, phase_letters, read_network, read_table
+from gridhvac_env.types import FeederSpec
 
 
-def published_voltages(name: str = "ieee34") -> pd.DataFrame:
-    """The IEEE published voltage profile: node, phase (A/B/C), vmag_pu, vang_deg."""
-    return pd.read_csv(feeder_dir(name) / "ieee_published_voltages.csv", comment="#", dtype={"node": str})
+def published_voltages(feeder: str | FeederSpec = "ieee34") -> pd.DataFrame:
+    """The feeder's reference voltage profile: node, phase (A/B/C), vmag_pu, vang_deg."""
+    spec = as_spec(feeder)
+    df = read_table(spec.folder, spec.validation.reference_file, schema="reference_voltages")
+    df = df[["node", "phase", "vmag_pu", "vang_deg"]].copy()
+    df[["vmag_pu", "vang_deg"]] = df[["vmag_pu", "vang_deg"]].astype(float)
+    return df
 
 
-def _context(name: str):
+def _context(spec: FeederSpec):
     ctx = _DSS_PRIME.NewContext()
     ctx.AllowForms = False
-    ctx.Text.Commands(circuit_commands(name, modified=False))
+    ctx.Text.Commands(circuit_commands(spec, modified=False))
     return ctx
 
 
-def _regulator_taps(ctx, regulators: pd.DataFrame) -> dict[str, int]:
+def _regulator_taps(ctx, spec: FeederSpec) -> dict[str, int]:
     regs = ctx.ActiveCircuit.RegControls
     out = {}
-    for reg, bank, node in zip(regulators["regulator"], regulators["bank"], regulators["node"]):
-        regs.Name = f"c{reg}"
-        out[f"{bank}.{'ABC'[int(node) - 1]}"] = int(regs.TapNumber)
+    for name, element in spec.regulator_aliases.items():
+        regs.Name = element
+        out[name] = int(regs.TapNumber)
     return out
 
 
-def validate(name: str = "ieee34") -> dict:
-    """Compare the snapshot at the published taps with the IEEE results; JSON-ready dict."""
-    regs = read_network(name).regulators
-    ctx = _context(name)
+def free_running_taps(feeder: str | FeederSpec = "ieee34") -> dict[str, int]:
+    """Taps the regulators settle on in one snapshot with their controls running free
+    (``controlmode=static``, the spec's MaxControlIter and MaxTapChange)."""
+    spec = as_spec(feeder)
+    v = spec.validation
+    ctx = _context(spec)
+    if v.free_run_max_tap_change is not None:
+        regs = ctx.ActiveCircuit.RegControls
+        for element in spec.regulator_aliases.values():
+            regs.Name = element
+            regs.MaxTapChange = v.free_run_max_tap_change
+    ctx.Text.Command = f"set mode=snapshot controlmode=static maxcontroliter={v.free_run_max_control_iter}"
+    ctx.ActiveCircuit.Solution.Solve()
+    if not ctx.ActiveCircuit.Solution.Converged:
+        raise RuntimeError(f"{spec.name}: the free-running snapshot did not converge")
+    return _regulator_taps(ctx, spec)
+
+
+def validate(feeder: str | FeederSpec = "ieee34") -> dict:
+    """Compare the snapshot at the published taps with the reference; JSON-ready dict."""
+    spec = as_spec(feeder)
+    v = spec.validation
+    regs = read_network(spec).regulators
+    ctx = _context(spec)
     circuit = ctx.ActiveCircuit
     ctx.Text.Command = "set mode=snapshot controlmode=off"
     for reg, tap in zip(regs["regulator"], regs["published_tap"]):
@@ -56,23 +76,23 @@ def validate(name: str = "ieee34") -> dict:
         circuit.Transformers.Tap = 1.0 + TAP_STEP_PU * int(tap)
     circuit.Solution.Solve()
     if not circuit.Solution.Converged:
-        raise RuntimeError("validation snapshot did not converge")
-    node_names = [n.lower() for n in circuit.AllNodeNames]
+        raise RuntimeError(f"{spec.name}: validation snapshot did not converge")
+    node_index = {n.lower(): i for i, n in enumerate(circuit.AllNodeNames)}
     vmag = np.asarray(circuit.AllBusVmagPu)
     volts = np.asarray(circuit.AllBusVolts).reshape(-1, 2)
     vang = np.degrees(np.arctan2(volts[:, 1], volts[:, 0]))
 
-    ref = published_voltages(name)
+    ref = published_voltages(spec)
     nodes, mag_err, ang_err, skipped = [], [], [], []
     for row in ref.itertuples(index=False):
-        if row.node in NOT_MODELLED:
+        if row.node in v.not_modelled:
             skipped.append(f"{row.node}.{row.phase}")
             continue
-        bus = IEEE_TO_MODEL_BUS.get(row.node, row.node).lower()
+        bus = v.node_aliases.get(row.node, row.node).lower()
         key = f"{bus}.{'ABC'.index(row.phase) + 1}"
-        if key not in node_names:
-            raise RuntimeError(f"published node {row.node}.{row.phase} ({key}) is not in the model")
-        k = node_names.index(key)
+        if key not in node_index:
+            raise RuntimeError(f"reference node {row.node}.{row.phase} ({key}) is not in the model")
+        k = node_index[key]
         d_ang = (vang[k] - row.vang_deg + 180.0) % 360.0 - 180.0
         mag_err.append(abs(vmag[k] - row.vmag_pu))
         ang_err.append(abs(d_ang))
@@ -80,20 +100,31 @@ def validate(name: str = "ieee34") -> dict:
                       "vang_deg": round(float(vang[k]), 4), "published_vmag_pu": float(row.vmag_pu),
                       "published_vang_deg": float(row.vang_deg)})
 
-    free = _context(name)
-    free.Text.Command = "set mode=snapshot controlmode=static maxcontroliter=100"
-    free.ActiveCircuit.Solution.Solve()
-    return {
-        "feeder": name,
+    free = free_running_taps(spec)
+    out = {
+        "feeder": spec.name,
         "max_abs_err_pu": float(max(mag_err)),
         "mean_abs_err_pu": float(np.mean(mag_err)),
         "max_angle_err_deg": float(max(ang_err)),
         "n_nodes": len(nodes),
-        "bound_pu": VALIDATION_BOUND_PU,
-        "meets_bound": bool(max(mag_err) <= VALIDATION_BOUND_PU),
-        "published_taps": {f"{b}.{'ABC'[int(n) - 1]}": int(t)
+        "bound_pu": v.bound_pu,
+        "meets_bound": bool(max(mag_err) <= v.bound_pu),
+        "published_taps": {f"{b}.{phase_letters(n)}": int(t)
                            for b, n, t in zip(regs["bank"], regs["node"], regs["published_tap"])},
-        "free_running_taps": _regulator_taps(free, regs),
+        "free_running_taps": free,
         "skipped_nodes": skipped,
         "nodes": nodes,
     }
+    if v.compare_free_running_taps:
+        ref_free = {f"{b}.{phase_letters(n)}": int(t)
+                    for b, n, t in zip(regs["bank"], regs["node"], regs["reference_free_tap"])}
+        out["reference"] = v.reference
+        out["reference_free_running_taps"] = ref_free
+        out["free_running_taps_match"] = free == ref_free
+    return out
+
+
+def passed(result: dict) -> bool:
+    """Whether a `validate` result passes: within the bound (and the same free-running taps
+    where the reference has them)."""
+    return bool(result["meets_bound"] and result.get("free_running_taps_match", True))

@@ -11,9 +11,16 @@ def package_data_dir() -> Path:
     return Path(str(files("gridhvac_env.data")))
 
 
+def feeder_names() -> tuple[str, ...]:
+    """Names of the shipped feeders: the sub-packages of ``gridhvac_env.feeders`` (sorted)."""
+    root = files("gridhvac_env.feeders")
+    return tuple(sorted(p.name for p in root.iterdir()
+                        if p.is_dir() and p.joinpath("__init__.py").is_file() and not p.name.startswith("_")))
+
+
 def feeder_dir(name: str) -> Path:
     """Folder of the tables that describe feeder `name` (e.g. ``"ieee34"``)."""
-    known = ("ieee34",)
+    known = feeder_names()
     if name not in known:
         raise ValueError(f"unknown feeder {name!r}; known feeders: {', '.join(known)}")
     return Path(str(files("gridhvac_env.feeders").joinpath(name)))

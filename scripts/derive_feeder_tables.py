@@ -119,38 +119,64 @@ def derive(shared: Path) -> None:
     _write(OUT / "capacitors.csv", "Shunt capacitor banks (three-phase total kvar, rated kV L-L); fixed (no control).",
            ["capacitor", "bus", "nodes", "kvar", "kv"], rows)
 
+    # --- in-line transformers (XFM-1; the substation is described in circuit.toml) -------------
+    rows = []
+    tr, rc = mod2.Transformers, mod2.RegControls
+    mod2.Vsources.First
+    source_bus = mod2.ActiveCktElement.BusNames[0].split(".")[0]
+    regulated = set()
+    for i in range(1, rc.Count + 1):
+        rc.idx = i
+        regulated.add(rc.Transformer.lower())
+    for name in tr.AllNames:
+        tr.Name = name
+        buses = [b.split(".")[0] for b in mod2.ActiveCktElement.BusNames]
+        if name in regulated or source_bus in buses:      # regulators; the substation (circuit.toml)
+            continue
+        tr.Wdg = 1
+        high = (tr.kV, tr.kVA, tr.R, "delta" if tr.IsDelta else "wye")
+        tr.Wdg = 2
+        low = (tr.kV, tr.R, "delta" if tr.IsDelta else "wye")
+        assert math.isclose(high[2], low[1])
+        rows.append([name, mod2.ActiveCktElement.NumPhases, buses[0], buses[1], high[3], low[2],
+                     _num(high[0]), _num(low[0]), _num(high[1]), _num(tr.Xhl), _num(high[2])])
+    _write(OUT / "transformers.csv",
+           "In-line transformers: XFM-1, 24.9/4.16 kV 500 kVA grounded wye - grounded wye, R = 1.9 % (r_pct per\n"
+           "winding), X = 4.08 %. The substation (69/24.9 kV) is described in circuit.toml.",
+           ["transformer", "phases", "bus_high", "bus_low", "conn_high", "conn_low", "kv_high", "kv_low", "kva",
+            "xhl_pct", "r_pct"], rows)
+
     # --- regulators ---------------------------------------------------------------------------
     pub = {}
     with (shared / "IEEE34_published_regulator_taps.csv").open() as fh:
         for r in csv.DictReader(fh):
-            pub[(r["regulator"], r["phase"])] = r
+            pub[(r["from_node"], r["phase"])] = r
     rows = []
-    rc = mod2.RegControls
-    tr = mod2.Transformers
     for i in range(1, rc.Count + 1):
         rc.idx = i
         tr.Name = rc.Transformer
         buses = mod2.ActiveCktElement.BusNames
         b1, node = buses[0].split(".")
-        bank = "RG10" if b1 == "814" else "RG11"
         phase = "ABC"[int(node) - 1]
-        p = pub[(bank, phase)]
+        p = pub[(b1, phase)]
+        bank = p["regulator"]                        # the IEEE document's name of the bank
         assert math.isclose(float(p["vreg_120V_base"]), rc.ForwardVreg)
         assert math.isclose(float(p["R_volt"]), rc.ForwardR) and math.isclose(float(p["X_volt"]), rc.ForwardX)
         tr.Wdg = 1
         kv, kva, r_pct = tr.kV, tr.kVA, tr.R
-        rows.append([tr.Name.upper(), bank, b1, buses[1].split(".")[0], node, _num(kv), _num(kva),
+        rows.append([tr.Name.upper(), rc.Name, bank, b1, buses[1].split(".")[0], node, _num(kv), _num(kva),
                      _num(tr.Xhl), _num(r_pct), _num(rc.ForwardVreg), _num(rc.ForwardBand),
                      _num(rc.PTratio), _num(rc.CTPrimary), _num(rc.ForwardR), _num(rc.ForwardX),
                      _num(rc.Delay), _num(rc.TapDelay), int(p["tap"])])
     _write(OUT / "regulators.csv",
-           "Single-phase step regulators (two banks of three, +/-16 steps of 0.625 %). vreg_v/band_v/r_v/x_v on the\n"
+           "Single-phase step regulators (two banks of three, +/-16 steps of 0.625 %). regcontrol: the OpenDSS\n"
+           "RegControl element; bank: the IEEE document's name. vreg_v/band_v/r_v/x_v on the\n"
            "120 V base (line-drop compensator R and X in volts); pt_ratio, ct_primary_a as published. delay_s: time\n"
            "delay of the first tap change (RG10 15 s = OpenDSS default, RG11 30 s as in the Mod 2 model; the IEEE\n"
            "document gives none); tap_delay_s: delay between consecutive taps. published_tap: IEEE result.\n"
            "kv/kva/xhl_pct/r_pct: the regulator's series transformer (nearly ideal, as in the Mod 2 model).",
-           ["regulator", "bank", "bus1", "bus2", "node", "kv", "kva", "xhl_pct", "r_pct", "vreg_v", "band_v",
-            "pt_ratio", "ct_primary_a", "r_v", "x_v", "delay_s", "tap_delay_s", "published_tap"], rows)
+           ["regulator", "regcontrol", "bank", "bus1", "bus2", "node", "kv", "kva", "xhl_pct", "r_pct", "vreg_v",
+            "band_v", "pt_ratio", "ct_primary_a", "r_v", "x_v", "delay_s", "tap_delay_s", "published_tap"], rows)
 
     # --- published voltage profile (reference for validation) ---------------------------------
     rows = []
