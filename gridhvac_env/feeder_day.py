@@ -4,8 +4,8 @@ Used by ``gridhvac feeder day``, ``gridhvac bench feeder`` and the feeder tests;
 involved. Profiles (1-minute, `STEPS_PER_DAY` steps):
 
 - residential load: a smooth summer-day shape (two cosine harmonics: night trough, afternoon/evening
-  peak at about 17:30 from air-conditioning), scaled so its peak equals each load's Table IV
-  ``max_load_kw``;
+  peak at about 17:30 from air-conditioning), scaled so its peak equals each load's
+  ``max_load_kw`` (IEEE 34: Table IV);
 - PV: a pvlib clear-sky day (Ineichen model at the project site, `constants.SITE_*`) turned into power
   by pvlib's PVWatts DC model for a horizontal array at 25 °C cell temperature, scaled to each PV
   system's rating (kW at 1000 W/m²).
@@ -27,7 +27,7 @@ from gridhvac_env.constants import (
     STEP_MINUTES,
     STEPS_PER_DAY,
 )
-from gridhvac_env.feeder import Feeder
+from gridhvac_env.feeder import INJECTION_LIMIT_FACTOR, Feeder
 from gridhvac_env.metrics import episode_metrics
 
 DEFAULT_DAY = "2023-07-15"
@@ -55,29 +55,32 @@ def clear_sky_pv_per_kw(day: str = DEFAULT_DAY, steps: int = STEPS_PER_DAY) -> n
 
 @dataclass(frozen=True)
 class DayProfiles:
-    residential_kw: np.ndarray   # (T, 14) kW per residential load
-    pv_kw: np.ndarray            # (T, 18) kW per PV system
+    residential_kw: np.ndarray   # (T, n_loads) kW per residential load
+    pv_kw: np.ndarray            # (T, n_pv) kW per PV system
 
 
 def day_profiles(feeder: Feeder, day: str = DEFAULT_DAY, steps: int = STEPS_PER_DAY,
                  pv_scale: float = 1.0) -> DayProfiles:
-    """The smooth load + clear-sky PV profiles of `feeder`'s Table IV loads and PV systems."""
+    """The smooth load + clear-sky PV profiles of `feeder`'s residential loads and PV systems."""
     if not 1 <= steps <= STEPS_PER_DAY:
         raise ValueError(f"steps must be in 1..{STEPS_PER_DAY}, got {steps}")
-    if pv_scale < 0:
-        raise ValueError(f"pv_scale must be >= 0, got {pv_scale}")
+    if not (np.isfinite(pv_scale) and pv_scale >= 0):
+        raise ValueError(f"pv_scale must be a finite number >= 0, got {pv_scale}")
     minutes = np.arange(steps) * STEP_MINUTES
     t = feeder.tables
     res = residential_shape(minutes)[:, None] * t.max_load_kw[None, :]
     pv = clear_sky_pv_per_kw(day, steps)[:, None] * t.pv_kw_rated[None, :] * pv_scale
+    if (pv > INJECTION_LIMIT_FACTOR * t.pv_kw_rated[None, :]).any():
+        raise ValueError(f"pv_scale {pv_scale:g} puts PV above {INJECTION_LIMIT_FACTOR:g} x its rating "
+                         "(not a physical injection)")
     return DayProfiles(residential_kw=res, pv_kw=pv)
 
 
 @dataclass
 class DayRecord:
     voltages_pu: np.ndarray      # (T, n_nodes)
-    taps: np.ndarray             # (T, 6)
-    initial_taps: np.ndarray     # (6,)
+    taps: np.ndarray             # (T, n_regs)
+    initial_taps: np.ndarray     # (n_regs,)
     substation_kw: np.ndarray    # (T,)
     losses_kw: np.ndarray        # (T,)
     wall_s: float
@@ -131,12 +134,12 @@ def plot_day(feeder: Feeder, record: DayRecord, path: str) -> None:
     for lim in (ANSI_LOW_PU, ANSI_HIGH_PU):
         ax_v.axhline(lim, color="red", lw=1.2)
     ax_v.set_ylabel("node voltage (p.u.)")
-    ax_v.set_title("Modified IEEE 34-bus feeder, smooth load + clear-sky PV")
+    ax_v.set_title(f"Modified {feeder.spec.title} feeder, smooth load + clear-sky PV")
     for j, name in enumerate(feeder.regulator_names):
         ax_t.step(hours, record.taps[:, j], where="post", label=name)
     ax_t.set_ylabel("tap position")
     ax_t.set_xlabel("hour of day")
-    ax_t.legend(ncol=6, fontsize=8)
+    ax_t.legend(ncol=min(len(feeder.regulator_names), 7), fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -1,9 +1,9 @@
 """`gridhvac bench feeder`: per-step time of the Feeder API vs a bare dss-python loop.
 
 Both run the same day (smooth residential load + clear-sky PV, `gridhvac_env.feeder_day`) on the same
-modified circuit in their own OpenDSS contexts and do the same work per step: set 14 load kW and
-18 PV kW in bulk (C-API batch), one time-step solve, read all node voltages, the 6 taps, substation
-power and losses. The bare loop (`BareOpenDSSLoop`, public: the env benchmark uses it too) has none of the Feeder's checks, copies or bookkeeping. Each run is
+modified circuit (``--feeder``, default ieee34) in their own OpenDSS contexts and do the same work
+per step: set the residential load kW and PV kW in bulk (C-API batch), one time-step solve, read
+all node voltages, the taps, substation power and losses. The bare loop (`BareOpenDSSLoop`, public: the env benchmark uses it too) has none of the Feeder's checks, copies or bookkeeping. Each run is
 timed as a whole day; the result is the median over `--repeats` runs (interleaved). Both settle
 the same way before the day (as `Feeder.reset`), and the JSON says whether they ended on
 bit-identical voltages.
@@ -24,25 +24,28 @@ from gridhvac_env.feeder_day import day_profiles
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from gridhvac_env.paths import feeder_names
+
+    parser.add_argument("--feeder", default="ieee34", choices=feeder_names(), help="feeder (default: ieee34)")
     parser.add_argument("--steps", type=int, default=STEPS_PER_DAY, help="steps per run (default: 1440)")
     parser.add_argument("--repeats", type=int, default=5, help="runs of each loop (default: 5)")
 
 
 class BareOpenDSSLoop:
-    """The reference of the feeder and env benchmarks: the modified IEEE 34 circuit of a
+    """The reference of the feeder and env benchmarks: the modified circuit of a
     `Feeder` (same commands, its own OpenDSS context) driven directly through dss-python and
     the C-API batch calls, with none of the Feeder's checks, copies or bookkeeping.
 
     ``settle(res0_kw, pv0_kw)`` does what ``Feeder.reset(res0_kw, pv0_kw)`` does (taps at
     neutral, STATIC daily solve at minute 0, then TIME mode); ``step(res_kw, pv_kw)`` is one
-    bare step: batch-set the 14 load kW and 18 PV kW, one time-step ``Solve``, read all node
+    bare step: batch-set the load kW and PV kW, one time-step ``Solve``, read all node
     voltages (returned), the regulator taps, substation power and losses. ``run`` times a
     whole day, ``step_seconds`` every step.
     """
 
     def __init__(self, feeder: Feeder):
         self.ctx = _DSS_PRIME.NewContext()
-        self.ctx.Text.Commands(circuit_commands(feeder.name, modified=True))
+        self.ctx.Text.Commands(circuit_commands(feeder.spec, modified=True))
         self.circuit = self.ctx.ActiveCircuit
         self.sol = self.circuit.Solution
         self.loads = _Batch(self.ctx, "Load", feeder.tables.load_names, "kW")
@@ -79,7 +82,7 @@ class BareOpenDSSLoop:
         return v
 
     def run(self, res: np.ndarray, pv: np.ndarray) -> tuple[float, np.ndarray]:
-        """Settle on row 0, then the timed day (rows of `res` (T, 14), `pv` (T, 18));
+        """Settle on row 0, then the timed day (rows of `res` (T, n_loads), `pv` (T, n_pv));
         (seconds, last node voltages)."""
         self.settle(res[0], pv[0])
         step = self.step
@@ -118,7 +121,7 @@ def run(args: argparse.Namespace) -> dict:
     steps, repeats = int(getattr(args, "steps", STEPS_PER_DAY)), int(getattr(args, "repeats", 5))
     if repeats < 1:
         raise ValueError("repeats must be >= 1")
-    feeder = Feeder()
+    feeder = Feeder(getattr(args, "feeder", "ieee34"))
     prof = day_profiles(feeder, steps=steps)
     bare = BareOpenDSSLoop(feeder)
     t_feeder, t_bare, same = [], [], True
@@ -134,6 +137,7 @@ def run(args: argparse.Namespace) -> dict:
         "bare_opendss_step_us": round(b_us, 2),
         "overhead_ratio": round(f_us / b_us, 4),
         "same_voltages": same,     # both loops ended on bit-identical node voltages
+        "feeder": feeder.name,
         "steps": steps,
         "repeats": repeats,
     }

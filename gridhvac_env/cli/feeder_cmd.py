@@ -1,4 +1,4 @@
-"""`gridhvac feeder validate|day`: check the IEEE 34-bus feeder and simulate a day of it."""
+"""`gridhvac feeder validate|day`: check a feeder against its reference and simulate a day of it."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ from gridhvac_env.cli._common import print_json
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from gridhvac_env.feeder_validate import validate
+    from gridhvac_env.feeder_validate import passed, validate
 
     result = validate(args.feeder)
     if args.summary:
         result = {k: v for k, v in result.items() if k != "nodes"}
     print_json(result)
-    return 0 if result["meets_bound"] else 1
+    return 0 if passed(result) else 1
 
 
 def _day(args: argparse.Namespace) -> int:
@@ -40,34 +40,40 @@ def _day(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("feeder", help="validate the IEEE 34-bus feeder; simulate a day of the modified feeder",
-                       description="The IEEE 34-bus feeder on OpenDSS (dss-python).")
+    from gridhvac_env.paths import feeder_names
+
+    names = feeder_names()
+    p = sub.add_parser("feeder", help="validate a feeder (IEEE 34, IEEE 123) against its reference; "
+                                      "simulate a day of the modified feeder",
+                       description=f"The distribution feeders on OpenDSS (dss-python): {', '.join(names)}.")
     fsub = p.add_subparsers(dest="feeder_command", metavar="ACTION", required=True)
 
     v = fsub.add_parser(
-        "validate", help="compare the unmodified feeder with the IEEE published voltages",
-        description="Solve the unmodified IEEE 34-bus feeder as a snapshot with the regulator taps fixed "
-                    "at the published positions (RG10 12/5/5, RG11 13/11/12) and compare every node of "
-                    "the IEEE voltage profile (except the internal transformer node XF10). Prints JSON "
-                    "(max/mean magnitude error in p.u., max angle error in degrees, per-node values, and "
-                    "the taps the regulators settle on when their controls run free). Exit code 1 if "
-                    "max_abs_err_pu exceeds 0.001.")
-    v.add_argument("feeder", nargs="?", default="ieee34", help="feeder name (default: ieee34)")
+        "validate", help="compare the unmodified feeder with its reference power flow",
+        description="Solve the unmodified feeder as a snapshot with the regulator taps fixed at the published "
+                    "positions and compare every node of its reference voltage profile: ieee34, the IEEE "
+                    "published results (taps RG10 12/5/5, RG11 13/11/12; the internal transformer node XF10 "
+                    "has no model counterpart), bound 0.001 p.u.; ieee123, EPRI's OpenDSS model solved the "
+                    "same way (Kersting's posted taps), bound 1e-6 p.u., plus the same free-running taps. "
+                    "Prints JSON (max/mean magnitude error in p.u., max angle error in degrees, per-node "
+                    "values, and the taps the regulators settle on when their controls run free). Exit code 1 "
+                    "if the check fails.")
+    v.add_argument("feeder", nargs="?", default="ieee34", choices=names, help="feeder name (default: ieee34)")
     v.add_argument("--json", action="store_true", help="print JSON (the only output format)")
     v.add_argument("--summary", action="store_true", help="leave out the per-node list")
     v.set_defaults(func=_validate)
 
     d = fsub.add_parser(
         "day", help="simulate 1440 one-minute steps of the modified feeder and print grid metrics",
-        description="Drive the paper's modified feeder (Table IV residential loads and PV) for a day with a "
-                    "smooth residential load shape scaled to each load's peak and a pvlib clear-sky PV "
+        description="Drive the modified feeder (its residential loads and PV: Table IV on ieee34) for a day with "
+                    "a smooth residential load shape scaled to each load's peak and a pvlib clear-sky PV "
                     "profile, through the Feeder API, and print the episode metrics as JSON "
                     "(tap_changes_total, tap_changes_by_regulator, vfi_mean, violations, net energy, ...).")
-    d.add_argument("feeder", nargs="?", default="ieee34", help="feeder name (default: ieee34)")
+    d.add_argument("feeder", nargs="?", default="ieee34", choices=names, help="feeder name (default: ieee34)")
     d.add_argument("--day", default="2023-07-15", help="date of the clear-sky PV day (default: 2023-07-15)")
     d.add_argument("--steps", type=int, default=1440, help="number of 1-minute steps (default: 1440)")
     d.add_argument("--pv-scale", type=float, default=1.0,
-                   help="multiplier on every PV rating (default: 1.0 = Table IV sizes)")
+                   help="multiplier on every PV rating (default: 1.0 = the tables' sizes)")
     d.add_argument("--plot", metavar="PNG", default=None, help="also write voltages and taps to this PNG")
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
     d.add_argument("--json", action="store_true", help="print JSON (the only output format)")
