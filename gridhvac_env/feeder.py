@@ -175,7 +175,7 @@ class Feeder:
         self.bus_names: tuple[str, ...] = tuple(dict.fromkeys(n.split(".")[0] for n in self.node_names))
         self.node_bus_index = np.array([self.bus_names.index(n.split(".")[0]) for n in self.node_names])
         # Customer nodes exclude the buses the (nearly ideal) source holds at its set point (IEEE 34:
-        # sourcebus and 800 at 1.05 pu) and model-only buses (open switch ends): no customer sees
+        # the 69 kV source bus and bus 800 at 1.05 pu) and model-only buses (open switch ends): no customer sees
         # those voltages, and counting them as violations is an artifact.
         self.source_held_buses: tuple[str, ...] = self.spec.source_held_buses
         self.customer_node_mask = np.array([self.spec.is_customer_node(n) for n in self.node_names])
@@ -322,7 +322,7 @@ class Feeder:
             self._check_voltage_range(None)
             self._caps = self._read_capacitors()
         except FeederError as exc:
-            raise FeederError(f"{exc.cause} (during reset to minute {start_minute})") from exc
+            raise type(exc)(f"{exc.cause} (during reset to minute {start_minute})") from exc
         except DSSException as exc:
             raise FeederError(f"{exc} (during reset to minute {start_minute})") from exc
         self._reset_inputs, self._start_step = (res, pv), start_step
@@ -443,6 +443,7 @@ class Feeder:
             self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=static"
             self._circuit.CtrlQueue.ClearQueue()
             sol.MaxControlIterations = RESET_MAX_CONTROL_ITER
+            sol.MaxIterations = self._max_iterations
             self._set_clock(start_step)
             self._solve(step=None)
         finally:

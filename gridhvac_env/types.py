@@ -50,8 +50,8 @@ class FeederSpec:
     source_bus: str                          # bus of the OpenDSS source (Vsource)
     source_held_buses: tuple[str, ...]       # buses the source holds at its set point (no customer)
     no_customer_buses: tuple[str, ...]       # other model buses no customer sees (open switch ends)
-    regulator_aliases: Mapping[str, str]     # display name ("RG10.A") -> OpenDSS RegControl element
-    regulator_banks: Mapping[str, tuple[str, ...]]   # bank ("RG10") -> its RegControl elements
+    regulator_aliases: Mapping[str, str]     # display name "<bank>.<phases>" -> RegControl element
+    regulator_banks: Mapping[str, tuple[str, ...]]   # bank -> its RegControl elements
     panel_loads: tuple[str, ...]             # residential loads the "panel" figures show
     validation: FeederValidation
     prepare_network: Callable[[FeederNetwork], FeederNetwork] | None = None
@@ -60,7 +60,7 @@ class FeederSpec:
 
     @property
     def panel_load(self) -> str:
-        """The residential load of the default panel figure (IEEE 34: S890)."""
+        """The residential load of the default panel figure (IEEE 34: its bus 890 load)."""
         return self.panel_loads[0]
 
     @property

@@ -43,7 +43,7 @@ def _write(path: Path, comment: str, header: list[str], rows: list[list]) -> Non
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(header)
         w.writerows(rows)
-    print(f"wrote {path.relative_to(REPO)} ({len(rows)} rows)")
+    print(f"wrote {path} ({len(rows)} rows)")
 
 
 def _compile(path: Path):
@@ -191,9 +191,13 @@ def derive(shared: Path) -> None:
 
 
 def main() -> None:
+    global OUT
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shared", type=Path, default=DEFAULT_SHARED, help="folder with the reference files")
-    derive(ap.parse_args().shared)
+    ap.add_argument("--out", type=Path, default=OUT, help="folder to write (default: feeders/ieee34)")
+    args = ap.parse_args()
+    OUT = args.out.resolve()
+    derive(args.shared)
 
 
 if __name__ == "__main__":

@@ -63,7 +63,7 @@ def _write(path: Path, comment: str, header: list[str], rows: list[list], source
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(header)
         w.writerows(rows)
-    print(f"wrote {path.relative_to(REPO)} ({len(rows)} rows)")
+    print(f"wrote {path} ({len(rows)} rows)")
 
 
 def _num(x: float, nd: int = 12) -> float:
@@ -121,7 +121,7 @@ def derive_network(shared: Path) -> None:
           f"voltage_bases_kv = [{bases}]\n"
           "load_vminpu = 0.85        # loads keep their model down to 0.85 pu, as on IEEE 34 (the reference\n"
           "                          # model's default is 0.95; its solution stays above, so both agree)\n")
-    print(f"wrote {(OUT / 'circuit.toml').relative_to(REPO)}")
+    print(f"wrote {OUT / 'circuit.toml'}")
 
     # --- lines and switches -------------------------------------------------------------------
     ln = c.Lines
@@ -315,9 +315,12 @@ def derive_layout() -> None:
 
 
 def main() -> None:
+    global OUT
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shared", type=Path, default=DEFAULT_SHARED, help="folder with EPRI's IEEE 123 model")
-    shared = ap.parse_args().shared
+    ap.add_argument("--out", type=Path, default=OUT, help="folder to write (default: feeders/ieee123)")
+    args = ap.parse_args()
+    shared, OUT = args.shared, args.out.resolve()
     OUT.mkdir(exist_ok=True)
     derive_network(shared)
     derive_layout()

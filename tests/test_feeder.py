@@ -234,3 +234,68 @@ def test_bench_feeder_reports_the_three_numbers():
     out = bench.run(argparse.Namespace(steps=20, repeats=1))
     assert {"feeder_step_us", "bare_opendss_step_us", "overhead_ratio"} <= set(out)
     assert out["same_voltages"] is True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (SHARED / "reference" / "ieee34").is_dir(), reason="../shared (reference files) not present")
+def test_derive_script_reproduces_the_shipped_ieee34_tables(tmp_path):
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[1]
+    subprocess.run([sys.executable, str(repo / "scripts" / "derive_feeder_tables.py"), "--out", str(tmp_path)],
+                   check=True, capture_output=True)
+    for p in tmp_path.iterdir():
+        assert p.read_bytes() == (repo / "feeders" / "ieee34" / p.name).read_bytes(), p.name
+
+
+def test_regulator_delay_s_overrides_banks_and_refuses_unknown_ones():
+    f = Feeder(regulator_delay_s={"RG11": 90})
+    assert f.regulator_banks == ("RG10", "RG11")
+    assert f.regulator_delay_s == {"RG10": 15.0, "RG11": 90.0}
+    rc = f._circuit.RegControls  # noqa: SLF001 - the value OpenDSS holds
+    rc.Name = f.spec.regulator_banks["RG11"][0]
+    assert rc.Delay == 90.0
+    for bad, msg in [({"RG12": 30.0}, "valid: RG10, RG11"), ({"RG10": -1}, "finite"),
+                     ({"RG10": float("nan")}, "finite"), ([("RG10", 1.0)], "mapping")]:
+        with pytest.raises(ValueError, match=msg):
+            Feeder(regulator_delay_s=bad)
+    # a first-tap delay longer than the 1-minute step makes the taps lag (docs/feeder.md)
+    prof = day_profiles(f, steps=720)
+    slow, ref = run_day(Feeder(regulator_delay_s={"RG10": 150.0, "RG11": 150.0}), prof), run_day(Feeder(), prof)
+    assert not np.array_equal(slow.taps, ref.taps)
+
+
+def test_feeder_specs_are_discovered_and_carry_the_ieee34_facts():
+    from gridhvac_env.feeders import feeder_names, feeder_spec
+    from gridhvac_env.paths import feeder_dir
+
+    assert {"ieee34", "ieee123"} <= set(feeder_names())
+    spec = feeder_spec("ieee34")
+    assert spec.panel_load == "S890" and spec.title == "IEEE 34-bus"
+    assert spec.regulator_aliases["RG10.A"] == "creg1a" and spec.regulator_banks["RG11"] == ("creg2a", "creg2b", "creg2c")
+    assert spec.source_held_buses == ("sourcebus", "800") and not spec.is_customer_node("800.1")
+    assert spec.is_customer_node("890.2")
+    with pytest.raises(ValueError, match="known feeders: .*ieee123.*ieee34"):
+        feeder_dir("ieee13")
+    with pytest.raises(ValueError, match="known feeders"):
+        Feeder("ieee13")
+
+
+# Feeder-specific names may appear only in the feeder packages and tests. The files of other
+# areas listed here still carry them until the coordinator wires the FeederSpec API in (report).
+FEEDER_LITERALS = ("S890", "RG10", "sourcebus")
+PENDING_OTHER_OWNERS = {"gridhvac_env/plots.py", "gridhvac_env/cli/homes_cmd.py", "baselines/figures.py",
+                        "gridhvac_env/scenarios.py", "gridhvac_env/pv.py", "gridhvac_env/cli/simulate_cmd.py",
+                        "agents/base.py"}
+
+
+def test_no_feeder_specific_literal_outside_the_feeder_packages():
+    repo = Path(__file__).resolve().parents[1]
+    offenders = set()
+    for top in ("gridhvac_env", "agents", "baselines", "leaderboard"):
+        for path in (repo / top).rglob("*.py"):
+            rel = path.relative_to(repo).as_posix()
+            if any(lit in path.read_text() for lit in FEEDER_LITERALS):
+                offenders.add(rel)
+    assert offenders <= PENDING_OTHER_OWNERS, sorted(offenders - PENDING_OTHER_OWNERS)

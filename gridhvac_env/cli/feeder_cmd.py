@@ -52,8 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "validate", help="compare the unmodified feeder with its reference power flow",
         description="Solve the unmodified feeder as a snapshot with the regulator taps fixed at the published "
                     "positions and compare every node of its reference voltage profile: ieee34, the IEEE "
-                    "published results (taps RG10 12/5/5, RG11 13/11/12; the internal transformer node XF10 "
-                    "has no model counterpart), bound 0.001 p.u.; ieee123, EPRI's OpenDSS model solved the "
+                    "published results at the published taps (one internal transformer node has no model "
+                    "counterpart), bound 0.001 p.u.; ieee123, EPRI's OpenDSS model solved the "
                     "same way (Kersting's posted taps), bound 1e-6 p.u., plus the same free-running taps. "
                     "Prints JSON (max/mean magnitude error in p.u., max angle error in degrees, per-node "
                     "values, and the taps the regulators settle on when their controls run free). Exit code 1 "
