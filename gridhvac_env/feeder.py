@@ -197,6 +197,8 @@ class Feeder:
         self._pv_limit_kw = INJECTION_LIMIT_FACTOR * self.tables.pv_kw_rated[:n_pv]      # (n_pv,)
 
         self._v_pu = np.zeros(len(self.node_names))                        # (n_nodes,)
+        self._v_u64 = self._v_pu.view(np.uint64)                            # (n_nodes,) same memory
+        self._v_lo_bits = np.full(len(self.node_names), _V_LO_BITS)         # (n_nodes,) bits(0.5)
         self._v_bits = np.zeros(len(self.node_names), dtype=np.uint64)     # (n_nodes,) range test
         self._taps = np.zeros(len(self.regulator_names), dtype=np.int64)   # (n_regs,)
         self._caps = np.zeros(len(self.capacitor_names), dtype=np.int64)
@@ -273,7 +275,7 @@ class Feeder:
     def _check_voltage_range(self, step: int | None) -> None:
         """ImplausibleSolution if a node voltage is outside `V_PHYSICAL_PU` (or NaN); the test
         is one subtraction and one reduction on the bit patterns (see `_V_LO_BITS`)."""
-        np.subtract(self._v_pu.view(np.uint64), _V_LO_BITS, out=self._v_bits)
+        np.subtract(self._v_u64, self._v_lo_bits, out=self._v_bits)
         if _MAX_REDUCE(self._v_bits) <= _V_SPAN_BITS:
             return
         v = self._v_pu
@@ -352,7 +354,9 @@ class Feeder:
         try:
             self._solve(k)
             self._read_state()
-            self._check_voltage_range(k)
+            np.subtract(self._v_u64, self._v_lo_bits, out=self._v_bits)   # = _check_voltage_range
+            if _MAX_REDUCE(self._v_bits) > _V_SPAN_BITS:                  # (inlined: per step)
+                self._check_voltage_range(k)
         except FeederError as exc:
             self._restore(exc)
             raise

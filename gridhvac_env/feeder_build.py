@@ -343,7 +343,8 @@ def phase_letters(nodes: str) -> str:
 def regulator_facts(folder: Path) -> tuple[dict[str, str], dict[str, tuple[str, ...]]]:
     """(display name "<bank>.<phases>" -> RegControl element, bank -> its RegControl elements)."""
     regs = read_table(folder, "regulators.csv")
-    aliases = {f"{b}.{phase_letters(n)}": rc.lower() for b, n, rc in zip(regs["bank"], regs["node"], regs["regcontrol"])}
+    aliases = {f"{b}.{phase_letters(n)}": rc.lower()
+               for b, n, rc in zip(regs["bank"], regs["node"], regs["regcontrol"])}
     if len(aliases) != len(regs):
         raise FeederTableError(f"{folder / 'regulators.csv'}: two regulators share a bank and phase")
     banks: dict[str, tuple[str, ...]] = {}
@@ -474,7 +475,8 @@ def _load_commands(spec: FeederSpec, net: FeederNetwork, modified: bool, vmin: f
     replaced = dict(zip(tables.ieee_load, range(len(tables.load_names))))
     missing = sorted(set(replaced) - set(ieee.index))
     if missing:
-        raise FeederTableError(f"{spec.folder / 'residential_loads.csv'}: replaces loads that loads.csv lacks: {missing}")
+        raise FeederTableError(f"{spec.folder / 'residential_loads.csv'}: replaces loads that loads.csv lacks: "
+                               f"{missing}")
     cmds = []
     for n, r in ieee.iterrows():
         if n not in replaced:  # non-residential: unchanged, default daily shape
