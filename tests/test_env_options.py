@@ -135,7 +135,7 @@ def test_regulator_delay_is_set_in_opendss_per_bank():
         got[element] = regs.Delay
     assert sorted(got.values()) == [15.0, 15.0, 15.0, 90.0, 90.0, 90.0]
     assert Feeder().regulator_delay_s == {"RG10": 15.0, "RG11": 30.0}
-    with pytest.raises(ValueError, match=r"unknown regulator bank\(s\) \['REG1A'\] in regulator_delay_s; valid: RG10, RG11"):
+    with pytest.raises(ValueError, match=r"regulator_delay_s names unknown regulator bank\(s\) \['REG1A'\]; valid: RG10, RG11"):
         Feeder(regulator_delay_s={"REG1A": 1.0})
 
 
