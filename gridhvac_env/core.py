@@ -407,6 +407,7 @@ class CoSimulation:
             self.forecast_seed = int(rng.integers(2**63))
         self.t_air_c, self.t_mass_c = t_air, t_mass
         self.ac_on = np.ascontiguousarray(ac_on, dtype=bool)
+        self.initial_ac_on = self.ac_on.copy()        # (n,) state at reset: metrics' first switch
         self.minutes_in_state = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
         # The regulators settle (static solve) on the homes' load of the start minute.
         _, _, hvac0 = self.thermal.step(t_air, t_mass, self.ac_on, d.t_out_c[m0],

@@ -51,12 +51,16 @@ def test_metrics_equal_recomputation_from_timeseries(env_id):
         comfort_high_c=np.array([ts.attrs["comfort_high_c"][h] for h in homes]),
         home_weight=np.array([ts.attrs["home_weight"][h] for h in homes]),
         hvac_kw=columns(ts, "hvac_kw").to_numpy(),
+        ac_on=columns(ts, "ac_on").to_numpy().astype(bool),
+        initial_ac_on=np.array([ts.attrs["initial_ac_on"][h] for h in homes], dtype=bool),
+        home_load_index=np.array([list(t.load_names).index(ts.attrs["home_load"][h]) for h in homes]),
     )
     assert info["metrics"] == recomputed == env.metrics()
     assert set(recomputed) == {
-        "net_energy_kwh", "net_energy_kwh_by_bus", "self_consumption", "vfi_mean", "vfi_by_bus",
-        "violations", "tap_changes_total", "tap_changes_by_regulator",
-        "comfort_violation_deg_h", "hvac_energy_kwh", "steps"}
+        "net_energy_kwh", "net_energy_kwh_by_bus", "pv_exported_kwh", "self_consumption",
+        "vfi_mean", "vfi_by_bus", "vfi_tap_minutes_share", "violations", "tap_changes_total",
+        "tap_changes_by_regulator", "comfort_hot_deg_h", "comfort_cold_deg_h",
+        "comfort_violation_deg_h", "hvac_energy_kwh", "synchrony", "steps"}
     # an independent look at the same frame: net energy = Σ max(net, 0) Δt
     net = columns(ts, "net_kw").clip(lower=0).to_numpy().sum() / 60.0
     assert recomputed["net_energy_kwh"] == pytest.approx(net, rel=1e-12)

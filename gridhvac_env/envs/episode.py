@@ -3,31 +3,36 @@ as a pandas time series.
 
 Time-series columns (one row per simulated minute; index ``minute`` = minute of day):
 
-=========================  ===========================================================
-column                     meaning
-=========================  ===========================================================
-``t_out_c``                outdoor temperature, °C
-``ghi_w_m2``               global horizontal irradiance (the day's, no offset), W/m²
-``v_pu:<bus.phase>``       every node's voltage magnitude after the solve, p.u.
-``res_kw:<load>``          residential kW sent to each Table IV load (homes x weight)
-``pv_kw:<pv system>``      PV power of each of the 18 PV systems, kW
-``pvload_kw:<load>``       PV summed onto each load, kW
-``net_kw:<load>``          ``res_kw - pvload_kw`` (negative = export), kW
-``tap:<regulator>``        regulator tap position after the step (-16..16)
-``cap:<capacitor>``        capacitor in service (0/1)
-``hvac_kw_total``          HVAC power of all represented homes, kW
-``comfort_violation_c``    mean over represented homes of °C outside the band
-``reward_mean``            mean reward over homes
-``n_overridden``           homes whose request the lockout overrode
-``t_in_c:<agent>``         indoor temperature of sampled homes, °C (``homes="all"``: all)
-``ac_on:<agent>``          their AC state (0/1)
-``hvac_kw:<agent>``        their HVAC power (one home), kW
-=========================  ===========================================================
+===========================  ===========================================================
+column                       meaning
+===========================  ===========================================================
+``t_out_c``                  outdoor temperature, °C
+``ghi_w_m2``                 global horizontal irradiance (the day's, no offset), W/m²
+``v_pu:<bus.phase>``         every node's voltage magnitude after the solve, p.u.
+``res_kw:<load>``            residential kW sent to each Table IV load (homes x weight)
+``pv_kw:<pv system>``        PV power of each of the 18 PV systems, kW
+``pvload_kw:<load>``         PV summed onto each load, kW
+``net_kw:<load>``            ``res_kw - pvload_kw`` (negative = export), kW
+``tap:<regulator>``          regulator tap position after the step (-16..16)
+``cap:<capacitor>``          capacitor in service (0/1)
+``hvac_kw_total``            HVAC power of all represented homes, kW
+``comfort_violation_c``      mean over represented homes of °C outside the band
+``comfort_hot_c``            the part above the band (``comfort_cold_c``: below it), °C
+``switching_homes:<load>``   represented homes of the load whose applied AC state changed
+                             this minute (the first minute: against the state at reset)
+``reward_mean``              mean reward over homes
+``n_overridden``             homes whose request the lockout overrode
+``t_in_c:<agent>``           indoor temperature of sampled homes, °C (``homes="all"``: all)
+``ac_on:<agent>``            their AC state (0/1)
+``hvac_kw:<agent>``          their HVAC power (one home), kW
+===========================  ===========================================================
 
 ``DataFrame.attrs`` carries what is constant over the episode: ``initial_taps`` (taps
 before the first step), ``comfort_low_c`` / ``comfort_high_c`` / ``home_weight`` of the
-homes in the columns (dicts by agent), ``load_bus`` (load -> bus), ``day``, ``scenario``,
-``layout``.
+homes in the columns (dicts by agent), ``initial_ac_on`` (their AC state at reset, 0/1),
+``home_load`` (their load), ``load_homes`` (represented homes of each load), ``load_bus``
+(load -> bus), ``day``, ``scenario``, ``layout``. Every metric can be recomputed from the
+frame (``homes="all"``) with :func:`gridhvac_env.metrics.episode_metrics` (tested).
 """
 
 from __future__ import annotations
@@ -72,6 +77,9 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
         comfort_high_c=core.comfort_high_c,
         home_weight=core.weight,
         hvac_kw=rec.hvac_kw[:k],
+        ac_on=rec.ac_on[:k],
+        initial_ac_on=core.initial_ac_on,
+        home_load_index=core.load_index,
         step_minutes=STEP_MINUTES,
     )
 
@@ -94,12 +102,20 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
     res = rec.residential_kw[:k]
     idx = sample_home_index(core) if homes == "sample" else np.arange(core.n_homes)
     names = [core.population.names[i] for i in idx]
+    t_air = rec.t_air_c[:k]
+    hot = np.maximum(t_air - core.comfort_high_c, 0.0) @ core.weight / core.weight.sum()
+    cold = np.maximum(core.comfort_low_c - t_air, 0.0) @ core.weight / core.weight.sum()
+    switching = (gm.switching_homes_by_load(rec.ac_on[:k], core.initial_ac_on, core.load_index,
+                                            core.weight, core.n_loads)
+                 if k else np.zeros((0, core.n_loads)))
     blocks = [
         pd.DataFrame({
             "t_out_c": d.t_out_c[minutes],
             "ghi_w_m2": d.ghi_w_m2[minutes],
             "hvac_kw_total": rec.hvac_kw[:k] @ core.weight,
-            "comfort_violation_c": _weighted_violation(core, rec.t_air_c[:k]),
+            "comfort_violation_c": _weighted_violation(core, t_air),
+            "comfort_hot_c": hot,
+            "comfort_cold_c": cold,
             "reward_mean": rec.reward_mean[:k],
             "n_overridden": rec.overridden[:k].sum(axis=1),
         }),
@@ -110,6 +126,7 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         _block("net_kw", t.load_names, res - pv_load),
         _block("tap", f.regulator_names, rec.tap_positions[1:k + 1]),
         _block("cap", f.capacitor_names, rec.capacitor_states[:k]),
+        _block("switching_homes", t.load_names, switching),
         _block("t_in_c", names, rec.t_air_c[:k, idx]),
         _block("ac_on", names, rec.ac_on[:k, idx].astype(np.int8)),
         _block("hvac_kw", names, rec.hvac_kw[:k, idx]),
@@ -125,6 +142,10 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "comfort_low_c": dict(zip(names, core.comfort_low_c[idx].tolist())),
         "comfort_high_c": dict(zip(names, core.comfort_high_c[idx].tolist())),
         "home_weight": dict(zip(names, core.weight[idx].tolist())),
+        "initial_ac_on": dict(zip(names, core.initial_ac_on[idx].astype(int).tolist())),
+        "home_load": dict(zip(names, [t.load_names[i] for i in core.load_index[idx]])),
+        "load_homes": dict(zip(t.load_names, np.bincount(core.load_index, weights=core.weight,
+                                                          minlength=core.n_loads).tolist())),
     })
     return frame
 
