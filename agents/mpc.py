@@ -3,7 +3,7 @@
 An *oracle* beyond the paper: it reads the simulator's privileged view
 (``env.unwrapped.oracle()``: true thermal model, perfect exogenous forecasts, current state,
 lockout) and solves, for every unlocked home, the DPC's own objective
-(:mod:`gridhvac_env.agents.dpc.objective`: ``W1·Σu + W2·Σ(Δpv − Δu)² + W_COMFORT·Σv²``, v
+(:func:`gridhvac_env.rewards.dpc_objective`: ``W1·Σu + W2·Σ(Δpv − Δu)² + W_COMFORT·Σv²``, v
 the distance in °C of the air temperature outside the comfort band) exactly, then applies
 the first action (receding horizon). It is the optimum DPC approximates, so the gap
 DPC → MPC says how much the learned policy leaves on the table.
@@ -31,6 +31,7 @@ import numpy as np
 from gridhvac_env.agents.base import BatchAgent, HomeInfo
 from gridhvac_env.agents.mpc_milp import MPCWeights
 from gridhvac_env.constants import HORIZON_STEPS
+from gridhvac_env.rewards import dpc_objective
 
 @dataclass(frozen=True)
 class PlanTree:
@@ -105,11 +106,10 @@ def solve_horizon_exact(
     n, T, _ = c_off.shape
     u_prev = np.asarray(u_prev).astype(np.int64)
     forced = np.minimum(np.asarray(forced_steps).astype(np.int64), T)
-    dpv = np.diff(np.asarray(pv, dtype=np.float64), axis=1)          # (n,T-1)
+    pv = np.asarray(pv, dtype=np.float64)                            # (n,T)
     delta = c_on - c_off
     plans = np.zeros((n, T), dtype=np.int64)
     costs = np.zeros(n)
-    comfort_w = w.w_comfort * (w.comfort_scale_per_c ** w.comfort_power)
     for key in sorted(set(zip(u_prev.tolist(), forced.tolist()))):
         h = np.flatnonzero((u_prev == key[0]) & (forced == key[1]))
         tree = plan_tree(T, key[0], key[1], min_on_min, min_off_min)
@@ -124,12 +124,15 @@ def solve_horizon_exact(
             x_air = a00 * pa + a01 * pm + (c_off[h, k, 0, None] + delta[h, k, 0, None] * u)
             x_mass = a10 * pa + a11 * pm + (c_off[h, k, 1, None] + delta[h, k, 1, None] * u)
             v = np.maximum(x_air - high_c[h, k, None], 0.0) + np.maximum(low_c[h, k, None] - x_air, 0.0)
-            step = w.w_control * u + comfort_w * (v * v if w.comfort_power == 2 else v)
-            if k > 0:
-                d = dpv[h, k - 1, None] - tree.du[k]
-                step += w.w_pv_tracking * d * d
-            elif w.include_first_switch:
-                step += w.w_pv_tracking * tree.du[0] ** 2
+            if w.comfort_scale_per_c != 1.0:
+                v = w.comfort_scale_per_c * v
+            # the minute's objective; its tracking error (Δpv − Δu) with Δu = tree.du (u − du is
+            # exactly the previous action for 0/1 plans); minute 0 has no PV change and, unless
+            # include_first_switch, no switching charge (u_before := u)
+            u_before = u - tree.du[k] if (k > 0 or w.include_first_switch) else u
+            pv_now = pv[h, k, None]
+            pv_before = pv[h, k - 1, None] if k > 0 else pv_now
+            step = dpc_objective(u, u_before, pv_now, pv_before, v, comfort=w.comfort, weights=w.weights)
             cost = cost[:, par] + step
         best = np.argmin(cost, axis=1)
         plans[h] = tree.plan(best)

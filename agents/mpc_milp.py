@@ -8,7 +8,7 @@ Problem (paper eq. 1-3, weights from :mod:`gridhvac_env.constants`), for actions
 
     min  W1 * sum_k u_k
        + W2 * sum_{k>=1} ((pv_k - pv_{k-1}) - (u_k - u_{k-1}))^2
-       + W_COMFORT * comfort_scale_per_c * sum_k dist(y_{k+1}, [low_k, high_k])
+       + W_COMFORT * sum_k c(comfort_scale_per_c * dist(y_{k+1}, [low_k, high_k]))
     s.t. y = base_c + gain_c @ u                (true ETP model, affine in u)
          compressor lockout (minimum on / off minutes, including the current run)
 
@@ -16,7 +16,9 @@ Because ``u`` is binary, ``du = u_k - u_{k-1}`` lies in {-1, 0, 1} and the quadr
 exact in linear form: ``(a - du)^2 = a^2 - 2 a du + |du|`` with ``du = on_k - off_k`` and
 ``|du| = on_k + off_k`` for switch-on / switch-off variables ``on_k, off_k >= 0`` with
 ``on_k + off_k <= 1``.  The comfort distance is one slack per minute.  So the MILP solves
-the paper's objective exactly (no linearization error).
+the paper's objective exactly (no linearization error) with the linear comfort form c(v) = v;
+:func:`horizon_cost` evaluates either form through :func:`gridhvac_env.rewards.dpc_objective`'s
+terms (the one definition of the objective).
 """
 
 from __future__ import annotations
@@ -29,22 +31,25 @@ import highspy
 import numpy as np
 import scipy.sparse as sp
 
-from gridhvac_env.constants import W1_CONTROL, W2_PV_TRACKING, W_COMFORT
+from gridhvac_env.rewards import (PAPER_WEIGHTS, ObjectiveWeights, check_comfort_form, comfort_penalty,
+                                   pv_tracking_error, weighted_sum)
 
 
 @dataclass(frozen=True)
 class MPCWeights:
-    """Objective weights. Defaults: the DPC's training objective
-    (:mod:`gridhvac_env.agents.dpc.objective`): comfort distance in °C, squared."""
+    """The objective the MPC minimizes. Defaults: what DPC is trained on
+    (:func:`gridhvac_env.rewards.dpc_objective`, paper weights, comfort distance in °C, squared)."""
 
-    w_control: float = W1_CONTROL
-    w_pv_tracking: float = W2_PV_TRACKING
-    w_comfort: float = W_COMFORT
+    weights: ObjectiveWeights = PAPER_WEIGHTS
+    comfort: str = "squared"
+    """Comfort form of :data:`gridhvac_env.rewards.COMFORT_FORMS` (the MILP needs ``"linear"``)."""
     comfort_scale_per_c: float = 1.0
-    comfort_power: int = 2
-    """1: penalty on the distance; 2: on its square (what the DPC is trained on)."""
+    """The comfort distance is multiplied by this before the comfort form is applied."""
     include_first_switch: bool = False
     """Also charge the switch from the action now running to u_0 (the paper sums t = 2..T)."""
+
+    def __post_init__(self) -> None:
+        check_comfort_form(self.comfort)
 
 
 @dataclass(frozen=True)
@@ -71,12 +76,14 @@ def horizon_cost(problem: HorizonProblem, u: np.ndarray, weights: MPCWeights = M
     u = np.asarray(u, dtype=np.float64)
     y = problem.base_c + problem.gain_c @ u
     dist = np.maximum(y - problem.high_c, 0.0) + np.maximum(problem.low_c - y, 0.0)
-    du = np.diff(u)
-    dpv = np.diff(problem.pv)
-    cost = weights.w_control * u.sum() + weights.w_pv_tracking * np.sum((dpv - du) ** 2)
-    if weights.include_first_switch:
-        cost += weights.w_pv_tracking * (0.0 - (u[0] - problem.u_prev)) ** 2
-    return float(cost + weights.w_comfort * np.sum((weights.comfort_scale_per_c * dist) ** weights.comfort_power))
+    pv = np.asarray(problem.pv, dtype=np.float64)
+    e = pv_tracking_error(u[1:], u[:-1], pv[1:], pv[:-1])
+    tracking = np.sum(e * e)
+    if weights.include_first_switch:    # no PV change before u_0
+        e0 = pv_tracking_error(u[0], float(problem.u_prev), pv[0], pv[0])
+        tracking += e0 * e0
+    comfort = np.sum(comfort_penalty(weights.comfort_scale_per_c * dist, weights.comfort))
+    return float(weighted_sum(u.sum(), tracking, comfort, weights.weights))
 
 
 def lockout_feasible(problem: HorizonProblem, u: np.ndarray) -> bool:
@@ -116,10 +123,10 @@ class HorizonMILP:
     Columns: u (T, binary), on (T), off (T), e (T, comfort distance); index k = minute.
     """
 
-    def __init__(self, weights: MPCWeights = MPCWeights(comfort_power=1)):
-        if weights.comfort_power != 1:
-            raise ValueError("the MILP takes the linear comfort penalty (comfort_power=1); the "
-                             "squared penalty is solved exactly by mpc.solve_horizon_enumeration")
+    def __init__(self, weights: MPCWeights = MPCWeights(comfort="linear")):
+        if weights.comfort != "linear":
+            raise ValueError("the MILP takes the linear comfort penalty (comfort='linear'); the "
+                             "squared penalty is solved exactly by mpc.solve_horizon_exact")
         self.weights = weights
         self._highs = _quiet_highs()
         self._highs.setOptionValue("output_flag", False)
@@ -167,6 +174,7 @@ class HorizonMILP:
     def solve(self, problem: HorizonProblem) -> tuple[np.ndarray, float]:
         """Optimal actions (T,) int and the objective value (same units as :func:`horizon_cost`)."""
         w = self.weights
+        ow = w.weights
         T = problem.horizon
         if problem.gain_c.shape != (T, T):
             raise ValueError(f"gain_c must be ({T}, {T}), got {problem.gain_c.shape}")
@@ -193,14 +201,14 @@ class HorizonMILP:
         # costs: W1 u ; W2 (-2 a (on - off) + (on + off)) for k >= 1 (+ k = 0 if asked) ; Wc e
         dpv = np.zeros(T)
         dpv[1:] = np.diff(np.asarray(problem.pv, dtype=np.float64))
-        switch_w = np.full(T, w.w_pv_tracking)
+        switch_w = np.full(T, ow.pv_tracking)
         if not w.include_first_switch:
             switch_w[0] = 0.0
         cost = np.concatenate([
-            np.full(T, w.w_control),
+            np.full(T, ow.control),
             switch_w * (1.0 - 2.0 * dpv),
             switch_w * (1.0 + 2.0 * dpv),
-            np.full(T, w.w_comfort * w.comfort_scale_per_c if w.comfort_power == 1 else 0.0),
+            np.full(T, ow.comfort * w.comfort_scale_per_c),
         ])
         offset = float(np.sum(switch_w * dpv**2))
         col_lo = np.zeros(n_col)

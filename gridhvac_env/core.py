@@ -29,7 +29,7 @@ from gridhvac_env.forecast import NoisyForecast
 from gridhvac_env.homes import (HomePopulation, HomeThermalModel, initial_state, load_archetypes,
                                 make_population)
 from gridhvac_env.pv import scenario_pv_kw
-from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
+from gridhvac_env.rewards import DEFAULT_REWARD, RewardFn, RewardInputs, resolve_reward
 from gridhvac_env.scenarios import Scenario, check_layout, get_scenario
 from gridhvac_env.thermostat import CompressorLockout
 from gridhvac_env.weather import day_weather
@@ -328,7 +328,7 @@ class CoSimulation:
         scenario: str = "nosync",
         layout: str = "paper",
         home_seed: int | None = None,
-        reward: str | RewardFn = "dpc",
+        reward: str | RewardFn = DEFAULT_REWARD,
         start_minute: int = 0,
         episode_minutes: int | None = None,
         forecast: str | dict = "perfect",

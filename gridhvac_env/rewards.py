@@ -1,25 +1,35 @@
-"""Per-home reward functions (swappable): the paper's DPC objective and a grid-aware variant.
+"""The DPC objective, written once, and the per-home reward functions built on it.
 
-A reward function takes one :class:`RewardInputs` (arrays over homes, all for the minute just
-simulated) and returns the reward of every home, shape ``(n_homes,)`` float64. Pass a name
-of :data:`REWARDS` or any callable with that signature as the environments' ``reward``.
+**The objective** (Salter et al., eq. 1 and Table III; the comfort constraint as a penalty),
+per home and minute::
 
-``dpc`` (default) is minus the paper's DPC objective (Salter et al., eq. 5 and Table III)
-for one minute::
+    cost = W1 * u_t + W2 * ((pv_t - pv_{t-1}) - (u_t - u_{t-1}))**2 + W_COMFORT * c(v_t)
 
-    cost = W1 * u_t + W2 * ((pv_t - pv_{t-1}) - (u_t - u_{t-1}))**2 + W_COMFORT * viol_t
+with ``u`` the AC state (0/1), ``pv`` a PV signal (0..1), ``v`` the distance (°C) of the indoor
+temperature outside the comfort band and ``c`` the comfort form: ``"squared"`` (c(v) = v²,
+what DPC is trained on and the MPC oracle minimizes) or ``"linear"`` (c(v) = v). The paper
+does not say which; :func:`dpc_objective` takes it explicitly. Its arithmetic is plain
+``+ - *`` so it works on numpy arrays and torch tensors alike; :func:`weighted_sum` is the same
+weighting applied to terms already summed over a horizon (DPC's loss, the MPC's cost).
 
-with ``u`` the applied AC state (0/1), ``pv`` the PV of the home's bus as a fraction of its
-rated kW (0..1), and ``viol`` the distance of the indoor temperature outside the comfort
-band at the end of the minute (°C). ``dpc_binary`` uses the paper's binary PV signal
-(PV >= 80 % of peak) in place of ``pv``. ``grid`` adds the voltage deviation at the home's
-bus, ``W_VOLTAGE * |v - 1| / (ANSI_HIGH_PU - 1)`` (1 at an ANSI limit).
+**Rewards.** A reward function takes one :class:`RewardInputs` (arrays over homes, for the
+minute just simulated) and returns every home's reward, shape ``(n_homes,)`` float64. Pass a
+name of :data:`REWARDS` or any callable with that signature as the environments' ``reward``:
+
+- ``dpc_objective``: minus the objective DPC optimizes: binary PV signal (PV >= 80 % of the
+  day's peak), squared comfort.
+- ``linear_comfort`` (default, :data:`DEFAULT_REWARD`): minus the objective with the load's PV
+  as a fraction of its rated kW and linear comfort (the v0 default, then called ``dpc``).
+- ``linear_comfort_pv_signal``: the same with the binary PV signal (v0: ``dpc_binary``).
+- ``grid``: ``linear_comfort`` minus ``W_VOLTAGE * |v - 1| / (ANSI_HIGH_PU - 1)`` (1 at an
+  ANSI limit) of the home's bus voltage.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +37,55 @@ from gridhvac_env.constants import ANSI_HIGH_PU, W1_CONTROL, W2_PV_TRACKING, W_C
 
 W_VOLTAGE: float = 1.0
 """Weight of the normalized bus-voltage deviation in the ``grid`` reward (per minute)."""
+
+COMFORT_FORMS: tuple[str, ...] = ("squared", "linear")
+"""Comfort forms of :func:`dpc_objective`: penalty on v² or on v (v in °C)."""
+
+
+@dataclass(frozen=True)
+class ObjectiveWeights:
+    """Weights of the DPC objective (defaults: the paper's Table III)."""
+
+    control: float = W1_CONTROL
+    pv_tracking: float = W2_PV_TRACKING
+    comfort: float = W_COMFORT
+
+
+PAPER_WEIGHTS = ObjectiveWeights()
+
+
+def check_comfort_form(comfort: str) -> str:
+    """`comfort` if it is one of :data:`COMFORT_FORMS`; ValueError listing them otherwise."""
+    if comfort not in COMFORT_FORMS:
+        raise ValueError(f"unknown comfort form {comfort!r}; valid: {', '.join(COMFORT_FORMS)}")
+    return comfort
+
+
+def pv_tracking_error(u: Any, u_prev: Any, pv: Any, pv_prev: Any) -> Any:
+    """(pv − pv_prev) − (u − u_prev): how far the AC's change misses the PV's change."""
+    return (pv - pv_prev) - (u - u_prev)
+
+
+def comfort_penalty(violation_c: Any, comfort: str = "squared") -> Any:
+    """c(v) of the comfort form: v·v (``"squared"``) or v (``"linear"``); v in °C, >= 0."""
+    if check_comfort_form(comfort) == "squared":
+        return violation_c * violation_c
+    return violation_c
+
+
+def weighted_sum(control: Any, tracking: Any, comfort_term: Any,
+                 weights: ObjectiveWeights = PAPER_WEIGHTS) -> Any:
+    """W1·control + W2·tracking + W_COMFORT·comfort_term, for per-minute terms or their sums
+    (control = Σu, tracking = Σ tracking error², comfort_term = Σ c(v))."""
+    return weights.control * control + weights.pv_tracking * tracking + weights.comfort * comfort_term
+
+
+def dpc_objective(u: Any, u_prev: Any, pv: Any, pv_prev: Any, violation_c: Any, *,
+                  comfort: str = "squared", weights: ObjectiveWeights = PAPER_WEIGHTS) -> Any:
+    """The DPC objective of one minute (module docstring), elementwise over homes/windows;
+    numpy arrays or torch tensors."""
+    e = pv_tracking_error(u, u_prev, pv, pv_prev)
+    return weighted_sum(u, e * e, comfort_penalty(violation_c, comfort), weights)
 
 
 @dataclass
@@ -50,43 +109,52 @@ class RewardInputs:
 RewardFn = Callable[[RewardInputs], np.ndarray]
 
 
-def dpc_cost(inputs: RewardInputs, *, binary_pv: bool = False) -> np.ndarray:
-    """The paper's DPC objective for one minute, per home (dimensionless, >= 0)."""
-    pv, pv_prev = (
-        (inputs.pv_signal, inputs.pv_signal_prev)
-        if binary_pv
-        else (inputs.pv_fraction, inputs.pv_fraction_prev)
-    )
-    cost = (pv - pv_prev) - (inputs.ac_on - inputs.ac_on_prev)   # tracking error
-    cost *= cost
-    cost *= W2_PV_TRACKING
-    cost += W1_CONTROL * inputs.ac_on
-    cost += W_COMFORT * inputs.comfort_violation_c
-    return cost
+def objective_of(inputs: RewardInputs, *, pv: str, comfort: str) -> np.ndarray:
+    """:func:`dpc_objective` per home from reward inputs; `pv` is ``"signal"`` or ``"fraction"``."""
+    if pv == "signal":
+        now, before = inputs.pv_signal, inputs.pv_signal_prev
+    elif pv == "fraction":
+        now, before = inputs.pv_fraction, inputs.pv_fraction_prev
+    else:
+        raise ValueError(f"pv must be 'signal' or 'fraction', got {pv!r}")
+    return dpc_objective(inputs.ac_on, inputs.ac_on_prev, now, before, inputs.comfort_violation_c,
+                         comfort=comfort)
 
 
-def dpc_reward(inputs: RewardInputs) -> np.ndarray:
-    """Minus the DPC objective with the normalized bus PV (the default reward)."""
-    return np.negative(dpc_cost(inputs), out=None)
+def dpc_objective_reward(inputs: RewardInputs) -> np.ndarray:
+    """Minus what DPC optimizes: binary PV signal, squared comfort."""
+    return -objective_of(inputs, pv="signal", comfort="squared")
 
 
-def dpc_binary_reward(inputs: RewardInputs) -> np.ndarray:
-    """Minus the DPC objective with the paper's binary PV signal."""
-    return -dpc_cost(inputs, binary_pv=True)
+def linear_comfort_reward(inputs: RewardInputs) -> np.ndarray:
+    """Minus the objective with the PV fraction and linear comfort (the default)."""
+    return -objective_of(inputs, pv="fraction", comfort="linear")
+
+
+def linear_comfort_pv_signal_reward(inputs: RewardInputs) -> np.ndarray:
+    """Minus the objective with the binary PV signal and linear comfort."""
+    return -objective_of(inputs, pv="signal", comfort="linear")
 
 
 def grid_reward(inputs: RewardInputs) -> np.ndarray:
-    """Minus (DPC objective + W_VOLTAGE * |v_bus - 1| / (ANSI_HIGH_PU - 1))."""
+    """Minus (linear_comfort objective + W_VOLTAGE * |v_bus - 1| / (ANSI_HIGH_PU - 1))."""
     deviation = np.abs(inputs.v_bus_pu - 1.0) / (ANSI_HIGH_PU - 1.0)
-    return -(dpc_cost(inputs) + W_VOLTAGE * deviation)
+    return -(objective_of(inputs, pv="fraction", comfort="linear") + W_VOLTAGE * deviation)
 
 
 REWARDS: dict[str, RewardFn] = {
-    "dpc": dpc_reward,
-    "dpc_binary": dpc_binary_reward,
+    "linear_comfort": linear_comfort_reward,
+    "linear_comfort_pv_signal": linear_comfort_pv_signal_reward,
+    "dpc_objective": dpc_objective_reward,
     "grid": grid_reward,
 }
 """Built-in reward functions by name."""
+
+DEFAULT_REWARD: str = "linear_comfort"
+"""The environments' default reward."""
+
+RENAMED_REWARDS: dict[str, str] = {"dpc": "linear_comfort", "dpc_binary": "linear_comfort_pv_signal"}
+"""v0 reward names and the name of the same function now."""
 
 
 def resolve_reward(reward: str | RewardFn) -> RewardFn:
@@ -95,6 +163,10 @@ def resolve_reward(reward: str | RewardFn) -> RewardFn:
         return reward
     if isinstance(reward, str) and reward in REWARDS:
         return REWARDS[reward]
+    if isinstance(reward, str) and reward in RENAMED_REWARDS:
+        raise ValueError(
+            f"reward {reward!r} was renamed: it is {RENAMED_REWARDS[reward]!r} (linear comfort); "
+            "what DPC optimizes is 'dpc_objective'")
     raise ValueError(
         f"unknown reward {reward!r}; valid rewards: {', '.join(REWARDS)} or a callable "
         "taking RewardInputs and returning an (n_homes,) array"

@@ -13,7 +13,7 @@ from gridhvac_env.agents.base import HomeInfo
 from gridhvac_env.envs.episode import columns
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.feeder import FeederError
-from gridhvac_env.rewards import RewardInputs, dpc_cost
+from gridhvac_env.rewards import RewardInputs, linear_comfort_reward
 from gridhvac_env.scenarios import ENV_IDS
 
 START, SHORT = 700, 8
@@ -117,7 +117,7 @@ def test_reward_is_minus_the_dpc_objective_of_the_minute(env):
             pv_fraction_prev=pvf[:, m - 1], pv_signal=np.zeros(env.n_agents),
             pv_signal_prev=np.zeros(env.n_agents), comfort_violation_c=info["comfort_violation_c"],
             v_bus_pu=np.ones(env.n_agents))
-        want = -dpc_cost(inputs)
+        want = linear_comfort_reward(inputs)
         assert np.allclose(core.rewards, want, rtol=0, atol=1e-12)
         assert reward == pytest.approx(want.mean(), abs=1e-12)
         prev_on = core.ac_on.astype(float)
@@ -135,7 +135,7 @@ def test_lockout_overrides_fast_toggling_and_says_so(env):
 
 
 def test_grid_reward_penalizes_voltage_deviation_more_than_dpc():
-    a = GridHVACEnv(start_minute=START, episode_minutes=3, reward="dpc")
+    a = GridHVACEnv(start_minute=START, episode_minutes=3, reward="linear_comfort")
     b = GridHVACEnv(start_minute=START, episode_minutes=3, reward="grid")
     a.reset(seed=0)
     b.reset(seed=0)

@@ -24,7 +24,7 @@ def toy_homes(n: int, horizon: int, seed: int):
     return a, c_off, c_on, x0, low, high, pv
 
 
-@pytest.mark.parametrize("weights", [MPCWeights(), MPCWeights(comfort_power=1, comfort_scale_per_c=0.2)],
+@pytest.mark.parametrize("weights", [MPCWeights(), MPCWeights(comfort="linear", comfort_scale_per_c=0.2)],
                          ids=["squared_comfort", "linear_comfort"])
 def test_exact_search_reaches_brute_force_optimum_on_toy_homes(weights):
     for seed in range(12):
@@ -45,7 +45,7 @@ def test_exact_search_reaches_brute_force_optimum_on_toy_homes(weights):
 
 
 def test_milp_reaches_brute_force_optimum_and_matches_exact_search_at_30_minutes():
-    w = MPCWeights(comfort_power=1, comfort_scale_per_c=0.2)
+    w = MPCWeights(comfort="linear", comfort_scale_per_c=0.2)
     milp = HorizonMILP(w)
     a, c_off, c_on, x0, low, high, pv = toy_homes(6, 10, 3)
     base, gain = horizon_response(a, c_off, c_on, x0)
@@ -75,8 +75,10 @@ def test_plan_tree_holds_every_lockout_feasible_plan_once():
 def test_bad_plan_tree_arguments_raise():
     with pytest.raises(ValueError, match="u_prev"):
         plan_tree(30, 2, 0, 5, 5)
-    with pytest.raises(ValueError, match="comfort_power"):
-        HorizonMILP(MPCWeights(comfort_power=2))
+    with pytest.raises(ValueError, match="comfort='linear'"):
+        HorizonMILP(MPCWeights(comfort="squared"))
+    with pytest.raises(ValueError, match="comfort form"):
+        MPCWeights(comfort="cubic")
 
 
 @pytest.mark.parametrize("form", ["gym", "pettingzoo"])

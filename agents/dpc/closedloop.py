@@ -11,7 +11,8 @@ Per home-day it reports the comfort violation ∫ distance outside the band dt (
 as in the environment's metric, and its part above the band, the only part a cooling-only AC
 can reduce: on cool Golden nights the free-floating air falls below the band), the PV
 tracking term Σ_t ((pv_t − pv_{t−1}) − (u_t − u_{t−1}))², the AC minutes Σ u_t, HVAC energy
-(kWh) and the paper's objective W1·Σu + W2·tracking + W_COMFORT·Σ v_t² (v in °C, per minute).
+(kWh) and the DPC objective W1·Σu + W2·tracking + W_COMFORT·Σ v_t² (v in °C, per minute;
+:func:`gridhvac_env.rewards.dpc_objective`, squared comfort).
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ from tqdm.auto import tqdm
 
 from gridhvac_env import observation as ob
 from gridhvac_env.baseload import daily_baseload
-from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY, W1_CONTROL, W2_PV_TRACKING, W_COMFORT
+from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
 from gridhvac_env.days import TRAINING_DAYS
 from gridhvac_env.core import pv_signal
 from gridhvac_env.homes import HomeThermalModel, archetype_params, load_archetypes
 from gridhvac_env.pv import pv_ac_per_kw
+from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 from gridhvac_env.thermostat import CompressorLockout, deadband_request
 
 from gridhvac_env.agents.base import HomeInfo
@@ -86,12 +88,13 @@ def run_day(controller: Callable[[np.ndarray, np.ndarray], np.ndarray], archetyp
     above = np.maximum(after - high[:, 1:T + 1].T, 0.0)
     v = above + np.maximum(low[:, 1:T + 1].T - after, 0.0)
     u = on.astype(np.float64)
-    d = np.diff(signal[:T])[:, None] - np.diff(u, axis=0)
+    pv = signal[:T, None]
+    d = pv_tracking_error(u[1:], u[:-1], pv[1:], pv[:-1])
     tracking = (d * d).sum(axis=0)
     return {"comfort_violation_deg_h": v.sum(axis=0) / 60.0,
             "comfort_violation_above_deg_h": above.sum(axis=0) / 60.0, "pv_tracking": tracking,
             "ac_minutes": u.sum(axis=0), "hvac_kwh": kwh,
-            "objective": W1_CONTROL * u.sum(axis=0) + W2_PV_TRACKING * tracking + W_COMFORT * (v * v).sum(axis=0),
+            "objective": weighted_sum(u.sum(axis=0), tracking, comfort_penalty(v, "squared").sum(axis=0)),
             "t_air_c": air, "ac_on": on, "pv_signal": signal}
 
 

@@ -6,7 +6,9 @@ its continuous output into the HVAC mode u_k that drives the NODE and that the l
 
     J = W1·Σ_k u_k + W2·Σ_{k≥1} ((pv_k − pv_{k−1}) − (u_k − u_{k−1}))² + W_COMFORT·Σ_k v_k²
 
-with v_k the distance (°C, not normalized) of the predicted T_in at t+k+1 outside the comfort
+(:func:`gridhvac_env.rewards.dpc_objective` with ``comfort="squared"``, the one definition:
+the terms below are its tracking error and comfort penalty, weighted by its
+:func:`~gridhvac_env.rewards.weighted_sum`), with v_k the distance (°C, not normalized) of the predicted T_in at t+k+1 outside the comfort
 bounds at t+k+1. Measuring v in °C is our choice where the paper is silent: with normalized
 temperatures a 1 °C violation would cost 10·(1/span)² ≈ 0.02, far below the 0.5 of one
 minute of cooling, and the policy would learn never to cool.
@@ -27,7 +29,8 @@ from dataclasses import dataclass
 
 import torch
 
-from gridhvac_env.constants import HORIZON_STEPS, W1_CONTROL, W2_PV_TRACKING, W_COMFORT
+from gridhvac_env.constants import HORIZON_STEPS
+from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 
 from gridhvac_env.agents.dpc.models import StackedMLP, policy_features, rk4_step
 
@@ -62,7 +65,7 @@ class Rollout:
 
     def loss(self) -> torch.Tensor:
         """(M, B) weighted objective per window."""
-        return W1_CONTROL * self.control + W2_PV_TRACKING * self.tracking + W_COMFORT * self.violation
+        return weighted_sum(self.control, self.tracking, self.violation)
 
 
 def closed_loop(policy: StackedMLP, classifier: StackedMLP, node: StackedMLP, batch: HorizonBatch,
@@ -96,6 +99,7 @@ def closed_loop(policy: StackedMLP, classifier: StackedMLP, node: StackedMLP, ba
     high_c = t_low_c + t_span_c * batch.high[:, :, 1:horizon + 1]
     v = torch.relu(y_c - high_c) + torch.relu(low_c - y_c)
     pv = batch.pv_signal[:, :, :horizon]
-    d = (pv[:, :, 1:] - pv[:, :, :-1]) - (u[:, :, 1:] - u[:, :, :-1])
+    d = pv_tracking_error(u[:, :, 1:], u[:, :, :-1], pv[:, :, 1:], pv[:, :, :-1])
     return Rollout(u=u, action=torch.cat(acts, dim=-1), x=x_all, control=u.sum(-1),
-                   tracking=(d * d).sum(-1), violation=(v * v).sum(-1), violation_c_min=v.sum(-1))
+                   tracking=(d * d).sum(-1), violation=comfort_penalty(v, "squared").sum(-1),
+                   violation_c_min=v.sum(-1))

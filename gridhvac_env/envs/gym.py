@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from gridhvac_env.envs._base import GridHVACBase, check_binary_values
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.rewards import RewardFn
+from gridhvac_env.rewards import DEFAULT_REWARD, RewardFn
 
 
 _MAX_REDUCE = np.maximum.reduce
@@ -55,9 +55,11 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
     (``gridhvac_env/observation.py`` is the single definition).
 
     ## Rewards
-    The mean over homes of the per-home reward; default ``"dpc"``: minus the paper's DPC
-    objective for the minute (W1·u + W2·(Δpv − Δu)² + 10·comfort violation in °C), see
-    ``gridhvac_env/rewards.py`` (``"dpc_binary"``, ``"grid"`` or any callable).
+    The mean over homes of the per-home reward; default ``"linear_comfort"``: minus the
+    paper's objective for the minute with the load's PV fraction and a linear comfort term
+    (W1·u + W2·(Δpv − Δu)² + 10·comfort violation in °C); ``"dpc_objective"`` is minus what
+    DPC optimizes (binary PV signal, squared comfort); see ``gridhvac_env/rewards.py``
+    (``"linear_comfort_pv_signal"``, ``"grid"`` or any callable).
 
     ## Starting State
     Indoor air uniformly inside each home's comfort band (mass at the same temperature),
@@ -89,7 +91,7 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
         layout: str = "paper",
         day: str | Sequence[str] | None = None,
         home_seed: int | None = None,
-        reward: str | RewardFn = "dpc",
+        reward: str | RewardFn = DEFAULT_REWARD,
         start_minute: int = 0,
         episode_minutes: int | None = None,
         render_mode: str | None = None,

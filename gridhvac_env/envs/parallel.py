@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from gridhvac_env.envs._base import GridHVACBase, check_binary_values
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.rewards import RewardFn
+from gridhvac_env.rewards import DEFAULT_REWARD, RewardFn
 
 
 class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
@@ -27,7 +27,7 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
     * ``action_space(agent)``: ``Discrete(2)`` (0 off, 1 on); ``step`` needs exactly one
       action per live agent (missing, unknown, NaN or non-0/1 -> ``ValueError``).
     * ``observation_space(agent)``: ``Box(0, 1, (155,), float32)``.
-    * rewards: the agent's own reward (default minus the DPC objective of its minute).
+    * rewards: the agent's own reward (default ``linear_comfort``: minus the objective of its minute).
     * infos per agent: ``comfort_violation_c`` (°C outside the band after the minute),
       ``overridden`` (the lockout overrode the request), ``ac_on``; on the last step also
       ``metrics`` (the same dict for every agent).
@@ -42,7 +42,7 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
         layout: str = "paper",
         day: str | Sequence[str] | None = None,
         home_seed: int | None = None,
-        reward: str | RewardFn = "dpc",
+        reward: str | RewardFn = DEFAULT_REWARD,
         start_minute: int = 0,
         episode_minutes: int | None = None,
         render_mode: str | None = None,
