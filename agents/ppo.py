@@ -6,8 +6,10 @@ behind ``gridhvac train ppo`` and :class:`PPOAgent`, which loads the shipped mod
 (``agents/ppo_model/ppo_gridhvac.zip`` + ``ppo_gridhvac.json``, the model card).
 
 What it learns from: the per-home observation of :mod:`gridhvac_env.observation` (155
-values in [0, 1]) and the environment's default per-home reward ``dpc`` (minus the paper's
-DPC objective of the minute, :mod:`gridhvac_env.rewards`), on the ``paper`` layout of the
+values in [0, 1]) and the environment's default per-home reward ``linear_comfort`` (minus the
+paper's objective of the minute with the PV fraction and linear comfort,
+:mod:`gridhvac_env.rewards`; the shipped model's card calls it by its v0 name ``dpc``), on the
+``paper`` layout of the
 no-sync scenario, one full day per episode drawn from the training days of
 :mod:`gridhvac_env.days` (never an evaluation day).
 """
@@ -28,6 +30,7 @@ from gymnasium import spaces
 
 from gridhvac_env.agents.base import BatchAgent, HomeInfo
 from gridhvac_env.observation import OBS_DIM
+from gridhvac_env.rewards import DEFAULT_REWARD
 
 MODEL_FILE = "ppo_gridhvac.zip"
 CARD_FILE = "ppo_gridhvac.json"
@@ -255,7 +258,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "agents/ppo_model)")
     p.add_argument("--scenario", default="nosync", choices=("nosync", "sync"))
     p.add_argument("--layout", default="paper", choices=("paper", "individual"))
-    p.add_argument("--reward", default="dpc", help="env reward name (see gridhvac_env.rewards)")
+    p.add_argument("--reward", default=DEFAULT_REWARD, help="env reward name (see gridhvac_env.rewards)")
     p.add_argument("--n-steps", type=int, default=256, help="env steps per rollout")
     p.add_argument("--learning-rate", type=float, default=3e-4)
     p.add_argument("--gamma", type=float, default=0.99, help="discount per minute")
@@ -269,13 +272,14 @@ def train_from_args(args: argparse.Namespace) -> int:
     import stable_baselines3
     from stable_baselines3 import PPO
 
-    from gridhvac_env.cli._common import ensure_dir, print_json
     from gridhvac_env.envs.parallel import GridHVACParallelEnv
+    from gridhvac_env.outputs import to_jsonable
 
     if args.timesteps <= 0:
         raise ValueError(f"--timesteps must be > 0, got {args.timesteps}")
     torch.set_num_threads(max(1, args.threads))
-    out = ensure_dir(args.out)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     penv = GridHVACParallelEnv(scenario=args.scenario, layout=args.layout, day="training",
                                reward=args.reward)
     from stable_baselines3.common.vec_env import VecNormalize
@@ -324,8 +328,9 @@ def train_from_args(args: argparse.Namespace) -> int:
                      "python": platform.python_version()},
     }
     (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
-    print_json({k: v for k, v in card.items() if k != "final_reward"} | {
-        "final_reward": {k: v for k, v in card["final_reward"].items() if k != "episode_mean_returns_per_home"}})
+    print(json.dumps(to_jsonable({k: v for k, v in card.items() if k != "final_reward"} | {
+        "final_reward": {k: v for k, v in card["final_reward"].items() if k != "episode_mean_returns_per_home"}}),
+        indent=2))
     return 0
 
 

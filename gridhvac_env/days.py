@@ -10,6 +10,7 @@ How the lists were chosen (once, from ``gridhvac_env/data/tmy3_golden_summer.csv
   (17 °C to 32 °C).
 * ``EVALUATION_DAYS``: the default day plus nine hot July/August days (Tmax 29-33 °C) spread
   over both months.
+* ``PAIRED_EVALUATION_DAYS``: the five July days of ``EVALUATION_DAYS``.
 * ``TRAINING_DAYS``: the other 52 July/August days less the 12 coolest (Tmax < 26 °C): 40
   summer days, as in the paper's 40-day training set.
 """
@@ -25,6 +26,10 @@ EVALUATION_DAYS: tuple[str, ...] = (
     "07-15", "07-08", "07-19", "07-21", "07-26", "08-04", "08-06", "08-19", "08-24", "08-27",
 )
 """Held-out days: no training command may use them (DEFAULT_DAY first)."""
+
+PAIRED_EVALUATION_DAYS: tuple[str, ...] = ("07-08", "07-15", "07-19", "07-21", "07-26")
+"""The held-out days of a paired evaluation (``gridhvac compare``, the leaderboard suite):
+the July evaluation days, the paper's day included, in calendar order."""
 
 TRAINING_DAYS: tuple[str, ...] = (
     "07-02", "07-03", "07-04", "07-05", "07-06", "07-07", "07-09", "07-10", "07-11", "07-12",
@@ -64,3 +69,4 @@ def check_training_days(days: Iterable[str]) -> tuple[str, ...]:
 
 assert not set(TRAINING_DAYS) & set(EVALUATION_DAYS)
 assert len(TRAINING_DAYS) == 40 and DEFAULT_DAY in EVALUATION_DAYS
+assert set(PAIRED_EVALUATION_DAYS) <= set(EVALUATION_DAYS) and DEFAULT_DAY in PAIRED_EVALUATION_DAYS
