@@ -1,204 +1,198 @@
-"""Agents × scenarios × evaluation days: run, aggregate (mean and spread over days), tabulate.
+"""Agents × scenarios × paired cells (days × home seeds): run, pair with the base case, tabulate.
 
-Every agent runs the same episodes (same env id, day and reset seed) as the deadband base
-case; the table shows each agent against it, next to the paper's published changes
-(:mod:`gridhvac_env.baselines.reference`).
+Every agent runs the same cells (env id, day, home seed, reset seed) as the deadband base
+case through :func:`gridhvac_env.evaluation.run_cell`; :func:`aggregate` gives the mean of
+every metric over the cells and, per metric, the mean paired percent change against the base
+case with its 95 % t interval (:func:`gridhvac_env.evaluation.paired_stats`); the table shows
+both, next to the paper's published changes (:mod:`gridhvac_env.baselines.reference`).
 """
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from gridhvac_env.baselines.reference import PAPER_REFERENCE
-from gridhvac_env.constants import W1_CONTROL, W2_PV_TRACKING, W_COMFORT
+from gridhvac_env.evaluation import (BASE_AGENT, Cell, env_id_for, has_metric, mean_metrics,
+                                     metric_value, paired_stats, run_cell)
+from gridhvac_env.scenarios import get_variant
 
-BASE_AGENT = "deadband"
-SCENARIO_IDS: dict[str, tuple[str, str]] = {
-    "paper": ("GridHVAC-NoSync-v0", "GridHVAC-Sync-v0"),
-    "individual": ("GridHVAC-NoSync-Individual-v0", "GridHVAC-Sync-Individual-v0"),
-}
-"""Env ids of the two scenarios, by layout."""
+SCENARIOS: tuple[str, ...] = ("nosync", "sync")
+"""The paper's two scenarios, compared by default."""
 
+COMPARE_REWARD = "dpc_objective"
+"""Env reward of every compare cell: its return gives ``dpc_objective_per_home``."""
 
-def dpc_objective_reward(inputs) -> np.ndarray:
-    """Minus the DPC's training objective of the minute, per home (binary PV signal, squared
-    °C distance outside the band; :mod:`gridhvac_env.agents.dpc.objective`): the quantity the
-    MPC oracle minimizes, so the day's sum shows how far each agent is from that optimum."""
-    track = (inputs.pv_signal - inputs.pv_signal_prev) - (inputs.ac_on - inputs.ac_on_prev)
-    v = inputs.comfort_violation_c
-    return -(W1_CONTROL * inputs.ac_on + W2_PV_TRACKING * track * track + W_COMFORT * v * v)
-
-
-def run_one(agent_spec: str, env_id: str, day: str, seed: int = 0, progress: bool = True,
-            keep_timeseries: bool = False, episode_minutes: int | None = None) -> dict[str, Any]:
-    """One episode (the whole day unless `episode_minutes`): {"metrics", "wall_time_s",
-    "timeseries" (if kept)}. The metrics gain ``dpc_objective_per_home``: the day's sum of
-    the DPC objective, mean over the simulated homes (lower is better)."""
-    from tqdm import tqdm
-
-    from gridhvac_env.agents.base import as_array_policy
-    from gridhvac_env.agents.registry import make_agent
-    from gridhvac_env.cli.simulate_cmd import make_env
-
-    kwargs = {} if episode_minutes is None else {"episode_minutes": episode_minutes}
-    env = make_env(env_id, day=day, reward=dpc_objective_reward, **kwargs)
-    try:
-        t0 = time.perf_counter()
-        agent = make_agent(agent_spec, env)
-        policy = agent.act_array if hasattr(agent, "act_array") else as_array_policy(
-            agent, tuple(env.unwrapped.possible_agents))
-        if hasattr(agent, "reset"):
-            agent.reset(seed=seed)
-        obs, _ = env.reset(seed=seed)
-        objective, truncated, info = 0.0, False, {}
-        total = env.unwrapped.core.episode_minutes
-        with tqdm(total=total, desc=f"{agent_spec:>8} {env_id} {day}", unit="min",
-                  disable=not progress, leave=False) as bar:
-            while not truncated:
-                obs, reward_mean, _, truncated, info = env.step(np.asarray(policy(obs)))
-                objective -= float(reward_mean)
-                bar.update(1)
-        wall = time.perf_counter() - t0
-        metrics = dict(info["metrics"])
-        metrics["dpc_objective_per_home"] = objective
-        ts = env.unwrapped.timeseries() if keep_timeseries else None
-    finally:
-        env.close()
-    out = {"metrics": metrics, "wall_time_s": wall}
-    if keep_timeseries:
-        out["timeseries"] = ts
-    return out
-
-
-def _mean_tree(values: list[Any]) -> Any:
-    """Element-wise mean of equally shaped nested dicts of numbers."""
-    first = values[0]
-    if isinstance(first, dict):
-        return {k: _mean_tree([v[k] for v in values]) for k in first}
-    return float(np.mean([float(v) for v in values]))
-
-
-def _std_tree(values: list[Any]) -> Any:
-    first = values[0]
-    if isinstance(first, dict):
-        return {k: _std_tree([v[k] for v in values]) for k in first}
-    return float(np.std([float(v) for v in values]))
-
-
-def percent_changes(metrics: dict[str, Any], base: dict[str, Any]) -> dict[str, float | None]:
-    """The paper's headline changes of `metrics` against `base` (percent)."""
-
-    def pct(x: float, b: float) -> float | None:
-        return None if b == 0 else 100.0 * (x - b) / b
-
-    return {
-        "net_energy_pct": pct(metrics["net_energy_kwh"], base["net_energy_kwh"]),
-        "vfi_pct": pct(metrics["vfi_mean"], base["vfi_mean"]),
-        "taps_pct": pct(metrics["tap_changes_total"], base["tap_changes_total"]),
-        "hvac_energy_pct": pct(metrics["hvac_energy_kwh"], base["hvac_energy_kwh"]),
-        "violation_minutes_pct": pct(metrics["violations"]["minutes"], base["violations"]["minutes"]),
-    }
-
-
-def aggregate(per_day: dict[str, dict[str, dict[str, dict[str, Any]]]]) -> dict[str, Any]:
-    """{scenario: {agent: {day: run}}} -> the compare.json body (means, spread, changes)."""
-    out: dict[str, Any] = {}
-    spread: dict[str, Any] = {}
-    changes: dict[str, Any] = {}
-    for env_id, agents in per_day.items():
-        out[env_id], spread[env_id], changes[env_id] = {}, {}, {}
-        for agent, days in agents.items():
-            runs = list(days.values())
-            mean = _mean_tree([r["metrics"] for r in runs])
-            mean["wall_time_per_day_s"] = float(np.mean([r["wall_time_s"] for r in runs]))
-            out[env_id][agent] = mean
-            spread[env_id][agent] = _std_tree([r["metrics"] for r in runs])
-            if BASE_AGENT in agents:
-                per = [percent_changes(days[d]["metrics"], agents[BASE_AGENT][d]["metrics"]) for d in days]
-                changes[env_id][agent] = {
-                    k: (None if any(p[k] is None for p in per) else float(np.mean([p[k] for p in per])))
-                    for k in per[0]
-                } | {k + "_std": (None if any(p[k] is None for p in per) else float(np.std([p[k] for p in per])))
-                     for k in ("net_energy_pct", "vfi_pct", "taps_pct")}
-    out["per_day"] = {env_id: {a: {d: r["metrics"] | {"wall_time_s": r["wall_time_s"]} for d, r in days.items()}
-                               for a, days in agents.items()} for env_id, agents in per_day.items()}
-    out["spread_over_days"] = spread
-    out["change_vs_base"] = changes
-    out["paper_reference"] = PAPER_REFERENCE
-    return out
-
-
-TABLE_ROWS: tuple[tuple[str, str, str], ...] = (
-    ("net energy from grid (kWh)", "net_energy_kwh", "{:.0f}"),
-    ("self-consumption of PV", "self_consumption", "{:.3f}"),
-    ("VFI mean (p.u./min)", "vfi_mean", "{:.5f}"),
-    ("tap changes", "tap_changes_total", "{:.0f}"),
-    ("ANSI violation events", "violations.count", "{:.0f}"),
-    ("ANSI violation node-minutes", "violations.minutes", "{:.0f}"),
-    ("worst overvoltage (p.u.)", "violations.max_pu", "{:.4f}"),
-    ("worst undervoltage (p.u.)", "violations.min_pu", "{:.4f}"),
-    ("comfort violation (°C·h/home)", "comfort_violation_deg_h", "{:.2f}"),
-    ("HVAC energy (kWh)", "hvac_energy_kwh", "{:.0f}"),
-    ("DPC objective per home-day", "dpc_objective_per_home", "{:.0f}"),
-    ("wall time per day (s)", "wall_time_per_day_s", "{:.1f}"),
+PAIRED_KEYS: tuple[str, ...] = (
+    "net_energy_kwh", "pv_exported_kwh", "self_consumption", "vfi_mean", "vfi_tap_minutes_share",
+    "tap_changes_total", "violations.count", "violations.minutes", "violations.over.count",
+    "violations.under.count", "violations.bus_level.over_count", "violations.bus_level.under_count",
+    "violations.bus_level.over_minutes", "violations.bus_level.under_minutes",
+    "violations.max_pu", "violations.min_pu", "comfort_hot_deg_h", "comfort_cold_deg_h",
+    "comfort_violation_deg_h", "hvac_energy_kwh", "synchrony.max_fraction_switching",
+    "synchrony.minutes_with_25pct_switching", "synchrony.residential_step_kw_total",
+    "dpc_objective_per_home",
 )
-"""(label, key, format) of the printed table; dotted keys index nested metrics."""
+"""Metrics with paired statistics in ``compare.json``."""
 
 
-def _get(m: dict[str, Any], key: str) -> float:
-    for part in key.split("."):
-        m = m[part]
-    return float(m)
+def scenario_env_ids(layout: str, scenarios: Sequence[str] = SCENARIOS) -> tuple[str, ...]:
+    """Env ids of `scenarios` in `layout` (from the scenario table)."""
+    return tuple(env_id_for(s, layout) for s in scenarios)
 
 
-def _has(m: dict[str, Any], key: str) -> bool:
-    for part in key.split("."):
-        if not isinstance(m, dict) or part not in m:
-            return False
-        m = m[part]
-    return True
+def run_compare_cell(agent_spec: str, cell: Cell, *, progress: bool = False,
+                     keep_timeseries: bool = False) -> dict[str, Any]:
+    """:func:`run_cell` with the compare reward; the metrics gain ``dpc_objective_per_home``:
+    the day's sum of the DPC objective (squared comfort, PV signal), mean over the simulated
+    homes (lower is better; the quantity the MPC oracle minimizes)."""
+    if cell.reward != COMPARE_REWARD:
+        raise ValueError(f"compare cells use reward {COMPARE_REWARD!r}, got {cell.reward!r}")
+    out = run_cell(agent_spec, cell, progress=progress, keep_timeseries=keep_timeseries)
+    out["metrics"]["dpc_objective_per_home"] = -out["return"]
+    return out
 
 
-def _pct(x: float, b: float) -> str:
-    return "" if b == 0 else f" ({100.0 * (x - b) / b:+.1f}%)"
+def aggregate(per_cell: Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]]) -> dict[str, Any]:
+    """{env_id: {agent: {cell label: run}}} (runs with ``metrics``, ``wall_time_s``) -> the
+    compare.json body: per env id and agent the mean metrics over cells, ``paired`` (vs the
+    base case on the same cells) and ``per_cell``."""
+    out: dict[str, Any] = {}
+    paired: dict[str, Any] = {}
+    for env_id, agents in per_cell.items():
+        out[env_id], paired[env_id] = {}, {}
+        base = agents.get(BASE_AGENT)
+        for agent, cells in agents.items():
+            runs = [cells[c]["metrics"] for c in cells]
+            mean = mean_metrics(runs)
+            mean["wall_time_per_day_s"] = float(np.mean([cells[c]["wall_time_s"] for c in cells]))
+            out[env_id][agent] = mean
+            if base is not None:
+                if set(cells) != set(base):
+                    raise ValueError(f"{env_id}: {agent} ran cells {sorted(cells)}, the base case "
+                                     f"{sorted(base)}; a paired comparison needs the same cells")
+                keys = [k for k in PAIRED_KEYS if has_metric(runs[0], k)]
+                paired[env_id][agent] = paired_stats(runs, [base[c]["metrics"] for c in cells], keys)
+    out["paired"] = paired
+    out["per_cell"] = {env_id: {a: {c: r["metrics"] | {"wall_time_s": r["wall_time_s"]} for c, r in cells.items()}
+                                for a, cells in agents.items()} for env_id, agents in per_cell.items()}
+    out["paper_reference"] = {e: PAPER_REFERENCE[get_variant(e).scenario] for e in per_cell
+                              if get_variant(e).scenario in PAPER_REFERENCE}
+    return out
 
 
-def format_table(result: dict[str, Any], n_days: int) -> str:
-    """The comparison as plain text: per scenario, one column per agent (vs base case),
-    then the paper's published changes."""
+# -- the printed table -------------------------------------------------------------------------------
+
+TABLE_ROWS: tuple[tuple[str, str, str, str], ...] = (
+    ("net energy from grid (kWh)", "net_energy_kwh", "{:.0f}", "pct"),
+    ("PV exported (kWh)", "pv_exported_kwh", "{:.0f}", "pct"),
+    ("self-consumption of PV", "self_consumption", "{:.3f}", "pct"),
+    ("VFI mean (p.u./min)", "vfi_mean", "{:.5f}", "pct"),
+    ("  share in tap minutes", "vfi_tap_minutes_share", "{:.2f}", "diff"),
+    ("tap changes", "tap_changes_total", "{:.0f}", "pct"),
+    ("over-voltage node events", "violations.over.count", "{:.0f}", "pct"),
+    ("under-voltage node events", "violations.under.count", "{:.0f}", "pct"),
+    ("violation node-minutes", "violations.minutes", "{:.0f}", "pct"),
+    ("over-voltage bus events", "violations.bus_level.over_count", "{:.0f}", "pct"),
+    ("under-voltage bus events", "violations.bus_level.under_count", "{:.0f}", "pct"),
+    ("worst overvoltage (p.u.)", "violations.max_pu", "{:.4f}", "diff"),
+    ("worst undervoltage (p.u.)", "violations.min_pu", "{:.4f}", "diff"),
+    ("comfort above band (°C·h/home)", "comfort_hot_deg_h", "{:.2f}", "diff"),
+    ("comfort below band (°C·h/home)", "comfort_cold_deg_h", "{:.2f}", "diff"),
+    ("HVAC energy (kWh)", "hvac_energy_kwh", "{:.0f}", "pct"),
+    ("max share of a load switching", "synchrony.max_fraction_switching", "{:.2f}", "diff"),
+    ("load-minutes >= 25 % switching", "synchrony.minutes_with_25pct_switching", "{:.0f}", "pct"),
+    ("residential steps Σ|ΔP| (kW)", "synchrony.residential_step_kw_total", "{:.0f}", "pct"),
+    ("DPC objective per home-day", "dpc_objective_per_home", "{:.0f}", "pct"),
+    ("wall time per day (s)", "wall_time_per_day_s", "{:.1f}", ""),
+)
+"""(label, dotted metric key, value format, paired column: "pct" change, "diff" or none)."""
+
+
+def _finite(x: Any) -> bool:
+    return x is not None and bool(np.isfinite(x))
+
+
+def paired_text(p: Mapping[str, Any] | None, mode: str, fmt: str = "{:.1f}") -> str:
+    """``"-3.2% ±1.1"`` (mode "pct") or ``"+0.05 ±0.02"`` (mode "diff", in `fmt`); "" for no
+    statistics, "n/a" where undefined; no "±" with a single cell."""
+    if not p or not mode:
+        return ""
+    mean, ci = (p["mean_pct"], p["ci95_pct"]) if mode == "pct" else (p["mean_diff"], p["ci95_diff"])
+    if not _finite(mean):
+        return "n/a"
+    if mode == "pct":
+        return f"{mean:+.1f}%" + (f" ±{ci:.1f}" if _finite(ci) else "")
+    sign = "+" if mean >= 0 else "-"
+    return f"{sign}{fmt.format(abs(mean))}" + (f" ±{fmt.format(ci)}" if _finite(ci) else "")
+
+
+def format_table(result: Mapping[str, Any], n_cells: int, cell_text: str = "") -> str:
+    """The comparison as plain text: per env id, one column per agent, each value with its mean
+    paired change against the base case ± the 95 % CI half-width, then the paper's changes."""
+    env_ids = [k for k in result.get("per_cell", {})]
     lines = []
-    for env_id in [k for k in result if k.startswith("GridHVAC-")]:
+    width = 28
+    for env_id in env_ids:
         agents = result[env_id]
         names = list(agents)
-        base = agents.get(BASE_AGENT)
-        lines.append(f"\n== {env_id}  (mean over {n_days} day(s); % vs {BASE_AGENT}) ==")
-        width = 24
-        lines.append(f"{'metric':<32}" + "".join(f"{a:>{width}}" for a in names))
-        for label, key, fmt in TABLE_ROWS:
-            if not all(_has(agents[a], key) for a in names):
+        paired = result.get("paired", {}).get(env_id, {})
+        lines.append(f"\n== {env_id}: mean over {n_cells} cell(s){cell_text}; (paired change vs "
+                     f"{BASE_AGENT} ± 95 % CI, t over cells) ==")
+        lines.append(f"{'metric':<34}" + "".join(f"{a:>{width}}" for a in names))
+        for label, key, fmt, mode in TABLE_ROWS:
+            if not all(has_metric(agents[a], key) for a in names):
                 continue
             cells = []
             for a in names:
-                x = _get(agents[a], key)
-                rel = _pct(x, _get(base, key)) if base is not None and a != BASE_AGENT and key in (
-                    "net_energy_kwh", "vfi_mean", "tap_changes_total", "hvac_energy_kwh",
-                    "violations.count", "violations.minutes", "dpc_objective_per_home") else ""
-                cells.append(f"{fmt.format(x) + rel:>{width}}")
-            lines.append(f"{label:<32}" + "".join(cells))
-        ref = PAPER_REFERENCE.get(env_id)
+                x = metric_value(agents[a], key)
+                text = "n/a" if x is None else fmt.format(x)
+                change = paired_text(paired.get(a, {}).get(key), mode, fmt) if a != BASE_AGENT else ""
+                if change:
+                    text += f" ({change})"
+                cells.append(f"{text:>{width}}")
+            lines.append(f"{label:<34}" + "".join(cells))
+        ref = result.get("paper_reference", {}).get(env_id)
         if ref:
-            ours = result.get("change_vs_base", {}).get(env_id, {})
-            lines.append("paper (DPC vs base): " + ", ".join(f"{k.replace('_pct', '')} {v:+.0f}%" for k, v in ref.items()))
-            for agent, ch in ours.items():
+            lines.append("paper (DPC vs base): " + ", ".join(
+                f"{k.replace('_pct', '')} {v:+.0f}%" for k, v in ref.items()))
+            keys = {"net_energy_pct": "net_energy_kwh", "vfi_pct": "vfi_mean", "taps_pct": "tap_changes_total"}
+            for agent, stats in paired.items():
                 if agent == BASE_AGENT:
                     continue
-                parts = []
-                for k in ref:
-                    v, s = ch.get(k), ch.get(k + "_std")
-                    parts.append(f"{k.replace('_pct', '')} " + ("n/a" if v is None else f"{v:+.1f}%"
-                                 + (f" ±{s:.1f}" if n_days > 1 and s is not None else "")))
+                parts = [f"{k.replace('_pct', '')} {paired_text(stats.get(keys[k]), 'pct') or 'n/a'}"
+                         for k in ref if k in keys]
                 lines.append(f"ours  ({agent} vs base):".ljust(21) + ", ".join(parts))
     return "\n".join(lines)
+
+
+def run_comparison(agents: Sequence[str], cells: Sequence[Cell], *, progress: bool = True,
+                   keep_first_timeseries: bool = True,
+                   on_cell: Callable[[str, Cell, dict[str, Any]], None] | None = None) -> tuple[dict, dict]:
+    """Run every agent (the base case first) on every cell. Returns (per_cell runs
+    ``{env_id: {agent: {label: run}}}``, first cell of each env id ``{env_id: {agent:
+    {"metrics", "timeseries"}}}`` for the figures)."""
+    from tqdm.auto import tqdm
+
+    order = [BASE_AGENT] + [a for a in agents if a != BASE_AGENT]
+    per_cell: dict[str, dict[str, dict[str, Any]]] = {}
+    first: dict[str, dict[str, Any]] = {}
+    jobs = [(c, a) for c in cells for a in order]
+    with tqdm(jobs, desc="compare", unit="day", disable=not progress) as bar:
+        for cell, agent in bar:
+            bar.set_postfix_str(f"{agent} {cell.env_id} {cell.label}")
+            keep = keep_first_timeseries and (cell.env_id not in first or
+                                              (agent not in first[cell.env_id] and
+                                               first[cell.env_id]["_cell"] == cell.label))
+            run = run_compare_cell(agent, cell, progress=False, keep_timeseries=keep)
+            if keep:
+                first.setdefault(cell.env_id, {"_cell": cell.label})[agent] = {
+                    "metrics": run["metrics"], "timeseries": run.pop("timeseries")}
+            per_cell.setdefault(cell.env_id, {}).setdefault(agent, {})[cell.label] = run
+            if on_cell is not None:
+                on_cell(agent, cell, run)
+    for env_first in first.values():
+        env_first.pop("_cell")
+    return per_cell, first

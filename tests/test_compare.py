@@ -1,4 +1,5 @@
-"""`gridhvac compare`: table, compare.json shape and figures on the real env (short agents)."""
+"""`gridhvac compare`: paired statistics, the table, compare.json on the real env (short
+episodes), argument errors before any output, no skipped agents."""
 
 from __future__ import annotations
 
@@ -6,77 +7,179 @@ import json
 
 import numpy as np
 import pytest
+from scipy.stats import t as student_t
 
-from gridhvac_env.baselines.compare import aggregate, format_table, percent_changes
-from gridhvac_env.baselines.reference import PAPER_REFERENCE
 from gridhvac_env.agents.base import BatchAgent
+from gridhvac_env.baselines.compare import PAIRED_KEYS, aggregate, format_table, scenario_env_ids
+from gridhvac_env.baselines.reference import PAPER_REFERENCE
 from gridhvac_env.cli import main
+from gridhvac_env.constants import W1_CONTROL, W2_PV_TRACKING
+from gridhvac_env.evaluation import AgentError, paired_stats
+
+NOSYNC, SYNC = scenario_env_ids("paper")
 
 
-class AlwaysOffAgent(BatchAgent):
-    """A trivial module:Class agent: AC always off."""
+class AlwaysOnAgent(BatchAgent):
+    """A trivial module:Class agent: AC always on."""
 
     def act_array(self, observations):
+        return np.ones(len(observations), dtype=np.int64)
+
+
+class BrokenAgent(BatchAgent):
+    """Raises a ValueError from its own code at the third minute."""
+
+    def reset(self, seed=None):
+        self.calls = 0
+
+    def act_array(self, observations):
+        self.calls += 1
+        if self.calls == 3:
+            raise ValueError("weights disagree with the observation")
         return np.zeros(len(observations), dtype=np.int64)
 
 
+ON = f"{__name__}:AlwaysOnAgent"
+BROKEN = f"{__name__}:BrokenAgent"
+
+
 def test_paper_reference_numbers_are_the_published_ones():
-    assert PAPER_REFERENCE["GridHVAC-NoSync-v0"] == {"net_energy_pct": -12.0, "vfi_pct": -20.0, "taps_pct": -14.0}
-    assert PAPER_REFERENCE["GridHVAC-Sync-v0"]["vfi_pct"] == -18.0
-    assert PAPER_REFERENCE["GridHVAC-Sync-v0"]["taps_pct"] == -5.0
+    assert PAPER_REFERENCE["nosync"] == {"net_energy_pct": -12.0, "vfi_pct": -20.0, "taps_pct": -14.0}
+    assert PAPER_REFERENCE["sync"]["vfi_pct"] == -18.0
+    assert PAPER_REFERENCE["sync"]["taps_pct"] == -5.0
 
 
 def _metrics(net, vfi, taps):
     return {"net_energy_kwh": net, "vfi_mean": vfi, "tap_changes_total": taps, "hvac_energy_kwh": 10.0,
-            "self_consumption": 0.5, "comfort_violation_deg_h": 1.0,
+            "self_consumption": 0.5, "comfort_hot_deg_h": 1.0,
             "violations": {"count": 1, "minutes": 4.0, "max_pu": 1.06, "min_pu": 0.94}}
 
 
-def test_aggregate_means_over_days_and_changes_vs_base():
-    per_day = {"GridHVAC-NoSync-v0": {
-        "deadband": {"07-15": {"metrics": _metrics(100, 0.002, 50), "wall_time_s": 1.0},
-                     "07-08": {"metrics": _metrics(200, 0.004, 100), "wall_time_s": 3.0}},
-        "x": {"07-15": {"metrics": _metrics(90, 0.001, 50), "wall_time_s": 2.0},
-              "07-08": {"metrics": _metrics(160, 0.004, 75), "wall_time_s": 2.0}}}}
-    out = aggregate(per_day)
-    assert out["GridHVAC-NoSync-v0"]["x"]["net_energy_kwh"] == 125.0
-    assert out["GridHVAC-NoSync-v0"]["deadband"]["wall_time_per_day_s"] == 2.0
-    ch = out["change_vs_base"]["GridHVAC-NoSync-v0"]["x"]
-    assert ch["net_energy_pct"] == pytest.approx(-15.0)   # mean of -10 % and -20 %
-    assert ch["vfi_pct"] == pytest.approx(-25.0) and ch["taps_pct"] == pytest.approx(-12.5)
-    assert ch["net_energy_pct_std"] == pytest.approx(5.0)
-    assert set(out["per_day"]["GridHVAC-NoSync-v0"]["x"]) == {"07-15", "07-08"}
-    text = format_table(out, 2)
-    assert "paper (DPC vs base): net_energy -12%" in text and "-15.0% ±5.0" in text
-    assert percent_changes(_metrics(1, 1, 0), _metrics(1, 1, 0))["taps_pct"] is None
+def _per_cell(x_runs, base_runs):
+    cells = [f"07-15/h{h}/s0" for h in range(len(base_runs))]
+    return {NOSYNC: {
+        "deadband": {c: {"metrics": m, "wall_time_s": 1.0} for c, m in zip(cells, base_runs)},
+        "x": {c: {"metrics": m, "wall_time_s": 3.0} for c, m in zip(cells, x_runs)}}}
 
 
-def test_compare_fast_writes_json_table_and_figures(tmp_path, capsys):
-    off = f"{__name__}:AlwaysOffAgent"
-    assert main(["compare", "--fast", "--agents", "deadband", off, "--minutes", "90",
-                 "--out", str(tmp_path), "--quiet"]) == 0
-    out = json.loads((tmp_path / "compare.json").read_text())
-    for env_id in ("GridHVAC-NoSync-v0", "GridHVAC-Sync-v0"):
-        assert set(out[env_id]) == {"deadband", off}
-        assert out[env_id][off]["hvac_energy_kwh"] == 0.0 <= out[env_id]["deadband"]["hvac_energy_kwh"]
-        assert out["per_day"][env_id]["deadband"]["07-15"]["steps"] == 90
-        # always off: no control or switching cost, so only the comfort term remains
-        assert out[env_id][off]["dpc_objective_per_home"] >= 0.0
-    assert out["config"]["days"] == ["07-15"]
-    assert "== GridHVAC-Sync-v0" in capsys.readouterr().out
-    figures = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
-    assert "nosync_voltage_envelope_" + off in " ".join(figures) or len(figures) >= 10
-    assert "sync_vfi_by_bus.png" in figures and "nosync_tap_changes.png" in figures
+def test_aggregate_gives_means_and_paired_changes_with_t_intervals():
+    base = [_metrics(100, 0.002, 50), _metrics(200, 0.004, 100), _metrics(100, 0.004, 0)]
+    x = [_metrics(90, 0.001, 50), _metrics(160, 0.004, 75), _metrics(110, 0.003, 10)]
+    out = aggregate(_per_cell(x, base))
+    assert out[NOSYNC]["x"]["net_energy_kwh"] == pytest.approx(120.0)
+    assert out[NOSYNC]["x"]["wall_time_per_day_s"] == 3.0
+    p = out["paired"][NOSYNC]["x"]["net_energy_kwh"]
+    pct = np.array([-10.0, -20.0, 10.0])
+    half = student_t.ppf(0.975, 2) * pct.std(ddof=1) / np.sqrt(3)
+    assert p["n"] == 3 and p["mean_pct"] == pytest.approx(pct.mean())
+    assert p["ci95_pct"] == pytest.approx(half)
+    assert p["mean_diff"] == pytest.approx((-10 - 40 + 10) / 3)
+    # a zero base has no percent change: that cell is left out and n says so
+    taps = out["paired"][NOSYNC]["x"]["tap_changes_total"]
+    assert taps["n"] == 2 and taps["mean_pct"] == pytest.approx((0.0 - 25.0) / 2)
+    assert out["paired"][NOSYNC]["deadband"]["vfi_mean"]["mean_pct"] == 0.0
+    assert set(out["per_cell"][NOSYNC]["x"]) == {"07-15/h0/s0", "07-15/h1/s0", "07-15/h2/s0"}
+    assert out["paper_reference"][NOSYNC] == PAPER_REFERENCE["nosync"]
+    text = format_table(out, 3)
+    assert "paper (DPC vs base): net_energy -12%" in text
+    assert f"net_energy {pct.mean():+.1f}% ±{half:.1f}" in text
+
+
+def test_one_cell_has_no_confidence_interval_and_mismatched_cells_are_refused():
+    out = aggregate(_per_cell([_metrics(90, 0.001, 50)], [_metrics(100, 0.002, 50)]))
+    p = out["paired"][NOSYNC]["x"]["net_energy_kwh"]
+    assert p["n"] == 1 and p["mean_pct"] == pytest.approx(-10.0) and np.isnan(p["ci95_pct"])
+    assert "(-10.0%)" in format_table(out, 1)
+    runs = _per_cell([_metrics(90, 0.001, 50)], [_metrics(100, 0.002, 50)])
+    runs[NOSYNC]["x"] = {"07-19/h0/s0": runs[NOSYNC]["x"]["07-15/h0/s0"]}
+    with pytest.raises(ValueError, match="same cells"):
+        aggregate(runs)
+
+
+def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--agents", "deadband", ON, "--days", "2", "--minutes", "20",
+                 "--out", str(out), "--quiet"]) == 0
+    result = json.loads((out / "compare.json").read_text())
+    assert result["config"]["days"] == ["07-08", "07-15"] and result["config"]["home_seeds"] == [0, 1]
+    for env_id in (NOSYNC, SYNC):
+        assert set(result[env_id]) == {"deadband", ON}
+        cells = result["per_cell"][env_id]
+        assert sorted(cells[ON]) == sorted(cells["deadband"]) == [
+            "07-08/h0/s0", "07-08/h1/s0", "07-15/h0/s0", "07-15/h1/s0"]
+        # the night's deadband does not cool; always-on does, and switches every home at once
+        assert result[env_id]["deadband"]["hvac_energy_kwh"] == 0.0 < result[env_id][ON]["hvac_energy_kwh"]
+        assert result[env_id][ON]["synchrony"]["max_fraction_switching"] == 1.0
+        assert result[env_id]["deadband"]["synchrony"]["max_fraction_switching"] == 0.0
+        # at least 20 minutes of control cost and one switch against a flat PV signal per home
+        assert result[env_id][ON]["dpc_objective_per_home"] >= 20 * W1_CONTROL + W2_PV_TRACKING - 1e-9
+        # paired statistics are those of the stored cells
+        want = paired_stats([cells[ON][c] for c in sorted(cells[ON])],
+                            [cells["deadband"][c] for c in sorted(cells[ON])], PAIRED_KEYS)
+        got = result["paired"][env_id][ON]
+        for key in ("net_energy_kwh", "vfi_mean", "synchrony.residential_step_kw_total"):
+            assert got[key]["n"] == want[key]["n"] == 4
+            assert got[key]["mean_pct"] == pytest.approx(want[key]["mean_pct"], rel=1e-12)
+            assert got[key]["ci95_pct"] == pytest.approx(want[key]["ci95_pct"], rel=1e-12)
+        assert got["hvac_energy_kwh"]["n"] == 0 and got["hvac_energy_kwh"]["mean_diff"] > 0
+    printed = capsys.readouterr().out
+    assert f"== {SYNC}: mean over 4 cell(s)" in printed and "± 95 % CI" in printed
+    assert (out / "table.txt").read_text().strip() == printed.split("\nwrote ")[0].strip()
+    figures = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert len(figures) == 14      # per scenario: 4 comparison figures, envelope, 2 S890 panels
+    for kind in ("vfi_by_bus", "tap_changes", "net_energy_by_bus", "residential_net_load",
+                 "voltage_envelope_", "s890_panel_deadband"):
+        assert sum(kind in f for f in figures) == 2, kind
+    # an existing output needs --overwrite (refused before anything runs)
+    with pytest.raises(ValueError, match="already exists.*--overwrite"):
+        main(["compare", "--agents", "deadband", "--days", "1", "--minutes", "5", "--out", str(out),
+              "--quiet", "--no-figures"])
+    assert main(["compare", "--agents", "deadband", "--days", "1", "--home-seeds", "0", "--minutes", "5",
+                 "--out", str(out), "--quiet", "--no-figures", "--overwrite"]) == 0
+    again = json.loads((out / "compare.json").read_text())
+    assert again["config"]["agents"] == ["deadband"] and not (out / "figures").exists()
+
+
+def test_unknown_agent_is_a_value_error_before_any_output(tmp_path):
+    out = tmp_path / "never"
+    with pytest.raises(ValueError, match="unknown agent 'foo'"):
+        main(["compare", "--agents", "deadband", "foo", "--out", str(out), "--quiet"])
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_an_agent_error_is_raised_naming_where_never_skipped(tmp_path):
+    out = tmp_path / "cmp"
+    with pytest.raises(AgentError) as err:
+        main(["compare", "--agents", BROKEN, "--days", "1", "--home-seeds", "0", "--minutes", "5",
+              "--out", str(out), "--quiet", "--no-figures"])
+    msg = str(err.value)
+    for part in (BROKEN, NOSYNC, "day 07-08", "home_seed 0", "reset seed 0", "minute 2",
+                 "weights disagree"):
+        assert part in msg
+    assert isinstance(err.value, ValueError) and err.value.where["minute"] == 2
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--days", "9"], "--days must be 1..5"),
+    (["--day", "13-45"], "unknown day"),
+    (["--fast", "--days", "2"], "--fast runs one cell"),
+    (["--minutes", "1"], "episode_minutes"),
+])
+def test_bad_arguments_are_value_errors_before_any_output(tmp_path, argv, match):
+    with pytest.raises(ValueError, match=match):
+        main(["compare", "--out", str(tmp_path / "x"), "--quiet", *argv])
+    assert not list(tmp_path.iterdir())
 
 
 @pytest.mark.slow
 def test_compare_fast_with_the_shipped_agents_on_whole_days(tmp_path):
-    assert main(["compare", "--fast", "--out", str(tmp_path), "--quiet", "--no-figures"]) == 0
-    out = json.loads((tmp_path / "compare.json").read_text())
-    assert not out["config"]["skipped"]
-    for env_id in ("GridHVAC-NoSync-v0", "GridHVAC-Sync-v0"):
+    assert main(["compare", "--fast", "--out", str(tmp_path / "c"), "--quiet", "--no-figures"]) == 0
+    out = json.loads((tmp_path / "c" / "compare.json").read_text())
+    for env_id in (NOSYNC, SYNC):
         assert set(out[env_id]) == {"deadband", "dpc", "ppo"}
         for agent in ("dpc", "ppo"):
-            ch = out["change_vs_base"][env_id][agent]
-            assert all(np.isfinite(ch[k]) for k in ("net_energy_pct", "vfi_pct", "taps_pct"))
+            p = out["paired"][env_id][agent]
+            assert all(np.isfinite(p[k]["mean_pct"]) and p[k]["n"] == 1
+                       for k in ("net_energy_kwh", "vfi_mean", "tap_changes_total"))
             assert out[env_id][agent]["steps"] == 1440

@@ -12,9 +12,10 @@ from gridhvac_env.cli import main
 from gridhvac_env.cli.simulate_cmd import default_out_dir
 
 METRIC_KEYS = {
-    "net_energy_kwh", "net_energy_kwh_by_bus", "self_consumption", "vfi_mean", "vfi_by_bus",
-    "violations", "tap_changes_total", "tap_changes_by_regulator", "comfort_violation_deg_h",
-    "hvac_energy_kwh", "steps"}
+    "net_energy_kwh", "net_energy_kwh_by_bus", "pv_exported_kwh", "self_consumption", "vfi_mean",
+    "vfi_by_bus", "vfi_tap_minutes_share", "violations", "tap_changes_total",
+    "tap_changes_by_regulator", "comfort_hot_deg_h", "comfort_cold_deg_h", "comfort_violation_deg_h",
+    "hvac_energy_kwh", "synchrony", "steps"}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

@@ -1,57 +1,15 @@
 """`gridhvac simulate`: run one episode of a registered env under an agent, write its metrics,
-time series and the paper's figures."""
+time series and the paper's figures (atomically, into a folder no other run holds)."""
 
 from __future__ import annotations
 
 import argparse
-import json
-import time
 from pathlib import Path
-from typing import Any
 
-import gymnasium as gym
-import numpy as np
-import pandas as pd
-from tqdm import tqdm
-
-from gridhvac_env.cli._common import ensure_dir, print_json, to_jsonable
+from gridhvac_env.rewards import DEFAULT_REWARD, REWARDS
 from gridhvac_env.scenarios import DEFAULT_ENV_ID, ENV_IDS, get_variant
 
 TIMESERIES_FORMATS = ("csv", "parquet")
-
-
-def make_env(env_id: str = DEFAULT_ENV_ID, **kwargs: Any) -> gym.Env:
-    """``gym.make(env_id, **kwargs)`` for a GridHVAC id (ValueError listing the valid ids)."""
-    get_variant(env_id)
-    import gridhvac_env  # noqa: F401 - registers the ids
-
-    return gym.make(env_id, **kwargs)
-
-
-def run_episode(env: gym.Env, agent: Any, *, seed: int | None = 0,
-                options: dict[str, Any] | None = None, progress: bool = True,
-                desc: str = "simulate") -> tuple[dict[str, Any], pd.DataFrame]:
-    """Run one whole episode of a GridHVAC Gymnasium env under `agent`.
-
-    `agent` is a :class:`~gridhvac_env.agents.base.BatchAgent` (``act_array``) or any
-    dict-form :class:`~gridhvac_env.agents.base.Agent`. Returns (metrics, time series).
-    """
-    from gridhvac_env.agents.base import as_array_policy
-
-    base = env.unwrapped
-    policy = agent.act_array if hasattr(agent, "act_array") else as_array_policy(
-        agent, tuple(base.possible_agents))
-    if hasattr(agent, "reset"):
-        agent.reset(seed=seed)
-    obs, _ = env.reset(seed=seed, options=options)
-    total = base.core.episode_minutes
-    info: dict[str, Any] = {}
-    with tqdm(total=total, desc=desc, unit="min", disable=not progress, leave=False) as bar:
-        truncated = terminated = False
-        while not (truncated or terminated):
-            obs, _, terminated, truncated, info = env.step(np.asarray(policy(obs)))
-            bar.update(1)
-    return info.get("metrics", base.metrics()), base.timeseries()
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -62,28 +20,33 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Run one episode (a day, 1440 one-minute steps) of a GridHVAC environment under a "
             "controller and write OUT/metrics.json (the episode metrics), OUT/run.json (the "
             "configuration and wall time), OUT/timeseries.csv (per-minute voltages, loads, PV, "
-            "taps, sampled homes) and the paper's figures as PNG: bus voltages with the ANSI "
-            "limits, VFI per bus, tap changes per regulator, net energy per residential bus "
-            "and the S890 panel. With no arguments: the no-sync scenario under deadband "
-            "thermostats."
+            "taps, switching homes per load, sampled homes) and the paper's figures as PNG: bus "
+            "voltages with the ANSI limits, VFI per bus, tap changes per regulator, net energy "
+            "per residential bus and the S890 panel. Every argument is checked before OUT is "
+            "touched; the files are written into a temporary folder beside OUT and renamed into "
+            "place, so OUT holds one whole run or nothing; an existing OUT needs --overwrite and "
+            "a folder another run is writing is refused. With no arguments: the no-sync "
+            f"scenario ({DEFAULT_ENV_ID}) under deadband thermostats on 07-15."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--env", default=DEFAULT_ENV_ID, choices=ENV_IDS, help="registered env id")
+    p.add_argument("--env", default=DEFAULT_ENV_ID, choices=ENV_IDS,
+                   help=f"registered env id (default: {DEFAULT_ENV_ID})")
     p.add_argument("--agent", default="deadband",
-                   help="controller: deadband, dpc, ppo, mpc, or 'package.module:Class'")
+                   help="controller: deadband (default), dpc, ppo, mpc, or 'package.module:Class'")
     p.add_argument("--out", default=None,
                    help="output folder (default: runs/<scenario>[-individual]-<agent>)")
-    p.add_argument("--seed", type=int, default=0, help="reset seed (initial home states)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--seed", type=int, default=0, help="reset seed: initial home states (default: 0)")
     p.add_argument("--day", default=None, help="day 'MM-DD' (default: the paper's day, 07-15)")
     p.add_argument("--home-seed", type=int, default=None,
                    help="seed of the home population (default: the scenario's)")
-    p.add_argument("--reward", default="dpc", help="reward function name (dpc, dpc_binary, grid)")
-    p.add_argument("--start-minute", type=int, default=0, help="first minute of day simulated")
+    p.add_argument("--reward", default=DEFAULT_REWARD,
+                   help=f"reward function: {', '.join(REWARDS)} (default: {DEFAULT_REWARD})")
+    p.add_argument("--start-minute", type=int, default=0, help="first minute of day simulated (default: 0)")
     p.add_argument("--episode-minutes", type=int, default=None,
                    help="minutes to simulate (default: to midnight)")
     p.add_argument("--timeseries-format", choices=TIMESERIES_FORMATS, default="csv",
-                   help="time-series file format (parquet needs pyarrow)")
+                   help="time-series file format (default: csv; parquet needs pyarrow)")
     p.add_argument("--all-homes", action="store_true",
                    help="time series with every home's temperature (default: one per load)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
@@ -99,41 +62,59 @@ def default_out_dir(env_id: str, agent: str) -> Path:
     return Path("runs") / f"{v.scenario}{layout}-{name}"
 
 
+def check_args(args: argparse.Namespace):
+    """Validate every input before anything is created; returns the evaluation cell."""
+    from gridhvac_env.agents.registry import resolve_agent_class
+    from gridhvac_env.core import check_episode_window
+    from gridhvac_env.days import DEFAULT_DAY, parse_day
+    from gridhvac_env.evaluation import Cell
+    from gridhvac_env.rewards import resolve_reward
+
+    get_variant(args.env)
+    resolve_agent_class(args.agent)
+    day = DEFAULT_DAY if args.day is None else args.day
+    parse_day(day)
+    resolve_reward(args.reward)
+    check_episode_window(args.start_minute, args.episode_minutes)
+    if args.timeseries_format == "parquet":
+        import importlib.util
+
+        if importlib.util.find_spec("pyarrow") is None:
+            raise ValueError("--timeseries-format parquet needs pyarrow (pip install pyarrow)")
+    return Cell(args.env, day, args.home_seed, args.seed, reward=args.reward,
+                start_minute=args.start_minute, episode_minutes=args.episode_minutes)
+
+
 def simulate_from_args(args: argparse.Namespace) -> int:
     """Run `gridhvac simulate` from parsed arguments; returns the exit code."""
-    from gridhvac_env.agents.registry import make_agent
+    from gridhvac_env.evaluation import run_cell
+    from gridhvac_env.outputs import OutputClaim, json_text
     from gridhvac_env.plots import save_figures
 
-    out = ensure_dir(args.out or default_out_dir(args.env, args.agent))
-    env = make_env(args.env, day=args.day, home_seed=args.home_seed, reward=args.reward,
-                   start_minute=args.start_minute, episode_minutes=args.episode_minutes)
-    agent = make_agent(args.agent, env)
-    t0 = time.perf_counter()
-    metrics, _ = run_episode(env, agent, seed=args.seed, progress=not args.no_progress,
-                             desc=f"{args.env} / {args.agent}")
-    wall_s = time.perf_counter() - t0
-    ts = env.unwrapped.timeseries(homes="all" if args.all_homes else "sample")
-    files = {"metrics": out / "metrics.json", "run": out / "run.json"}
-    files["metrics"].write_text(json.dumps(to_jsonable(metrics), indent=2) + "\n")
-    if args.timeseries_format == "csv":
-        files["timeseries"] = out / "timeseries.csv"
-        ts.to_csv(files["timeseries"], float_format="%.6g")
-    else:
-        files["timeseries"] = out / "timeseries.parquet"
-        ts.to_parquet(files["timeseries"])
-    if not args.no_plots:
-        for path in save_figures(ts, metrics, out):
-            files[path.stem] = path
-    run = {
-        "env": args.env, "agent": args.agent, "seed": args.seed,
-        "day": env.unwrapped.core.day, "home_seed": env.unwrapped.core.home_seed,
-        "reward": args.reward, "start_minute": args.start_minute,
-        "episode_minutes": env.unwrapped.core.episode_minutes,
-        "n_agents": env.unwrapped.n_agents, "wall_seconds": round(wall_s, 3),
-        "timeseries_attrs": ts.attrs,
-    }
-    files["run"].write_text(json.dumps(to_jsonable(run), indent=2) + "\n")
-    env.close()
-    print_json({"out": str(out), "files": {k: str(v) for k, v in files.items()},
-                "wall_seconds": round(wall_s, 3), "metrics": metrics})
+    cell = check_args(args)
+    out = Path(args.out) if args.out else default_out_dir(args.env, args.agent)
+    claim = OutputClaim(out, overwrite=args.overwrite).claim()       # refused before the run
+    try:
+        result = run_cell(args.agent, cell, progress=not args.no_progress, keep_timeseries=True,
+                          timeseries_homes="all" if args.all_homes else "sample")
+        metrics, ts = result["metrics"], result["timeseries"]
+        facts = dict(result["run"])
+        run = {"env": facts.pop("env_id"), **facts, "wall_seconds": round(result["wall_time_s"], 3),
+               "timeseries_attrs": ts.attrs}
+        names = ["metrics.json", "run.json", f"timeseries.{args.timeseries_format}"]
+        with claim as tmp:
+            (tmp / "metrics.json").write_text(json_text(metrics))
+            if args.timeseries_format == "csv":
+                ts.to_csv(tmp / names[2], float_format="%.6g")
+            else:
+                ts.to_parquet(tmp / names[2])
+            if not args.no_plots:
+                names += [p.name for p in save_figures(ts, metrics, tmp)]
+            (tmp / "run.json").write_text(json_text(run))
+    except BaseException:
+        claim.abort()
+        raise
+    files = {Path(n).stem: str(out / n) for n in names}
+    print(json_text({"out": str(out), "files": files, "wall_seconds": run["wall_seconds"],
+                     "metrics": metrics}).rstrip("\n"))
     return 0
