@@ -12,8 +12,9 @@ from gridhvac_env._version import __version__
 from gridhvac_env.leaderboard import score as sc
 from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, metrics_hash, validate_entry
 from gridhvac_env.leaderboard import suite as _suite
-from gridhvac_env.leaderboard.suite import (BASELINE_AGENT, METRIC_KEYS, SEEDS, SUITE, SUITE_ID,
-                                            run_suite)
+from gridhvac_env.leaderboard.suite import (BASELINE_AGENT, HOME_SEEDS, METRIC_KEYS, SEEDS, SUITE,
+                                            SUITE_ID, run_suite)
+from gridhvac_env.outputs import OutputClaim
 
 
 def env_versions(env_ids: list[str]) -> dict[str, int]:
@@ -33,6 +34,7 @@ def suite_block(tracks: tuple[str, ...]) -> dict[str, Any]:
     return {
         "id": SUITE_ID,
         "tracks": {t: {"env_ids": list(SUITE[t].env_ids), "days": list(SUITE[t].days)} for t in tracks},
+        "home_seeds": list(HOME_SEEDS),
         "seeds": list(SEEDS),
         "episode_minutes": _suite.EPISODE_MINUTES,
         "baseline_agent": BASELINE_AGENT,
@@ -69,9 +71,25 @@ def evaluate(agent: str, name: str | None = None, tracks: tuple[str, ...] = tupl
     return build_entry(name or agent, agent, rows, tracks, time.perf_counter() - t0)
 
 
-def write_entry(entry: dict[str, Any], path: str | Path) -> Path:
-    """Write `entry` as indented JSON (parent folders created)."""
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(entry, indent=2) + "\n")
-    return out
+def write_entry(entry: dict[str, Any], path: str | Path, overwrite: bool = True) -> Path:
+    """Write `entry` as indented JSON, atomically (parent folders created; a file another run
+    is writing is refused, an existing one too unless `overwrite`)."""
+    with OutputClaim(path, overwrite=overwrite, kind="file") as tmp:
+        tmp.write_text(json.dumps(entry, indent=2) + "\n")
+    return Path(path)
+
+
+def evaluate_to_file(agent: str, out: str | Path, *, name: str | None = None,
+                     tracks: tuple[str, ...] = tuple(SUITE), overwrite: bool = False,
+                     progress: bool = True) -> dict[str, Any]:
+    """Claim `out` first (refused at once if another run holds it, or it exists and not
+    `overwrite`), run the suite, write the entry atomically; returns the entry."""
+    claim = OutputClaim(out, overwrite=overwrite, kind="file").claim()
+    try:
+        entry = evaluate(agent, name=name, tracks=tracks, progress=progress)
+        with claim as tmp:
+            tmp.write_text(json.dumps(entry, indent=2) + "\n")
+    except BaseException:
+        claim.abort()
+        raise
+    return entry

@@ -6,13 +6,14 @@ An entry (schema version :data:`SCHEMA_VERSION`)::
       "schema_version": 1,
       "name": "dpc", "agent": "dpc",            # display name, agent spec (built-in or module:Class)
       "package_version": "0.1.0", "created_utc": "2026-...Z",
-      "suite": {"id": "gridhvac-suite-v1", "tracks": {"paper": {"env_ids": [...], "days": [...]}, ...},
-                "seeds": [0], "baseline_agent": "deadband", "metric_keys": [...],
+      "suite": {"id": "gridhvac-suite-v2", "tracks": {"paper": {"env_ids": [...], "days": [...]}, ...},
+                "home_seeds": [0, 1], "seeds": [0], "baseline_agent": "deadband", "metric_keys": [...],
                 "env_versions": {"GridHVAC-NoSync-v0": 0, ...}},
-      "results": [{"track", "env_id", "day", "seed", "metrics": {...}, "baseline_metrics": {...},
+      "results": [{"track", "env_id", "day", "home_seed", "seed", "metrics": {...}, "baseline_metrics": {...},
                    "wall_time_s"}, ...],
       "score": {"paper": float, "individual": float, "definition": "..."},
-      "headline": {"paper": {"net_energy_pct", "vfi_pct", "taps_pct", "comfort_deg_h", ...}, ...},
+      "headline": {"paper": {"score", "score_ci95", "net_energy_pct", "net_energy_pct_ci95", ...,
+                             "comfort_hot_deg_h", "base_comfort_hot_deg_h", "n_cells"}, ...},
       "wall_time_s": float,                       # whole evaluation, this machine
       "metrics_hash": "sha256:..."                # of results' metrics (canonical JSON)
     }
@@ -27,9 +28,9 @@ import json
 import math
 from typing import Any
 
+from gridhvac_env.leaderboard.score import SCORED_KEYS   # always finite (others may be null)
+
 SCHEMA_VERSION = 1
-SCORED_KEYS = ("net_energy_kwh", "vfi_mean", "tap_changes_total", "comfort_violation_deg_h")
-"""Metrics the score uses: always finite numbers (others may be null when undefined)."""
 
 
 class EntryError(ValueError):
@@ -49,7 +50,8 @@ def metrics_hash(results: list[dict[str, Any]]) -> str:
     """sha256 over every cell's identity, metrics and baseline metrics (canonical JSON;
     floats by ``repr``, so one changed bit changes the hash)."""
     payload = [
-        {"track": r["track"], "env_id": r["env_id"], "day": r["day"], "seed": r["seed"],
+        {"track": r["track"], "env_id": r["env_id"], "day": r["day"], "home_seed": r.get("home_seed"),
+         "seed": r["seed"],
          "metrics": {k: _canonical_number(v) for k, v in sorted(r["metrics"].items())},
          "baseline_metrics": {k: _canonical_number(v) for k, v in sorted(r["baseline_metrics"].items())}}
         for r in results
@@ -111,6 +113,7 @@ def validate_entry(entry: Any) -> None:
             raise EntryError(f"{p}.track", f"{track!r} is not a track of suite.tracks")
         _require(row, "env_id", str, p)
         _require(row, "day", str, p)
+        _require(row, "home_seed", int, p)
         _require(row, "seed", int, p)
         _finite(_require(row, "wall_time_s", (int, float), p), f"{p}.wall_time_s")
         for block in ("metrics", "baseline_metrics"):

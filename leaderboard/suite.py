@@ -1,25 +1,29 @@
 """The fixed leaderboard benchmark suite and the runner that evaluates an agent on it.
 
-Owns: which env ids, days and seeds a leaderboard entry is scored on (:data:`SUITE`), the
-headline metrics an entry stores (:data:`METRIC_KEYS`), and :func:`run_suite`.
+Owns: which env ids, days and seeds a leaderboard entry is scored on (:data:`SUITE`,
+:data:`HOME_SEEDS`, :data:`SEEDS`), the metrics an entry stores (:data:`METRIC_KEYS`), and
+:func:`run_suite`. Episodes run through the one harness, :mod:`gridhvac_env.evaluation`.
 
-The days are the held-out evaluation days of :mod:`gridhvac_env.days` (no training command
-may use them; the list lives there). Each cell (track, env id, day) is one full-day episode
-reset with the fixed seed, run under the agent *and* under the deadband base case, so every
-entry carries its own base case and the score never depends on a stored reference.
+The cells are those of a paired evaluation: the held-out days
+:data:`gridhvac_env.days.PAIRED_EVALUATION_DAYS` (no training command may use them) × the home
+(population) seeds :data:`gridhvac_env.evaluation.PAIRED_HOME_SEEDS`, reset seed fixed, on both
+scenarios. Each cell (track, env id, day, home seed, reset seed) is one full-day episode run
+under the agent *and* under the deadband base case, so every entry carries its own base case
+and the score never depends on a stored reference.
 """
 
 from __future__ import annotations
 
-import math
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from gridhvac_env.days import EVALUATION_DAYS
+from gridhvac_env.days import PAIRED_EVALUATION_DAYS
+from gridhvac_env.evaluation import (BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, Cell, env_id_for,
+                                     metric_value)
+from gridhvac_env.evaluation import run_cell as _run_cell
 
-SUITE_ID = "gridhvac-suite-v1"
+SUITE_ID = "gridhvac-suite-v2"
 """Bump when the suite (ids, days, seeds, metric keys, score) changes."""
 
 
@@ -32,95 +36,94 @@ class Track:
     days: tuple[str, ...]
 
 
-SUITE_DAYS: tuple[str, ...] = EVALUATION_DAYS[:2]
-"""Held-out days of the ``paper`` track: the paper's July day and the next evaluation day."""
+SCENARIOS: tuple[str, ...] = ("nosync", "sync")
+SUITE_DAYS: tuple[str, ...] = PAIRED_EVALUATION_DAYS
+"""Held-out days of every track."""
 
 SUITE: dict[str, Track] = {
-    "paper": Track("paper", ("GridHVAC-NoSync-v0", "GridHVAC-Sync-v0"), SUITE_DAYS),
-    "individual": Track("individual", ("GridHVAC-NoSync-Individual-v0", "GridHVAC-Sync-Individual-v0"),
-                        SUITE_DAYS[:1]),
+    layout: Track(layout, tuple(env_id_for(s, layout) for s in SCENARIOS), SUITE_DAYS)
+    for layout in ("paper", "individual")
 }
 """The tracks. ``paper`` (66 building-model instances) is the ranked one; ``individual``
-(every represented home simulated, about 470) is the second track, on the first day only."""
+(every represented home simulated, about 470) is the second track."""
 
-SEEDS: tuple[int, ...] = (0,)
+HOME_SEEDS: tuple[int, ...] = PAIRED_HOME_SEEDS
+"""Home (population) seeds of every track."""
+
+SEEDS: tuple[int, ...] = (PAIRED_RESET_SEED,)
 """Reset seeds (initial home states) of every cell."""
 
 EPISODE_MINUTES: int | None = None
 """Episode length of every cell (None = the whole day). Only tests shorten it; an entry
 records it, and verify rejects an entry whose value differs from the package's."""
 
-BASELINE_AGENT = "deadband"
+BASELINE_AGENT = BASE_AGENT
 """The base case every entry is scored against (the paper's)."""
 
 METRIC_KEYS: tuple[str, ...] = (
-    "net_energy_kwh", "self_consumption", "vfi_mean", "tap_changes_total",
-    "violations.count", "violations.minutes", "violations.max_pu", "violations.min_pu",
-    "comfort_violation_deg_h", "hvac_energy_kwh",
+    "net_energy_kwh", "pv_exported_kwh", "self_consumption", "vfi_mean", "vfi_tap_minutes_share",
+    "tap_changes_total", "violations.count", "violations.minutes", "violations.max_pu",
+    "violations.min_pu", "violations.over.count", "violations.under.count",
+    "violations.bus_level.over_count", "violations.bus_level.under_count",
+    "comfort_hot_deg_h", "comfort_cold_deg_h", "comfort_violation_deg_h", "hvac_energy_kwh",
+    "synchrony.max_fraction_switching", "synchrony.residential_step_kw_total",
 )
-"""Headline metrics stored per cell (dots index nested keys of ``episode_metrics``)."""
+"""Metrics stored per cell (dots index nested keys of ``episode_metrics``)."""
 
 
-def flatten_metrics(metrics: dict[str, Any]) -> dict[str, float | None]:
+def flatten_metrics(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     """The :data:`METRIC_KEYS` of an env metrics dict, as plain floats (None where the
     metric is undefined, e.g. self-consumption of an episode without PV)."""
-    out: dict[str, float | None] = {}
-    for key in METRIC_KEYS:
-        value: Any = metrics
-        for part in key.split("."):
-            value = value[part]
-        value = None if value is None else float(value)
-        out[key] = None if value is None or math.isnan(value) else value
-    return out
+    return {key: metric_value(metrics, key) for key in METRIC_KEYS}
 
 
-def cells(tracks: tuple[str, ...] = tuple(SUITE)) -> list[tuple[str, str, str, int]]:
-    """Every (track, env_id, day, seed) of the selected tracks, in a fixed order."""
+CellKey = tuple[str, str, str, int, int]
+"""(track, env_id, day, home_seed, seed)."""
+
+
+def cells(tracks: tuple[str, ...] = tuple(SUITE)) -> list[CellKey]:
+    """Every (track, env_id, day, home_seed, seed) of the selected tracks, in a fixed order."""
     unknown = [t for t in tracks if t not in SUITE]
     if unknown:
         raise ValueError(f"unknown track(s) {unknown}; tracks: {', '.join(SUITE)}")
-    return [(t, env_id, day, seed) for t in tracks for env_id in SUITE[t].env_ids
-            for day in SUITE[t].days for seed in SEEDS]
+    return [(t, env_id, day, home_seed, seed) for t in tracks for env_id in SUITE[t].env_ids
+            for day in SUITE[t].days for home_seed in HOME_SEEDS for seed in SEEDS]
 
 
-def run_cell(agent_spec: str, env_id: str, day: str, seed: int,
-             progress: bool = False) -> tuple[dict[str, float], float]:
-    """One full-day episode of `env_id` on `day` under `agent_spec`: (metrics, wall s)."""
-    from gridhvac_env.agents.registry import make_agent
-    from gridhvac_env.cli.simulate_cmd import make_env, run_episode
+def cell_key(row: Mapping[str, Any]) -> CellKey:
+    """The :data:`CellKey` of a result row of an entry."""
+    return (row["track"], row["env_id"], row["day"], row["home_seed"], row["seed"])
 
-    kwargs = {} if EPISODE_MINUTES is None else {"episode_minutes": EPISODE_MINUTES}
-    env = make_env(env_id, day=day, **kwargs)
-    try:
-        t0 = time.perf_counter()
-        agent = make_agent(agent_spec, env)
-        metrics, _ = run_episode(env, agent, seed=seed, progress=progress,
-                                 desc=f"{agent_spec} {env_id} {day}")
-        wall = time.perf_counter() - t0
-    finally:
-        env.close()
-    return flatten_metrics(metrics), wall
+
+def run_cell(agent_spec: str, env_id: str, day: str, seed: int, progress: bool = False,
+             home_seed: int | None = None) -> tuple[dict[str, float | None], float]:
+    """One episode of `env_id` on `day` (home seed: `home_seed`, None = the scenario's; reset
+    seed `seed`; :data:`EPISODE_MINUTES`) under `agent_spec`: (flat metrics, wall s)."""
+    cell = Cell(env_id, day, home_seed, seed, episode_minutes=EPISODE_MINUTES)
+    result = _run_cell(agent_spec, cell, progress=progress)
+    return flatten_metrics(result["metrics"]), result["wall_time_s"]
 
 
 def run_suite(agent_spec: str, tracks: tuple[str, ...] = tuple(SUITE), progress: bool = True,
               on_cell: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Evaluate `agent_spec` and the base case on every cell; returns the result rows
-    (track, env_id, day, seed, metrics, baseline_metrics, wall_time_s)."""
-    from tqdm import tqdm
+    (track, env_id, day, home_seed, seed, metrics, baseline_metrics, wall_time_s)."""
+    from tqdm.auto import tqdm
 
     rows = []
     todo = cells(tracks)
     with tqdm(todo, desc=f"leaderboard {agent_spec}", unit="cell", disable=not progress) as bar:
-        for track, env_id, day, seed in bar:
-            bar.set_postfix_str(f"{env_id} {day}")
-            metrics, wall = run_cell(agent_spec, env_id, day, seed, progress=progress)
+        for track, env_id, day, home_seed, seed in bar:
+            bar.set_postfix_str(f"{env_id} {day} h{home_seed}")
+            metrics, wall = run_cell(agent_spec, env_id, day, seed, progress=progress, home_seed=home_seed)
             if agent_spec == BASELINE_AGENT:
                 base = dict(metrics)
             else:
-                base, _ = run_cell(BASELINE_AGENT, env_id, day, seed)
-            row = {"track": track, "env_id": env_id, "day": day, "seed": seed,
+                base, _ = run_cell(BASELINE_AGENT, env_id, day, seed, home_seed=home_seed)
+            row = {"track": track, "env_id": env_id, "day": day, "home_seed": home_seed, "seed": seed,
                    "metrics": metrics, "baseline_metrics": base, "wall_time_s": round(wall, 3)}
             rows.append(row)
             if on_cell is not None:
                 on_cell(row)
     return rows
+

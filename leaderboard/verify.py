@@ -16,7 +16,7 @@ from typing import Any
 
 from gridhvac_env.leaderboard import score as sc
 from gridhvac_env.leaderboard.schema import EntryError, metrics_hash, validate_entry
-from gridhvac_env.leaderboard.suite import BASELINE_AGENT, SUITE_ID, run_cell
+from gridhvac_env.leaderboard.suite import BASELINE_AGENT, SUITE_ID, cell_key, run_cell
 
 REL_TOL: float = 1e-6
 ABS_TOL: float = 1e-9
@@ -66,7 +66,7 @@ def static_check(entry: dict[str, Any]) -> list[str]:
         want = cells(tracks)
     except ValueError as exc:
         return problems + [f"suite.tracks: {exc}"]
-    have = [(r["track"], r["env_id"], r["day"], r["seed"]) for r in entry["results"]]
+    have = [cell_key(r) for r in entry["results"]]
     for cell in want:
         if cell not in have:
             problems.append(f"results: missing suite cell {cell}")
@@ -108,10 +108,11 @@ def verify_entry(path: str | Path, agent: str | None = None, progress: bool = Tr
     rows = entry["results"]
     with tqdm(rows, desc=f"verify {entry['name']}", unit="cell", disable=not progress) as bar:
         for i, row in enumerate(bar):
-            where = f"results[{i}] ({row['env_id']} {row['day']})"
-            fresh, _ = run_cell(spec, row["env_id"], row["day"], row["seed"])
+            where = f"results[{i}] ({row['env_id']} {row['day']} home_seed {row['home_seed']})"
+            fresh, _ = run_cell(spec, row["env_id"], row["day"], row["seed"], home_seed=row["home_seed"])
             report.problems += compare_metrics(row["metrics"], fresh, f"{where}.metrics")
-            base = fresh if spec == BASELINE_AGENT else run_cell(BASELINE_AGENT, row["env_id"], row["day"], row["seed"])[0]
+            base = fresh if spec == BASELINE_AGENT else run_cell(
+                BASELINE_AGENT, row["env_id"], row["day"], row["seed"], home_seed=row["home_seed"])[0]
             report.problems += compare_metrics(row["baseline_metrics"], base, f"{where}.baseline_metrics")
             report.cells_checked += 1
     return report

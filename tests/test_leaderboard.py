@@ -31,8 +31,9 @@ OFF = f"{__name__}:AlwaysOffAgent"
 
 @pytest.fixture()
 def short_suite(monkeypatch):
-    """One env id and one day per track, 20-minute episodes at noon-ish hours."""
+    """One env id, one day and one home seed per track, 20-minute episodes."""
     monkeypatch.setattr(suite, "EPISODE_MINUTES", 20)
+    monkeypatch.setattr(suite, "HOME_SEEDS", (0,))
     monkeypatch.setitem(suite.SUITE, "paper", suite.Track("paper", ("GridHVAC-NoSync-v0",), ("07-15",)))
 
 

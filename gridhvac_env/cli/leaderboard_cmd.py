@@ -8,12 +8,12 @@ import sys
 
 def _evaluate(args: argparse.Namespace) -> int:
     from gridhvac_env.cli._common import print_json
-    from gridhvac_env.leaderboard.evaluate import evaluate, write_entry
+    from gridhvac_env.leaderboard.evaluate import evaluate_to_file
 
     tracks = tuple(args.track) if args.track else ("paper", "individual")
-    entry = evaluate(args.agent, name=args.name, tracks=tracks, progress=not args.quiet)
-    out = args.out or f"results/{entry['name']}.json"
-    write_entry(entry, out)
+    out = args.out or f"results/{args.name or args.agent}.json"
+    entry = evaluate_to_file(args.agent, out, name=args.name, tracks=tracks, overwrite=args.overwrite,
+                             progress=not args.quiet)
     print_json({"written": str(out), "name": entry["name"], "score": entry["score"],
                 "headline": entry["headline"], "wall_time_s": entry["wall_time_s"],
                 "metrics_hash": entry["metrics_hash"]})
@@ -69,6 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="deadband, dpc, ppo, mpc, or 'package.module:Class'")
     e.add_argument("--name", default=None, help="entry name (default: the agent spec)")
     e.add_argument("--out", default=None, help="entry path (default: results/NAME.json)")
+    e.add_argument("--overwrite", action="store_true", help="replace an existing entry file")
     e.add_argument("--track", action="append", choices=("paper", "individual"),
                    help="track(s) to run (repeatable; default: both)")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
