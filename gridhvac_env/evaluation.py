@@ -277,13 +277,17 @@ def paired_stats(agent_metrics: Sequence[Mapping[str, Any]], base_metrics: Seque
     return out
 
 
-def mean_metrics(runs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Element-wise mean of equally shaped nested metric dicts (None where a cell is undefined)."""
+def mean_metrics(runs: Sequence[Any]) -> Any:
+    """Element-wise mean of equally shaped nested metric dicts: numbers are averaged (None where
+    a cell is undefined); other values (e.g. the data options' names) are kept where every cell
+    agrees, None otherwise."""
     first = runs[0]
-    if isinstance(first, Mapping):
+    if isinstance(first, Mapping) and all(isinstance(r, Mapping) and r.keys() == first.keys() for r in runs):
         return {k: mean_metrics([r[k] for r in runs]) for k in first}
-    vals = [None if v is None else float(v) for v in runs]
-    if any(v is None or math.isnan(v) for v in vals):
-        return None
-    return float(np.mean(vals))
+    if all(v is None or (isinstance(v, (int, float, np.number)) and not isinstance(v, bool)) for v in runs):
+        vals = [None if v is None else float(v) for v in runs]
+        if any(v is None or math.isnan(v) for v in vals):
+            return None
+        return float(np.mean(vals))
+    return first if all(v == first for v in runs) else None
 

@@ -15,6 +15,8 @@
 4. On an error the temporary sibling is removed; a killed run leaves it behind (hidden; the
    next claim of the same target removes those of dead processes) and never touches the target.
 
+An existing *empty* folder counts as free (``mkdir out`` then ``--out out`` works).
+
 Use it as a context manager: ``with OutputClaim(out, overwrite=...) as tmp: write into tmp``.
 """
 
@@ -126,7 +128,8 @@ class OutputClaim:
                 if self.path.is_dir() != want_dir:
                     raise ValueError(f"output {self.path} exists and is not a "
                                      f"{'folder' if want_dir else 'file'}")
-                if not self.overwrite:
+                empty_dir = want_dir and not any(self.path.iterdir())
+                if not self.overwrite and not empty_dir:
                     raise ValueError(f"output {self.path} already exists; pass --overwrite to "
                                      "replace it, or choose another --out")
             self._remove_dead_temporaries()

@@ -127,9 +127,12 @@ def test_metric_lookup_percent_change_and_t_interval():
     assert ev.t_interval([])[2] == 0
 
 
-def test_mean_metrics_is_undefined_where_any_cell_is():
-    runs = [{"a": 1.0, "b": {"c": None}}, {"a": 3.0, "b": {"c": 2.0}}]
-    assert ev.mean_metrics(runs) == {"a": 2.0, "b": {"c": None}}
+def test_mean_metrics_is_undefined_where_any_cell_is_and_keeps_agreeing_labels():
+    runs = [{"a": 1.0, "b": {"c": None}, "opt": {"pv": "1min", "delay": None}, "ok": True},
+            {"a": 3.0, "b": {"c": 2.0}, "opt": {"pv": "1min", "delay": None}, "ok": False}]
+    assert ev.mean_metrics(runs) == {"a": 2.0, "b": {"c": None}, "opt": {"pv": "1min", "delay": None},
+                                     "ok": None}
+    assert ev.mean_metrics([{"pv": "1min"}, {"pv": "5min-hold"}]) == {"pv": None}
 
 
 # -- the leaderboard suite on the harness --------------------------------------------------------

@@ -73,6 +73,11 @@ def test_an_existing_target_needs_overwrite_and_is_replaced_whole(tmp_path):
     with OutputClaim(target, overwrite=True) as tmp:
         (tmp / "new.txt").write_text("new")
     assert _listing(target) == ["new.txt"] and _listing(tmp_path) == ["run"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with OutputClaim(empty) as tmp:                               # an empty folder is free
+        (tmp / "a.txt").write_text("1")
+    assert _listing(empty) == ["a.txt"]
 
 
 def test_an_error_while_writing_leaves_the_target_untouched(tmp_path):

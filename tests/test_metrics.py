@@ -345,3 +345,42 @@ def test_the_source_held_substation_bus_never_counts_as_a_violation():
     got = env.metrics()["violations"]
     assert got["count"] == customer["count"] and got["max_pu"] == customer["max_pu"]
     assert got["over"]["count"] + got["under"]["count"] == got["count"]
+
+
+@pytest.mark.slow
+def test_deadband_day_has_no_violation_at_the_source_held_buses_and_consistent_keys():
+    """The issue's 'must show': a whole deadband day of the no-sync env, recomputed from its
+    time series: bus 800 reads above 1.05 p.u. (raw events exist there), the metrics never count
+    it or sourcebus, and the new keys add up."""
+    from gridhvac_env.evaluation import Cell, run_cell
+
+    import gymnasium as gym
+
+    import gridhvac_env  # noqa: F401
+
+    env = gym.make(_env_id("paper")).unwrapped
+    from gridhvac_env.agents.deadband import DeadbandAgent
+
+    agent = DeadbandAgent(env.agent_metadata())
+    obs, _ = env.reset(seed=0)
+    done = False
+    while not done:
+        obs, _, _, done, info = env.step(agent.act_array(obs))
+    ts = env.timeseries(homes="all")
+    f = env.core.feeder
+    buses = np.asarray(f.bus_names)[f.node_bus_index]
+    v = ts.filter(like="v_pu:").to_numpy()
+    raw = m.voltage_violations(v)
+    assert "800" in set(buses[raw["events"]["node"]])
+    got = info["metrics"]
+    assert {k: x for k, x in got.items() if k != "data_options"} == _recompute(env, ts, from_columns=True)
+    customer = m.voltage_violations(v, f.customer_node_mask)
+    assert not np.isin(buses[customer["events"]["node"]], f.source_held_buses).any()
+    vi = got["violations"]
+    assert vi["count"] == customer["count"] and vi["over"]["count"] + vi["under"]["count"] == vi["count"]
+    assert vi["over"]["count"] > vi["under"]["count"] > 0
+    assert got["comfort_hot_deg_h"] + got["comfort_cold_deg_h"] == got["comfort_violation_deg_h"]
+    assert got["steps"] == 1440
+    # the harness gives the same metrics for the same cell
+    cell = run_cell("deadband", Cell(_env_id("paper"), "07-15", None, 0))
+    assert cell["metrics"] == got
