@@ -75,7 +75,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     import torch
 
     from gridhvac_env._version import __version__
-    from gridhvac_env.cli._common import print_json
+    from gridhvac_env.outputs import json_text
 
     from gridhvac_env.agents.dpc.data import ALL_ARCHETYPES, check_archetypes, generate_dataset
     from gridhvac_env.agents.dpc.dataset import DPCDataset
@@ -121,9 +121,9 @@ def train_from_args(args: argparse.Namespace) -> int:
         w.save(out, card)
     write_weights_readme(out)
     mae = np.array([c["test"]["node_mae_pct"] for c in cards])
-    print_json({"out": str(out), "archetypes": [int(a) for a in arch], "wall_s": round(wall, 1),
+    print(json_text({"out": str(out), "archetypes": [int(a) for a in arch], "wall_s": round(wall, 1),
                 "node_mae_pct_mean": float(mae.mean()),
                 "node_mae_c_mean": float(np.mean([c["test"]["node_mae_c"] for c in cards])),
                 "classifier_mean_distance": float(np.mean([c["test"]["classifier_mean_distance"] for c in cards])),
-                "meets_target": bool(mae.mean() <= NODE_MAE_PCT_TARGET)})
+                "meets_target": bool(mae.mean() <= NODE_MAE_PCT_TARGET)}), end="")
     return 0
