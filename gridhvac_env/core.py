@@ -463,6 +463,7 @@ class CoSimulation:
         if forecast_seed is not None:
             self.forecast_seed = forecast_seed
         self.t_air_c, self.t_mass_c, self.ac_on = t_air, t_mass, ac_on
+        self.initial_ac_on = ac_on.copy()             # (n,) state at reset: metrics' first switch
         self.minutes_in_state = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
         self._v_load_pu = self.feeder.load_voltages_pu()                  # (n_loads,)
         self.v_home_pu = self._v_load_pu[self.load_index]

@@ -31,6 +31,7 @@ import numpy as np
 
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, parse_day
+from gridhvac_env.rewards import DEFAULT_REWARD
 
 LAYOUTS: tuple[str, ...] = ("paper", "individual")
 """Valid home layouts (see module docstring)."""
@@ -338,7 +339,7 @@ class EnvConfig:
     layout: str = "paper"
     day: str | Sequence[str] | None = None
     home_seed: int | None = None
-    reward: Any = "dpc"
+    reward: Any = DEFAULT_REWARD
     start_minute: int = 0
     episode_minutes: int | None = None
     render_mode: str | None = None

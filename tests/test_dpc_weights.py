@@ -87,7 +87,7 @@ def test_gym_make_and_the_shipped_dpc_run_without_training():
 
     import gridhvac_env  # noqa: F401  (registers the ids)
 
-    env = gym.make("GridHVAC-NoSync-v0", start_minute=13 * 60, episode_minutes=5)
+    env = gym.make("GridHVAC-NoSync-v1", start_minute=13 * 60, episode_minutes=5)
     obs, _ = env.reset(seed=0)
     agent = DPCAgent(env.unwrapped.agent_metadata())
     truncated = False

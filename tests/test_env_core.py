@@ -13,7 +13,7 @@ from gridhvac_env.agents.base import HomeInfo
 from gridhvac_env.envs.episode import columns
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.feeder import FeederError
-from gridhvac_env.rewards import RewardInputs, dpc_cost
+from gridhvac_env.rewards import RewardInputs, linear_comfort_reward
 from gridhvac_env.scenarios import ENV_IDS, env_id
 
 START, SHORT = 700, 8
@@ -51,14 +51,18 @@ def test_metrics_equal_recomputation_from_timeseries(env_id):
         comfort_high_c=np.array([ts.attrs["comfort_high_c"][h] for h in homes]),
         home_weight=np.array([ts.attrs["home_weight"][h] for h in homes]),
         hvac_kw=columns(ts, "hvac_kw").to_numpy(),
+        ac_on=columns(ts, "ac_on").to_numpy().astype(bool),
+        initial_ac_on=np.array([ts.attrs["initial_ac_on"][h] for h in homes], dtype=bool),
+        home_load_index=np.array([list(t.load_names).index(ts.attrs["home_load"][h]) for h in homes]),
     )
     # the env's metrics are the recomputation plus the episode's data options
     assert info["metrics"] == {**recomputed, "data_options": env.data_options()} == env.metrics()
     assert ts.attrs["data_options"] == env.data_options()
     assert set(recomputed) == {
-        "net_energy_kwh", "net_energy_kwh_by_bus", "self_consumption", "vfi_mean", "vfi_by_bus",
-        "violations", "tap_changes_total", "tap_changes_by_regulator",
-        "comfort_violation_deg_h", "hvac_energy_kwh", "steps"}
+        "net_energy_kwh", "net_energy_kwh_by_bus", "pv_exported_kwh", "self_consumption",
+        "vfi_mean", "vfi_by_bus", "vfi_tap_minutes_share", "violations", "tap_changes_total",
+        "tap_changes_by_regulator", "comfort_hot_deg_h", "comfort_cold_deg_h",
+        "comfort_violation_deg_h", "hvac_energy_kwh", "synchrony", "steps"}
     # an independent look at the same frame: net energy = Σ max(net, 0) Δt
     net = columns(ts, "net_kw").clip(lower=0).to_numpy().sum() / 60.0
     assert recomputed["net_energy_kwh"] == pytest.approx(net, rel=1e-12)
@@ -115,7 +119,7 @@ def test_reward_is_minus_the_dpc_objective_of_the_minute(env):
             pv_fraction_prev=pvf[:, m - 1], pv_signal=np.zeros(env.n_agents),
             pv_signal_prev=np.zeros(env.n_agents), comfort_violation_c=info["comfort_violation_c"],
             v_bus_pu=np.ones(env.n_agents))
-        want = -dpc_cost(inputs)
+        want = linear_comfort_reward(inputs)
         assert np.allclose(core.rewards, want, rtol=0, atol=1e-12)
         assert reward == pytest.approx(want.mean(), abs=1e-12)
         prev_on = core.ac_on.astype(float)
@@ -133,7 +137,7 @@ def test_lockout_overrides_fast_toggling_and_says_so(env):
 
 
 def test_grid_reward_penalizes_voltage_deviation_more_than_dpc():
-    a = GridHVACEnv(start_minute=START, episode_minutes=3, reward="dpc")
+    a = GridHVACEnv(start_minute=START, episode_minutes=3, reward="linear_comfort")
     b = GridHVACEnv(start_minute=START, episode_minutes=3, reward="grid")
     a.reset(seed=0)
     b.reset(seed=0)

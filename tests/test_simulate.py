@@ -12,15 +12,16 @@ from gridhvac_env.cli import main
 from gridhvac_env.cli.simulate_cmd import default_out_dir
 
 METRIC_KEYS = {
-    "net_energy_kwh", "net_energy_kwh_by_bus", "self_consumption", "vfi_mean", "vfi_by_bus",
-    "violations", "tap_changes_total", "tap_changes_by_regulator", "comfort_violation_deg_h",
-    "hvac_energy_kwh", "steps"}
+    "net_energy_kwh", "net_energy_kwh_by_bus", "pv_exported_kwh", "self_consumption", "vfi_mean",
+    "vfi_by_bus", "vfi_tap_minutes_share", "violations", "tap_changes_total",
+    "tap_changes_by_regulator", "comfort_hot_deg_h", "comfort_cold_deg_h", "comfort_violation_deg_h",
+    "hvac_energy_kwh", "synchrony", "steps", "data_options"}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def test_simulate_writes_metrics_timeseries_and_figures(tmp_path, capsys):
     out = tmp_path / "run"
-    code = main(["simulate", "--env", "GridHVAC-NoSync-v0", "--agent", "deadband",
+    code = main(["simulate", "--env", "GridHVAC-NoSync-v1", "--agent", "deadband",
                  "--start-minute", "600", "--episode-minutes", "30", "--out", str(out),
                  "--no-progress"])
     assert code == 0
@@ -34,7 +35,7 @@ def test_simulate_writes_metrics_timeseries_and_figures(tmp_path, capsys):
     for name in plots.FIGURE_FILES.values():
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
     run = json.loads((out / "run.json").read_text())
-    assert run["env"] == "GridHVAC-NoSync-v0" and run["agent"] == "deadband"
+    assert run["env"] == "GridHVAC-NoSync-v1" and run["agent"] == "deadband"
 
 
 def test_simulate_help_explains_and_defaults_are_the_nosync_deadband_day(capsys):
@@ -42,9 +43,9 @@ def test_simulate_help_explains_and_defaults_are_the_nosync_deadband_day(capsys)
         main(["simulate", "--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
-    assert "metrics.json" in text and "GridHVAC-NoSync-v0" in text and "deadband" in text
-    assert str(default_out_dir("GridHVAC-NoSync-v0", "deadband")) == "runs/nosync-deadband"
-    assert str(default_out_dir("GridHVAC-Sync-Individual-v0", "pkg.mod:MyAgent")) == \
+    assert "metrics.json" in text and "GridHVAC-NoSync-v1" in text and "deadband" in text
+    assert str(default_out_dir("GridHVAC-NoSync-v1", "deadband")) == "runs/nosync-deadband"
+    assert str(default_out_dir("GridHVAC-Sync-Individual-v1", "pkg.mod:MyAgent")) == \
         "runs/sync-individual-myagent"
 
 

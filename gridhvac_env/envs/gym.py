@@ -56,9 +56,11 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
     (``gridhvac_env/observation.py`` is the single definition).
 
     ## Rewards
-    The mean over homes of the per-home reward; default ``"dpc"``: minus the paper's DPC
-    objective for the minute (W1·u + W2·(Δpv − Δu)² + 10·comfort violation in °C), see
-    ``gridhvac_env/rewards.py`` (``"dpc_binary"``, ``"grid"`` or any callable).
+    The mean over homes of the per-home reward; default ``"linear_comfort"``: minus the
+    paper's objective for the minute with the load's PV fraction and a linear comfort term
+    (W1·u + W2·(Δpv − Δu)² + 10·comfort violation in °C); ``"dpc_objective"`` is minus what
+    DPC optimizes (binary PV signal, squared comfort); see ``gridhvac_env/rewards.py``
+    (``"linear_comfort_pv_signal"``, ``"grid"`` or any callable).
 
     ## Starting State
     Indoor air uniformly inside each home's comfort band (mass at the same temperature),

@@ -26,7 +26,7 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
     * ``action_space(agent)``: ``Discrete(2)`` (0 off, 1 on); ``step`` needs exactly one
       action per live agent (missing, unknown, NaN or non-0/1 -> ``ValueError``).
     * ``observation_space(agent)``: ``Box(0, 1, (155,), float32)``.
-    * rewards: the agent's own reward (default minus the DPC objective of its minute).
+    * rewards: the agent's own reward (default ``linear_comfort``: minus the objective of its minute).
     * infos per agent: ``comfort_violation_c`` (°C outside the band after the minute),
       ``overridden`` (the lockout overrode the request), ``ac_on``; on the last step also
       ``metrics`` (the same dict for every agent).
