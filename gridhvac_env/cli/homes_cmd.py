@@ -1,8 +1,11 @@
-"""`gridhvac homes day`: one July day of every home under the deadband thermostat, with PV.
+"""`gridhvac homes day|validate|node`: the homes without the feeder.
 
-No feeder solve: homes, weather, PV and base load only (the homes area's end-to-end check).
-Prints a JSON summary and writes a PNG of one home's indoor temperature, AC power and its
-bus's PV.
+* ``day``: one July day of every home under the deadband thermostat, with PV (no feeder solve:
+  homes, weather, PV and base load only). Prints a JSON summary and writes a PNG of one home.
+* ``validate --backend ochre``: the ETP fitted to and checked against OCHRE's shipped homes
+  (:mod:`gridhvac_env.homes_validate`); JSON table + a PNG of each home's first test day.
+* ``node --backend ochre``: the DPC thermal NODE trained on OCHRE random-schedule data
+  (:mod:`gridhvac_env.agents.dpc.ochre_node`); its 30-minute MAE beside the paper's 2.7 %.
 """
 
 from __future__ import annotations
@@ -40,6 +43,129 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--out", default="out/homes", help="folder for the PNG (default out/homes)")
     q.add_argument("--json", action="store_true", help="print only the JSON summary")
     q.set_defaults(func=run_day)
+    _register_validate(hsub)
+    _register_node(hsub)
+
+
+BACKENDS = ("ochre",)
+"""Home backends the ETP can be checked against (optional extras)."""
+
+
+def _register_validate(hsub: argparse._SubParsersAction) -> None:
+    from gridhvac_env.homes_validate import FIT_DAYS, TEST_DAYS
+
+    v = hsub.add_parser(
+        "validate", help="fit the ETP to OCHRE's homes and compare them under the same thermostat schedule",
+        description=("For each of OCHRE's shipped HPXML homes (extra 'ochre'): run OCHRE at 1 minute on the "
+                     "fit days and test days under the paper's random thermostat schedules (setpoint 22-28 °C, "
+                     "deadband 1-3 °C, held 2-4 h), deadband control and the 5-minute lockout, on the env's "
+                     "Golden TMY3 weather; fit the nearest ETP parameters by least squares on OCHRE's indoor "
+                     "temperature of the fit days; then run both in closed loop on the test days. Prints "
+                     "{\"homes\": [{name, t_air_mae_c, hvac_energy_ratio, cycles_per_h_etp, cycles_per_h_ochre, "
+                     "fit, prior, ...}]} and writes a PNG per run. Slow (OCHRE at 1 minute): roughly 10-20 s per home and day."),
+    )
+    v.add_argument("--backend", choices=BACKENDS, default="ochre", help="home model to check against (default ochre)")
+    v.add_argument("--homes", nargs="+", default=None, metavar="NAME",
+                   help="OCHRE homes (default: all shipped: bldg0112631_up00 bldg0112631_up11 beopt_example)")
+    v.add_argument("--fit-days", nargs="+", default=list(FIT_DAYS), metavar="MM-DD",
+                   help=f"days the ETP is fitted on (default {' '.join(FIT_DAYS)})")
+    v.add_argument("--days", nargs="+", default=list(TEST_DAYS), metavar="MM-DD",
+                   help=f"test days, not fitted on (default {' '.join(TEST_DAYS)})")
+    v.add_argument("--seed", type=int, default=0, help="seed of schedules, clouds and OCHRE's appliance events (default 0)")
+    v.add_argument("--out", default="out/homes", help="folder for the PNG (default out/homes)")
+    v.add_argument("--json", action="store_true", help="print only the JSON result")
+    v.set_defaults(func=run_validate)
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    """Fit and compare, print the table, write the figure; returns 0."""
+    from gridhvac_env.homes_validate import check_days, validate_ochre
+    from gridhvac_env.ochre import require_ochre
+    from gridhvac_env.ochre.homes import select_homes
+
+    check_days(args.fit_days, args.days)
+    select_homes(args.homes)
+    require_ochre()
+    result, curves = validate_ochre(args.homes, args.fit_days, args.days, seed=args.seed, progress=not args.json)
+    result["plot"] = str(_plot_validation(Path(ensure_dir(args.out)) / "homes_validate_ochre.png", curves))
+    if args.json:
+        print_json(result)
+    else:
+        for h in result["homes"]:
+            print(f"{h['name']}: T_air MAE {h['t_air_mae_c']:.2f} °C, AC energy ETP/OCHRE {h['hvac_energy_ratio']:.2f}, "
+                  f"cycles/h ETP {h['cycles_per_h_etp']:.2f} vs OCHRE {h['cycles_per_h_ochre']:.2f}, "
+                  f"fit RMSE {h['fit']['rmse_c']:.2f} °C")
+        print(f"figure: {result['plot']}")
+    return 0
+
+
+def _plot_validation(path: Path, curves) -> Path:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 2.6 * len(curves) + 0.5), constrained_layout=True)
+    axes = fig.subplots(len(curves), 1, squeeze=False)[:, 0]
+    for ax, c in zip(axes, curves):
+        hours = np.arange(len(c.t_ochre_c)) / 60.0
+        ax.fill_between(hours, c.low_c, c.high_c, step="post", color="C2", alpha=0.15, label="comfort band")
+        ax.plot(hours, c.t_ochre_c, color="C0", label="OCHRE")
+        ax.plot(hours, c.t_etp_c, color="C1", label="fitted ETP")
+        ax.plot(hours, c.t_out_c, color="C3", lw=0.8, label="outdoor")
+        ax.set_ylabel("temperature (°C)")
+        ax.set_title(f"{c.name}, {c.day}: AC on {c.on_ochre.mean():.0%} (OCHRE) vs {c.on_etp.mean():.0%} (ETP) of the day")
+        ax.set_xlim(0, 24)
+    axes[0].legend(loc="upper left", ncol=4, fontsize=8)
+    axes[-1].set_xlabel("hour of day (local standard time)")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _register_node(hsub: argparse._SubParsersAction) -> None:
+    from gridhvac_env.agents.dpc.ochre_node import DEFAULT_N_DAYS
+
+    q = hsub.add_parser(
+        "node", help="train the DPC thermal NODE on OCHRE random-schedule data; 30-min MAE vs the paper",
+        description=("Generate the DPC training data from OCHRE's shipped homes (extra 'ochre') under the "
+                     "paper's random schedules (the AC off on 20 %% of the days), split by day 70/20/10, train "
+                     "the NODE with the package's own code (gridhvac train dpc's NODE stage) and report its "
+                     "30-minute MAE on the test days in °C and %% (100 x MAE / mean |T_in|, as gridhvac dpc "
+                     "report) beside the paper's 2.7 %%."),
+    )
+    q.add_argument("--backend", choices=BACKENDS, default="ochre", help="home model of the data (default ochre)")
+    q.add_argument("--homes", nargs="+", default=None, metavar="NAME", help="OCHRE homes (default: all shipped)")
+    q.add_argument("--days", type=int, default=DEFAULT_N_DAYS,
+                   help=f"number of training days, the first N of the 40 DPC training days (default {DEFAULT_N_DAYS})")
+    q.add_argument("--seed", type=int, default=0, help="seed of data and training (default 0)")
+    q.add_argument("--node-epochs", type=int, default=None, help="max NODE epochs (default: as gridhvac train dpc)")
+    q.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    q.add_argument("--data", default=None, help="reuse a dataset NPZ written by an earlier run (skips OCHRE)")
+    q.add_argument("--out", default="out/homes", help="folder for ochre_dpc_data.npz (default out/homes)")
+    q.add_argument("--json", action="store_true", help="print only the JSON result")
+    q.set_defaults(func=run_node)
+
+
+def run_node(args: argparse.Namespace) -> int:
+    """Make (or load) the OCHRE dataset, train the NODE, print the result; returns 0."""
+    from gridhvac_env.agents.dpc.ochre_node import check_n_days, run_ochre_node
+    from gridhvac_env.ochre import require_ochre
+    from gridhvac_env.ochre.homes import select_homes
+
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    check_n_days(args.days)
+    select_homes(args.homes)
+    if args.data is None:
+        require_ochre()
+    elif not Path(args.data).is_file():
+        raise ValueError(f"no dataset at {args.data}")
+    result = run_ochre_node(homes=args.homes, n_days=args.days, seed=args.seed, node_epochs=args.node_epochs,
+                            threads=args.threads, data=args.data, out_dir=args.out, progress=not args.json)
+    if args.json:
+        print_json(result)
+    else:
+        print(f"NODE 30-min MAE on OCHRE test days: {result['node_mae_c_mean']:.3f} °C = "
+              f"{result['node_mae_pct_mean']:.2f} % (paper: {result['paper_node_mae_pct']} %)")
+        print(f"data: {result['data']}")
+    return 0
 
 
 def run_day(args: argparse.Namespace) -> int:
