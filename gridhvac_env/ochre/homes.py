@@ -31,6 +31,7 @@ import datetime as dt
 import io
 import os
 import tempfile
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -242,5 +243,9 @@ class OchreHomes:
         self.last = _Step(t_air, kw, gain, t_out)
         return t_air.copy(), kw.copy()
 
+    @contextlib.contextmanager
     def _quiet(self):
-        return contextlib.redirect_stdout(self.log)
+        """OCHRE's prints go to ``self.log``; the deprecation warnings its code raises are hidden."""
+        with contextlib.redirect_stdout(self.log), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", module=r"ochre(\.|$)")
+            yield
