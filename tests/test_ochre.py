@@ -49,6 +49,19 @@ def test_restart_from_the_same_seed_is_bit_for_bit(model):
         np.testing.assert_array_equal(x, y)
 
 
+def test_save_and_restore_mid_day_repeats_the_same_minutes(model):
+    model.initial_state(0)
+    for k in range(10):
+        model.step(np.array([k < 5]), k)
+    state = model.save_state()
+    first = [model.step(np.array([k % 7 < 3]), k) for k in range(10, 25)]
+    model.restore_state(state)
+    again = [model.step(np.array([k % 7 < 3]), k) for k in range(10, 25)]
+    for (t1, kw1), (t2, kw2) in zip(first, again):
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(kw1, kw2)
+
+
 def test_ochre_sees_the_env_weather(model):
     _, _, t_out = _hour(model, set(), minutes=30)
     np.testing.assert_array_equal(t_out, model.weather.t_out_c[:30])
@@ -94,15 +107,20 @@ def test_a_fresh_build_with_the_same_seed_gives_the_same_day_bit_for_bit():
 
 
 @pytest.mark.slow
-def test_validate_one_home_reports_the_table_and_the_fit_beats_the_prior():
-    from gridhvac_env.homes_validate import validate_ochre
+def test_cli_validate_one_home_prints_the_table_and_the_fit_beats_the_prior(tmp_path, capsys):
+    import json
 
-    result, curves = validate_ochre(["bldg0112631_up00"], fit_days=("07-12",), test_days=("07-15",), progress=False)
+    from gridhvac_env.cli import main
+
+    argv = ["homes", "validate", "--backend", "ochre", "--homes", "bldg0112631_up00", "--fit-days", "07-12",
+            "--days", "07-15", "--json", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
     (home,) = result["homes"]
     assert {"name", "t_air_mae_c", "hvac_energy_ratio", "cycles_per_h_etp", "cycles_per_h_ochre"} <= set(home)
     assert home["fit"]["rmse_c"] < home["fit"]["prior_rmse_c"] / 3
     assert 0.0 < home["t_air_mae_c"] < 3.0 and 0.2 < home["hvac_energy_ratio"] < 5.0
-    assert curves[0].t_ochre_c.shape == (1440,)
+    assert (tmp_path / "homes_validate_ochre.png").read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.slow

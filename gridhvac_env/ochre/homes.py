@@ -17,9 +17,11 @@ runs the day once under a deadband thermostat at the warm-up bounds (OCHRE's own
 realistic state, its ``initialization_time``, with our controller), rewinds the clock, and keeps a
 snapshot so a second call with the same seed restarts from the same state bit for bit.
 
-What OCHRE does not allow (0.9.2): setting its state through an API (we only read it; the
-snapshot is a deep copy of the Python objects), random access in time (``step`` must be called
-for minute 0, 1, 2, ... in order), or changing the day of a built dwelling. It seeds numpy's
+:meth:`save_state` / :meth:`restore_state` copy and put back the whole state mid-day (a deep copy
+of OCHRE's Python objects: that is the only way; OCHRE 0.9.2 has no state API). What OCHRE does
+not allow: setting a state it did not reach itself (e.g. an indoor temperature: we only read it),
+random access in time (``step`` goes minute 0, 1, 2, ... in order; only a restored copy goes
+back), or changing the day of a built dwelling. It seeds numpy's
 global random generator; we restore that generator's state after each build.
 """
 
@@ -194,6 +196,21 @@ class OchreHomes:
                 d.reset_time()
         self._dwellings = saved
         return on
+
+    def save_state(self) -> tuple[list, int]:
+        """A copy of every dwelling and the clock (about 40 ms per house); see :meth:`restore_state`."""
+        if not self._dwellings:
+            raise ValueError("call initial_state() before save_state()")
+        return copy.deepcopy(self._dwellings), self._minute
+
+    def restore_state(self, state: tuple[list, int]) -> None:
+        """Go back to a state from :meth:`save_state` (the same object can be restored again)."""
+        dwellings, minute = state
+        if len(dwellings) != self.n:
+            raise ValueError(f"state holds {len(dwellings)} dwellings, this model has {self.n}")
+        self._dwellings = copy.deepcopy(dwellings)
+        self._minute = int(minute)
+        self.last = None
 
     def rated(self) -> list[dict[str, float]]:
         """Per home: conditioned (indoor-zone) volume m³ and the cooling unit's rated capacity W
