@@ -71,7 +71,8 @@ def run_ochre_node(homes: list[str] | None = None, n_days: int = DEFAULT_N_DAYS,
     names = [h.name for h in chosen]
     n_split = {n: int((ds.split[0] == s).sum()) for s, n in enumerate(("train", "val", "test"))}
     return {
-        "backend": "ochre", "homes": names, "days": list(days), "days_per_split": n_split,
+        "backend": "ochre", "homes": names, "days": [TRAINING_DAYS[int(i)] for i in ds.days[0]],
+        "days_per_split": n_split,
         "ac_on_fraction": float(ds.ac_on.mean()),
         "node_mae_c_mean": float(errs["mae_c"].mean()),
         "node_mae_pct_mean": float(errs["mae_pct"].mean()),

@@ -159,6 +159,7 @@ def run_node(args: argparse.Namespace) -> int:
         raise ValueError(f"no dataset at {args.data}")
     result = run_ochre_node(homes=args.homes, n_days=args.days, seed=args.seed, node_epochs=args.node_epochs,
                             threads=args.threads, data=args.data, out_dir=args.out, progress=not args.json)
+    result["run"]["command"] = _node_command(args)
     if args.json:
         print_json(result)
     else:
@@ -234,3 +235,20 @@ def _plot_home(path: Path, trace, i: int, name: str, bus_pv_kw: np.ndarray) -> P
     ax3.set_xlim(0, 24)
     fig.savefig(path, dpi=110)
     return path
+
+
+def _node_command(args: argparse.Namespace) -> str:
+    """The `gridhvac homes node ...` line that reproduces `args` (defaults omitted)."""
+    import shlex
+
+    from gridhvac_env.agents.dpc.ochre_node import DEFAULT_N_DAYS
+
+    parts = ["gridhvac", "homes", "node", "--backend", args.backend]
+    if args.homes:
+        parts += ["--homes", *args.homes]
+    for flag, value, default in (("--days", args.days, DEFAULT_N_DAYS), ("--seed", args.seed, 0),
+                                 ("--node-epochs", args.node_epochs, None), ("--threads", args.threads, 1),
+                                 ("--data", args.data, None)):
+        if value != default:
+            parts += [flag, str(value)]
+    return shlex.join(parts)
