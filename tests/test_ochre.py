@@ -135,3 +135,20 @@ def test_ochre_dpc_dataset_has_the_protocol_shape_and_is_seeded():
     np.testing.assert_array_equal(a.t_in_c, b.t_in_c)
     np.testing.assert_array_equal(a.ac_on, b.ac_on)
     assert np.all(a.ac_on[~a.ac_available] == 0)
+
+
+@pytest.mark.slow
+def test_two_processes_with_the_same_hash_seed_give_the_same_numbers():
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from gridhvac_env.ochre import OchreHomes; "
+            "from gridhvac_env.ochre.homes import select_homes; "
+            "m = OchreHomes(select_homes(['beopt_example'])); m.precompute_day('07-13', seed=4); "
+            "t0, _ = m.initial_state(4); "
+            "print(repr([float(m.step(np.array([k % 30 < 12]), k)[0][0]) for k in range(60)]))")
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    outs = [subprocess.run([sys.executable, "-W", "ignore", "-c", code], env=env, capture_output=True, text=True,
+                           check=True).stdout for _ in range(2)]
+    assert outs[0] == outs[1] and outs[0].startswith("[")

@@ -22,7 +22,10 @@ of OCHRE's Python objects: that is the only way; OCHRE 0.9.2 has no state API). 
 not allow: setting a state it did not reach itself (e.g. an indoor temperature: we only read it),
 random access in time (``step`` goes minute 0, 1, 2, ... in order; only a restored copy goes
 back), or changing the day of a built dwelling. It seeds numpy's
-global random generator; we restore that generator's state after each build.
+global random generator; we restore that generator's state after each build. Same seed, same
+numbers bit for bit within a process; across processes too only with the same ``PYTHONHASHSEED``
+(OCHRE's RC model eliminates its floating nodes in Python set order, so with a random hash seed
+the last 1-2 digits move: measured 23.484286206793175 / ...207 / ...23 °C after 2 h).
 """
 
 from __future__ import annotations
