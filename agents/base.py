@@ -62,7 +62,8 @@ class BatchAgent:
     # -- to implement ---------------------------------------------------------------
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         """Actions (n_agents,) int in {0, 1} from observations (n_agents, obs_dim) float32."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{type(self).__name__} subclasses BatchAgent and must implement "
+                                  "act_array(observations) -> actions")
 
     # -- provided -------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:

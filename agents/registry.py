@@ -1,14 +1,24 @@
 """Build a controller from a name: ``make_agent("deadband", env)`` or ``"module:Class"``.
 
 Built-in names map to classes that other areas own; all but ``deadband`` are imported only
-when asked for. A class with a ``from_env(env)`` classmethod (privileged, e.g. the MPC
-oracle) is built from the environment; any other class gets the public home list,
-``cls(env.agent_metadata())``.
+when asked for. ``module:Class`` imports ``module`` the way ``python -m`` would: the current
+directory first on ``sys.path`` for that import, so ``my_agent.py`` next to you is found.
+
+The agent contract (README "Writing an agent"; :data:`AGENT_CONTRACT`): the class is built
+with the public home list, ``cls(env.agent_metadata())``, or with no argument if its
+constructor takes none; the object implements ``act(observations) -> actions`` (PettingZoo
+dict form) or subclasses :class:`~gridhvac_env.agents.base.BatchAgent` and implements
+``act_array``. A class with a ``from_env(env)`` classmethod is *privileged* (it reads the
+simulator, e.g. the MPC oracle) and is built from the environment; only built-in agents may
+be privileged on the leaderboard (:func:`is_oracle`).
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
+import os
+import sys
 from typing import Any
 
 from gridhvac_env.agents.base import Agent, HomeInfo
@@ -21,6 +31,14 @@ BUILTIN_AGENTS: dict[str, str] = {
 }
 """Built-in agent names -> ``module:Class``."""
 
+AGENT_CONTRACT = (
+    "an agent class is built as cls(homes) with homes = env.agent_metadata() (or cls() if it "
+    "takes no argument) and implements act(observations) -> {agent: 0|1}, or subclasses "
+    "gridhvac_env.agents.base.BatchAgent and implements act_array(obs) -> actions "
+    "(README: 'Writing an agent')"
+)
+"""The contract in one line, quoted by every error about it."""
+
 
 def env_agent_metadata(env: Any) -> list[HomeInfo]:
     """``agent_metadata()`` of a PettingZoo or (wrapped) Gymnasium GridHVAC env."""
@@ -31,31 +49,95 @@ def env_agent_metadata(env: Any) -> list[HomeInfo]:
     raise ValueError(f"{type(env).__name__} has no agent_metadata(); pass a GridHVAC environment")
 
 
-def resolve_agent_class(spec: str) -> type:
-    """The class named by a built-in name or ``"module:Class"``; ValueError if missing."""
+def check_agent_spec(spec: str) -> str:
+    """Return `spec` if it is a built-in name or has the form ``module:Class`` (nothing is
+    imported); ValueError otherwise."""
     if not isinstance(spec, str) or not spec:
         raise ValueError(f"agent spec must be a non-empty string, got {spec!r}")
-    target = BUILTIN_AGENTS.get(spec, spec)
-    if ":" not in target:
-        raise ValueError(
-            f"unknown agent {spec!r}; built-in agents: {', '.join(BUILTIN_AGENTS)}, "
-            "or give 'package.module:ClassName'"
-        )
+    if spec in BUILTIN_AGENTS:
+        return spec
+    module_name, sep, class_name = spec.partition(":")
+    if not sep or not module_name or not class_name or ":" in class_name:
+        raise ValueError(f"unknown agent {spec!r}; built-in agents: {', '.join(BUILTIN_AGENTS)}, "
+                         "or give 'module:ClassName' (module importable, or a .py file in the "
+                         "current directory)")
+    return spec
+
+
+def _import_like_python_m(module_name: str):
+    """``importlib.import_module`` with the current directory first on ``sys.path``."""
+    cwd = os.getcwd()
+    sys.path.insert(0, cwd)
+    importlib.invalidate_caches()  # a module written after start-up must be found
+    try:
+        return importlib.import_module(module_name)
+    finally:
+        if sys.path and sys.path[0] == cwd:
+            del sys.path[0]
+
+
+def resolve_agent_class(spec: str) -> type:
+    """The class named by a built-in name or ``"module:Class"``; ValueError if missing."""
+    target = BUILTIN_AGENTS.get(check_agent_spec(spec), spec)
     module_name, _, class_name = target.partition(":")
     try:
-        module = importlib.import_module(module_name)
+        module = _import_like_python_m(module_name)
     except ModuleNotFoundError as exc:
-        raise ValueError(f"agent {spec!r}: cannot import module {module_name!r} ({exc})") from exc
+        if exc.name and (module_name == exc.name or module_name.startswith(exc.name + ".")):
+            raise ValueError(f"agent {spec!r}: cannot import module {module_name!r}: no such module "
+                             f"in the current directory ({os.getcwd()}) or on sys.path") from exc
+        raise ValueError(f"agent {spec!r}: module {module_name!r} needs {exc.name!r}, which is "
+                         "not installed") from exc
     cls = getattr(module, class_name, None)
     if cls is None:
         raise ValueError(f"agent {spec!r}: module {module_name!r} has no class {class_name!r}")
+    if not isinstance(cls, type):
+        raise ValueError(f"agent {spec!r}: {class_name!r} is a {type(cls).__name__}, not a class; "
+                         + AGENT_CONTRACT)
     return cls
+
+
+def is_privileged(cls: type) -> bool:
+    """Whether agents of `cls` are built from the environment (``from_env``): they may read
+    the simulator, so they are oracles, not deployable controllers."""
+    return callable(getattr(cls, "from_env", None))
+
+
+def is_oracle(spec: str) -> bool:
+    """Whether `spec` names a built-in privileged agent (the MPC oracle). Imports only
+    built-in code; ``module:Class`` specs are never listed as oracles."""
+    return spec in BUILTIN_AGENTS and is_privileged(resolve_agent_class(spec))
+
+
+def _construct(cls: type, homes: list[HomeInfo], spec: str) -> Any:
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):  # no introspectable signature: try the contract
+        return cls(homes)
+    try:
+        sig.bind(homes)
+    except TypeError:
+        try:
+            sig.bind()
+        except TypeError:
+            raise ValueError(f"agent {spec!r}: {cls.__name__}{sig} cannot be called with the "
+                             f"homes; {AGENT_CONTRACT}") from None
+        return cls()
+    return cls(homes)
+
+
+def _check_agent(agent: Any, spec: str) -> None:
+    if not callable(getattr(agent, "act", None)) and not callable(getattr(agent, "act_array", None)):
+        raise ValueError(f"agent {spec!r}: {type(agent).__name__} has neither act() nor act_array(); "
+                         + AGENT_CONTRACT)
 
 
 def make_agent(spec: str, env: Any) -> Agent:
     """Build the agent `spec` for the homes of `env` (PettingZoo or Gymnasium form)."""
     cls = resolve_agent_class(spec)
-    from_env = getattr(cls, "from_env", None)
-    if callable(from_env):
-        return from_env(env)
-    return cls(env_agent_metadata(env))
+    if is_privileged(cls):
+        agent = cls.from_env(env)
+    else:
+        agent = _construct(cls, env_agent_metadata(env), spec)
+    _check_agent(agent, spec)
+    return agent

@@ -33,9 +33,10 @@ def test_dpc_data_writes_the_npz(tmp_path, capsys):
     assert np.array_equal(ds.archetypes, [5])
 
 
-def test_bad_archetype_is_a_clear_error(tmp_path):
-    with pytest.raises(ValueError, match="0..17"):
-        main(["dpc", "data", "--archetypes", "42", "--out", str(tmp_path), "--no-progress"])
+def test_bad_archetype_is_a_clear_error(tmp_path, capsys):
+    assert main(["dpc", "data", "--archetypes", "42", "--out", str(tmp_path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gridhvac: error: ") and "0..17" in err and err.count("\n") == 1
 
 
 @pytest.mark.slow

@@ -1,13 +1,22 @@
 """The `gridhvac` command line.
 
 Each area of the project owns one module here that exposes ``register(subparsers)``;
-this file only assembles them. Run ``gridhvac --help`` or ``gridhvac CMD --help``.
+this file only assembles them and turns user errors into one line. Run ``gridhvac --help``
+or ``gridhvac CMD --help``.
+
+User errors (contract of every command module): a command raises ``ValueError`` (or a
+subclass) with a message naming the cause, or ``FileNotFoundError`` / ``FileExistsError``;
+:func:`main` prints it as the single line ``gridhvac: error: MESSAGE`` on stderr and returns
+2, without a traceback. ``--debug`` (anywhere on the line) or ``GRIDHVAC_DEBUG=1`` lets the
+exception propagate with its traceback. Argument errors found by argparse get the same
+one-line form. Anything else (a bug, an OpenDSS failure) keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -21,22 +30,76 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "gridhvac_env.cli.dpc_cmd",        # gridhvac dpc data|report
     "gridhvac_env.cli.train_cmd",      # gridhvac train dpc|ppo
     "gridhvac_env.cli.compare_cmd",    # gridhvac compare
-    "gridhvac_env.cli.leaderboard_cmd",  # gridhvac leaderboard evaluate|verify|render
+    "gridhvac_env.cli.leaderboard_cmd",  # gridhvac leaderboard evaluate|verify|render|schema
     "gridhvac_env.cli.bench_cmd",      # gridhvac bench feeder|homes|env|dpc
 )
+
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+    PermissionError,
+)
+"""Exceptions :func:`main` reports as one line with exit code 2 (see module docstring)."""
+
+EXIT_USER_ERROR = 2
+DEBUG_FLAG = "--debug"
+DEBUG_ENV = "GRIDHVAC_DEBUG"
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line, ``gridhvac: error: ...``, exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USER_ERROR, f"gridhvac: error: {self.prog}: {_one_line(message)} "
+                                   f"(see '{self.prog} --help')\n")
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Adds ``(default: X)`` to an option's help only where the help does not already say
+    its default and the default is a value worth showing (not None, False or empty)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if ("default" in text.lower() or default is None or default is False
+                or default == argparse.SUPPRESS or default == [] or default == ()):
+            return text
+        return super()._get_help_string(action)
+
+
+def _one_line(text: str) -> str:
+    return "; ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+def _error_message(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.strerror}: {exc.filename}"
+    return _one_line(str(exc)) or type(exc).__name__
+
+
+def _walk(parser: argparse.ArgumentParser):
+    yield parser
+    for action in parser._actions:  # noqa: SLF001 - argparse has no public accessor
+        if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+            for child in action.choices.values():
+                yield from _walk(child)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every available subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="gridhvac",
         description=(
             "GridHVAC: grid-interactive residential HVAC control on the IEEE 34-bus feeder "
             "(OpenDSS). Simulate a day, validate the feeder, train and compare controllers, "
-            "and verify leaderboard entries."
+            "and verify leaderboard entries. With no command: `gridhvac simulate` on its "
+            "defaults."
         ),
+        epilog=(f"Errors are one line on stderr with exit code 2; add {DEBUG_FLAG} anywhere "
+                f"(or set {DEBUG_ENV}=1) to see the traceback."),
     )
     parser.add_argument("--version", action="version", version=f"gridhvac {__version__}")
+    parser.add_argument(DEBUG_FLAG, action="store_true",
+                        help="show the Python traceback of an error instead of one line")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMAND_MODULES:
         try:
@@ -46,24 +109,41 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(sub)
+    for p in _walk(parser):  # one rule for "(default: ...)" in every command's --help
+        if p.formatter_class is argparse.ArgumentDefaultsHelpFormatter:
+            p.formatter_class = HelpFormatter
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `gridhvac` console script; returns the process exit code."""
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    debug = DEBUG_FLAG in args_in or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    args_in = [a for a in args_in if a != DEBUG_FLAG]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(args_in)
     if not getattr(args, "func", None):
         if args.command is None:
             # No arguments: run the main job on its defaults.
-            args = parser.parse_args(["simulate"]) if "simulate" in _subcommands(parser) else None
-            if args is None:
+            if "simulate" not in _subcommands(parser):
                 parser.print_help()
                 return 0
+            args = parser.parse_args(["simulate"])
         else:
             parser.parse_args([args.command, "--help"])
             return 0
-    result = args.func(args)
+    try:
+        result = args.func(args)
+    except USER_ERRORS as exc:
+        if debug:
+            raise
+        print(f"gridhvac: error: {_error_message(exc)}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("gridhvac: interrupted", file=sys.stderr)
+        return 130
     return int(result or 0)
 
 
