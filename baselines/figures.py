@@ -7,6 +7,7 @@ first evaluation day of every (scenario, agent).
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -24,20 +25,25 @@ def _hours(ts: pd.DataFrame) -> np.ndarray:
 
 
 def plot_voltage_envelopes(runs: dict[str, pd.DataFrame], title: str) -> Figure:
-    """Min/max over customer nodes of the voltage each minute, one band per run (Figs. 9, 14)."""
+    """Min/max over customer nodes of the voltage each minute, one pair of lines per run
+    (Figs. 9, 14). The voltages outside ANSI range A are shaded rather than drawn as lines,
+    so a maximum that sits on the 1.05 p.u. limit stays visible."""
     fig = Figure(figsize=(8, 4), layout="constrained")
     ax = fig.add_subplot()
-    for label, ts in runs.items():
-        v = columns(ts, "v_pu")
-        v = v[[c for c in v.columns if not c.startswith("sourcebus")]].to_numpy()
-        line, = ax.plot(_hours(ts), v.max(axis=1), lw=0.8, label=f"{label} max")
-        ax.plot(_hours(ts), v.min(axis=1), lw=0.8, color=line.get_color(), ls=":", label=f"{label} min")
-    for limit in (ANSI_LOW_PU, ANSI_HIGH_PU):
-        ax.axhline(limit, color="red", ls="--", lw=1.0)
+    for i, (label, ts) in enumerate(runs.items()):
+        v = plots.customer_voltages(ts).to_numpy()
+        color = f"C{i}"
+        ax.plot(_hours(ts), v.max(axis=1), lw=1.1, color=color, label=f"{label} max", zorder=3)
+        ax.plot(_hours(ts), v.min(axis=1), lw=1.1, color=color, ls=":", label=f"{label} min", zorder=3)
+    low, high = ax.get_ylim()
+    low, high = min(low, ANSI_LOW_PU - 0.01), max(high, ANSI_HIGH_PU + 0.01)
+    ax.axhspan(ANSI_HIGH_PU, high, color="red", alpha=0.10, lw=0, label="outside ANSI range A", zorder=1)
+    ax.axhspan(low, ANSI_LOW_PU, color="red", alpha=0.10, lw=0, zorder=1)
+    ax.set_ylim(low, high)
     ax.set_xlabel("hour of day")
     ax.set_ylabel("voltage (p.u.)")
     ax.set_title(title)
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, ncol=3, loc="lower left")
     ax.grid(alpha=0.3)
     return fig
 
@@ -71,7 +77,7 @@ def save_comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]], out
         paths.append(path)
 
     for env_id, agents in first_day.items():
-        tag = env_id.removeprefix("GridHVAC-").removesuffix("-v0").lower()
+        tag = plots.safe_name(re.sub(r"-v\d+$", "", env_id.removeprefix("GridHVAC-")).lower())
         metrics = {a: r["metrics"] for a, r in agents.items()}
         ts = {a: r["timeseries"] for a, r in agents.items()}
         save(plots.plot_vfi_by_bus(metrics), f"{tag}_vfi_by_bus.png")
@@ -83,8 +89,8 @@ def save_comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]], out
                 continue
             save(plot_voltage_envelopes({base_agent: ts[base_agent], agent: ts[agent]},
                                         f"{env_id}: voltage envelope, {base_agent} vs {agent}"),
-                 f"{tag}_voltage_envelope_{agent}.png")
-            save(plots.plot_load_panel(ts[agent], "S890"), f"{tag}_s890_panel_{agent}.png")
+                 f"{tag}_voltage_envelope_{plots.safe_name(agent)}.png")
+            save(plots.plot_load_panel(ts[agent], "S890"), f"{tag}_s890_panel_{plots.safe_name(agent)}.png")
         if base_agent in ts:
-            save(plots.plot_load_panel(ts[base_agent], "S890"), f"{tag}_s890_panel_{base_agent}.png")
+            save(plots.plot_load_panel(ts[base_agent], "S890"), f"{tag}_s890_panel_{plots.safe_name(base_agent)}.png")
     return paths

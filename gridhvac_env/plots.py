@@ -9,6 +9,7 @@ names in :mod:`gridhvac_env.envs.episode`).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,12 @@ FIGURE_FILES: dict[str, str] = {
     "s890_panel": "s890_panel.png",
 }
 """File name of each figure written by :func:`save_figures`."""
+
+
+def safe_name(text: str) -> str:
+    """`text` as a file-name part: every character outside ``A-Za-z0-9._-`` becomes ``_``
+    (``"my_agents:PreCool"`` -> ``"my_agents_PreCool"``)."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", text)
 
 
 def _hours(ts: pd.DataFrame) -> np.ndarray:
@@ -59,10 +66,18 @@ def _grouped_bars(runs: dict[str, Mapping[str, Any]], key: str, title: str, ylab
     return fig
 
 
-def plot_bus_voltages(ts: pd.DataFrame, title: str = "Node voltages over the day") -> Figure:
-    """Every node's voltage (p.u.) against the hour of day, with the ANSI range A limits."""
+def customer_voltages(ts: pd.DataFrame) -> pd.DataFrame:
+    """The ``v_pu`` columns of customer nodes: without the buses the source holds
+    (``ts.attrs["source_held_buses"]``; ``sourcebus`` if the attribute is absent)."""
+    held = set(ts.attrs.get("source_held_buses", ("sourcebus",)))
     v = columns(ts, "v_pu")
-    v = v[[c for c in v.columns if not c.startswith("sourcebus")]]
+    return v[[c for c in v.columns if c.split(".")[0] not in held]]
+
+
+def plot_bus_voltages(ts: pd.DataFrame, title: str = "Node voltages over the day") -> Figure:
+    """Every customer node's voltage (p.u.) against the hour of day, with the ANSI range A
+    limits."""
+    v = customer_voltages(ts)
     fig = Figure(figsize=(8, 4), layout="constrained")
     ax = fig.add_subplot()
     ax.plot(_hours(ts), v.to_numpy(), lw=0.6, alpha=0.7)
@@ -76,9 +91,29 @@ def plot_bus_voltages(ts: pd.DataFrame, title: str = "Node voltages over the day
 
 
 def plot_vfi_by_bus(metrics: Mapping[str, Any]) -> Figure:
-    """Voltage fluctuation index of every customer bus (p.u. per minute)."""
-    return _grouped_bars(_runs(metrics), "vfi_by_bus", "Voltage fluctuation index by bus",
-                         "VFI (p.u.)")
+    """Voltage fluctuation index of every customer bus (p.u. per minute), one row per bus in
+    feeder order: horizontal bars for one run, one marker per run to compare several."""
+    runs = _runs(metrics)
+    names = list(next(iter(runs.values()))["vfi_by_bus"])
+    y = np.arange(len(names))
+    fig = Figure(figsize=(7.0, 1.4 + 0.16 * len(names)), layout="constrained")
+    ax = fig.add_subplot()
+    if len(runs) == 1:
+        m = next(iter(runs.values()))
+        ax.barh(y, [m["vfi_by_bus"][n] for n in names], height=0.7, color="C0")
+    else:
+        markers = "os^Dv<>p"
+        for i, (label, m) in enumerate(runs.items()):
+            ax.plot([m["vfi_by_bus"][n] for n in names], y, ls="none", marker=markers[i % len(markers)],
+                    ms=4.5, alpha=0.85, label=label, color=f"C{i}")
+        fig.legend(fontsize=8, loc="outside lower center", ncol=min(len(runs), 4))
+    ax.set_yticks(y, [f"bus {n}" for n in names], fontsize=7)
+    ax.set_ylim(len(names) - 0.5, -0.5)  # first bus (nearest the substation) on top
+    ax.set_xlim(left=0)
+    ax.set_xlabel("VFI: mean |ΔV| per minute (p.u.)")
+    ax.set_title("Voltage fluctuation index by bus (feeder order)")
+    ax.grid(axis="x", alpha=0.3)
+    return fig
 
 
 def plot_tap_changes(metrics: Mapping[str, Any]) -> Figure:
@@ -120,10 +155,14 @@ def plot_load_panel(ts: pd.DataFrame, load: str = "S890", home: str | None = Non
         ax1.plot(hours, ts["t_out_c"], color="gray", lw=0.8, label="outdoor")
     ax1.set_ylabel("temperature (°C)")
     ax1.legend(fontsize=8, loc="upper left")
-    ax2.plot(hours, v_bus.to_numpy(), lw=0.8)
-    for limit in (ANSI_LOW_PU, ANSI_HIGH_PU):
-        ax2.axhline(limit, color="red", ls="--", lw=0.8)
+    for j, node in enumerate(v_bus.columns):
+        ax2.plot(hours, v_bus[node].to_numpy(), lw=0.8, color=f"C{j}",
+                 label=f"phase {node.split('.', 1)[-1]}")
+    for k, limit in enumerate((ANSI_LOW_PU, ANSI_HIGH_PU)):
+        ax2.axhline(limit, color="red", ls="--", lw=0.8, label="ANSI range A" if k == 0 else None)
     ax2.set_ylabel(f"bus {bus} voltage (p.u.)")
+    ax2.legend(fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=v_bus.shape[1] + 1,
+               frameon=False, borderaxespad=0.2)
     ax3.plot(hours, ts[f"res_kw:{load}"], label="residential load")
     ax3.plot(hours, -ts[f"pvload_kw:{load}"], label="PV (generation < 0)")
     ax3.plot(hours, ts[f"net_kw:{load}"], label="net load", color="black", lw=0.9)

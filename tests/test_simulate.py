@@ -48,10 +48,10 @@ def test_simulate_help_explains_and_defaults_are_the_nosync_deadband_day(capsys)
         "runs/sync-individual-myagent"
 
 
-def test_simulate_unknown_agent_is_a_clear_error(tmp_path):
-    with pytest.raises(ValueError, match="unknown agent 'nobody'"):
-        main(["simulate", "--agent", "nobody", "--episode-minutes", "2", "--out", str(tmp_path),
-              "--no-progress", "--no-plots"])
+def test_simulate_unknown_agent_is_a_clear_error(tmp_path, capsys):
+    assert main(["simulate", "--agent", "nobody", "--episode-minutes", "2", "--out", str(tmp_path),
+                 "--no-progress", "--no-plots"]) == 2
+    assert "unknown agent 'nobody'" in capsys.readouterr().err
 
 
 def test_plots_compare_two_runs(tmp_path):
@@ -60,7 +60,8 @@ def test_plots_compare_two_runs(tmp_path):
           "--no-progress", "--no-plots"])
     m = json.loads((out / "metrics.json").read_text())
     fig = plots.plot_vfi_by_bus({"base": m, "other": m})
-    assert len(fig.axes[0].patches) == 2 * len(m["vfi_by_bus"])
+    lines = fig.axes[0].get_lines()  # one marker series per run, one point per bus
+    assert [len(line.get_ydata()) for line in lines] == [len(m["vfi_by_bus"])] * 2
     fig.savefig(tmp_path / "x.png")
 
 

@@ -26,7 +26,8 @@ column                     meaning
 
 ``DataFrame.attrs`` carries what is constant over the episode: ``initial_taps`` (taps
 before the first step), ``comfort_low_c`` / ``comfort_high_c`` / ``home_weight`` of the
-homes in the columns (dicts by agent), ``load_bus`` (load -> bus), ``day``, ``scenario``,
+homes in the columns (dicts by agent), ``load_bus`` (load -> bus), ``source_held_buses``
+(buses the source holds, not customer nodes), ``day``, ``scenario``,
 ``layout``.
 """
 
@@ -121,6 +122,7 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "scenario": core.scenario.name,
         "layout": core.layout,
         "load_bus": dict(zip(t.load_names, t.load_bus)),
+        "source_held_buses": list(f.source_held_buses),
         "initial_taps": dict(zip(f.regulator_names, rec.tap_positions[0].tolist())),
         "comfort_low_c": dict(zip(names, core.comfort_low_c[idx].tolist())),
         "comfort_high_c": dict(zip(names, core.comfort_high_c[idx].tolist())),
