@@ -105,12 +105,41 @@ class HomeParams:
         return (self.ac_capacity_w / self.ac_cop + self.fan_w) / 1000.0
 
 
+ARCHETYPE_NUMERIC_COLUMNS: tuple[str, ...] = (
+    "floor_area_m2", "wall_height_m", "envelope_area_m2", "u_o_w_m2k", "ach_natural",
+    "window_area_m2", "shgc", "mass_kj_per_k_m2", "ac_capacity_kw", "ac_cop", "fan_kw",
+    "ac_sensible_fraction",
+)
+"""Numeric columns of the archetype table (finite, >= 0); ``archetype``, ``name`` and
+``width`` (single / double) are required too."""
+
+
 @lru_cache(maxsize=1)
 def load_archetypes() -> pd.DataFrame:
-    """The 18-row archetype table (units in column names)."""
-    table = pd.read_csv(package_data_dir() / ARCHETYPES_FILE, comment="#")
-    if len(table) != N_ARCHETYPES or list(table["archetype"]) != list(range(N_ARCHETYPES)):
-        raise ValueError(f"{ARCHETYPES_FILE}: expected archetypes 0..{N_ARCHETYPES - 1}")
+    """The 18-row archetype table (units in column names); ValueError naming the file if a
+    column is missing, a value is not a finite number >= 0, or the rows are not 0..17."""
+    path = package_data_dir() / ARCHETYPES_FILE
+    try:
+        table = pd.read_csv(path, comment="#")
+    except (UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise ValueError(f"{path}: not a readable CSV ({exc})") from None
+    required = ("archetype", "name", "width", *ARCHETYPE_NUMERIC_COLUMNS)
+    missing = [c for c in required if c not in table.columns]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {missing}")
+    index = pd.to_numeric(table["archetype"], errors="coerce")
+    if len(table) != N_ARCHETYPES or list(index) != list(range(N_ARCHETYPES)):
+        raise ValueError(f"{path}: expected archetypes 0..{N_ARCHETYPES - 1}, one per row")
+    for col in ARCHETYPE_NUMERIC_COLUMNS:
+        values = pd.to_numeric(table[col], errors="coerce").to_numpy(float)
+        bad = np.flatnonzero(~np.isfinite(values) | (values < 0))
+        if bad.size:
+            raise ValueError(f"{path}: column {col!r} must hold finite numbers >= 0; archetype(s) "
+                             f"{bad.tolist()} hold {table[col].iloc[bad].tolist()}")
+        table[col] = values
+    widths = sorted(set(table["width"]) - {"single", "double"})
+    if widths:
+        raise ValueError(f"{path}: column 'width' must be 'single' or 'double', got {widths}")
     return table
 
 

@@ -21,7 +21,7 @@ interval [m, m+1); solar geometry is taken at its centre.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 from pathlib import Path
 
@@ -64,10 +64,49 @@ class CloudModelParams:
 
 @lru_cache(maxsize=1)
 def load_cloud_model(path: str | None = None) -> CloudModelParams:
-    """Cloud-model parameters from ``data/cloud_model.json`` (or `path`)."""
+    """Cloud-model parameters from ``data/cloud_model.json`` (or `path`); ValueError naming the
+    file if it is not JSON, lacks a parameter, or holds a value outside its range."""
     file = Path(path) if path else package_data_dir() / CLOUD_MODEL_FILE
-    raw = json.loads(file.read_text(encoding="utf-8"))
-    return CloudModelParams(**{k: float(v) for k, v in raw["params"].items()})
+    try:
+        raw = json.loads(file.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{file}: not a readable cloud-model JSON file ({exc})") from None
+    names = [f.name for f in fields(CloudModelParams)]
+    params = raw.get("params") if isinstance(raw, dict) else None
+    if not isinstance(params, dict):
+        raise ValueError(f"{file}: expected an object with a 'params' object of {names}")
+    missing = [n for n in names if n not in params]
+    unknown = sorted(set(params) - set(names))
+    if missing or unknown:
+        raise ValueError(f"{file}: params missing {missing}, unknown {unknown}")
+    values: dict[str, float] = {}
+    for name in names:
+        v = params[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ValueError(f"{file}: params.{name} must be a finite number, got {v!r}")
+        values[name] = float(v)
+    out = CloudModelParams(**values)
+    ranges = {"kc_sun": out.kc_sun > 0, "kc_shade": out.kc_shade > 0,
+              "kc_sun_sd": out.kc_sun_sd >= 0, "kc_shade_sd": out.kc_shade_sd >= 0,
+              "noise_ar1_sun": 0 <= out.noise_ar1_sun < 1, "noise_ar1_shade": 0 <= out.noise_ar1_shade < 1,
+              "switch_timescale_min": out.switch_timescale_min >= 1,
+              "edge_smoothing": 0 < out.edge_smoothing <= 1}
+    bad = [n for n, ok in ranges.items() if not ok]
+    if bad:
+        raise ValueError(f"{file}: params out of range: {', '.join(f'{n}={values[n]}' for n in bad)} "
+                         "(kc > 0, sd >= 0, 0 <= ar1 < 1, switch_timescale_min >= 1, 0 < edge_smoothing <= 1)")
+    return out
+
+
+TMY3_COLUMNS: tuple[str, ...] = ("month", "day", "hour", "temp_air_c", "relative_humidity_pct",
+                                 "wind_speed_m_s", "ghi_w_m2")
+"""Columns of the shipped TMY3 extract this module reads (all finite)."""
+
+
+def _tmy3_calendar() -> np.ndarray:
+    """(month, day, hour) of every row the extract must hold: 30 Jun hour 1 .. 1 Sep hour 24."""
+    days = [(6, 30)] + [(m, d) for m in (7, 8) for d in range(1, 32)] + [(9, 1)]
+    return np.array([(m, d, h) for m, d in days for h in range(1, 25)])
 
 
 @lru_cache(maxsize=1)
@@ -75,11 +114,35 @@ def load_tmy3_summer() -> pd.DataFrame:
     """The shipped hourly TMY3 rows (30 Jun .. 1 Sep) with columns month, day, hour, ...
 
     Row ``k`` is the value at the end of hour ``k + 1`` counted from 30 June 00:00 (LST);
-    irradiance columns are hour totals (Wh/m²) over the hour ending there.
+    irradiance columns are hour totals (Wh/m²) over the hour ending there. ValueError naming
+    the file if a column is missing, a value is not finite, or an hour is missing.
     """
-    table = pd.read_csv(package_data_dir() / TMY3_FILE, comment="#")
-    if len(table) % 24 or table.iloc[0][["month", "day", "hour"]].tolist() != [6, 30, 1]:
-        raise ValueError(f"{TMY3_FILE}: expected whole days of hourly rows starting 30 Jun hour 1")
+    path = package_data_dir() / TMY3_FILE
+    try:
+        table = pd.read_csv(path, comment="#")
+    except (UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise ValueError(f"{path}: not a readable CSV ({exc})") from None
+    missing = [c for c in TMY3_COLUMNS if c not in table.columns]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {missing}")
+    values = table[list(TMY3_COLUMNS)].apply(pd.to_numeric, errors="coerce").to_numpy(float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise ValueError(f"{path}: non-numeric or non-finite {TMY3_COLUMNS[col]} in data row "
+                         f"{row + 1} ({int(bad.sum())} such values)")
+    want = _tmy3_calendar()
+    have = values[:, :3].astype(int)
+    n = min(len(have), len(want))
+    wrong = np.flatnonzero((have[:n] != want[:n]).any(axis=1))
+    if wrong.size:
+        i = int(wrong[0])
+        raise ValueError(f"{path}: data row {i + 1} is (month, day, hour) {tuple(have[i])}, expected "
+                         f"{tuple(want[i])} (hourly rows from 30 Jun hour 1 to 1 Sep hour 24)")
+    if len(have) != len(want):
+        last = f"ends at {tuple(have[-1])}" if len(have) else "is empty"
+        raise ValueError(f"{path}: {len(have)} hourly rows, expected {len(want)} from 30 Jun hour 1 "
+                         f"to 1 Sep hour 24; the file {last} (cut or corrupt: reinstall the package)")
     return table
 
 

@@ -10,6 +10,7 @@ version, command line). No pickles: loading never executes code.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,23 +81,49 @@ class ArchetypeWeights:
 
 
 def load_archetype(archetype: int, folder: str | Path | None = None) -> ArchetypeWeights:
-    """Read archetype `archetype` (shipped weights by default); ValueError if missing/corrupt."""
+    """Read archetype `archetype` (shipped weights by default); ValueError naming the file if
+    it is missing, not a readable NPZ, lacks an array, has a wrong shape, or holds a
+    non-finite value (NaN weights would make those homes silently never cool)."""
     folder = shipped_weights_dir() if folder is None else Path(folder)
     path = weights_path(folder, archetype)
     if not path.is_file():
         raise ValueError(f"no DPC weights for archetype {archetype} in {folder} "
                          "(train them with `gridhvac train dpc --archetypes ...`)")
-    with np.load(path, allow_pickle=False) as z:
-        use_ghi = bool(z["use_ghi"])
-        want = expected_shapes(use_ghi)
-        bad = {k: (z[k].shape if k in z else None) for k, s in want.items()
-               if k not in z or z[k].shape != s}
-        if bad:
-            raise ValueError(f"{path}: arrays missing or of the wrong shape: {bad}")
-        blocks = {b: {k.split("_", 1)[1]: z[k].astype(np.float32) for k in want if k.startswith(b + "_")}
-                  for b in BLOCKS}
-        return ArchetypeWeights(archetype=int(z["archetype"]), t_low_c=float(z["t_low_c"]),
-                                t_high_c=float(z["t_high_c"]), use_ghi=use_ghi, **blocks)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: np.asarray(z[k]) for k in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise ValueError(f"{path}: not a readable DPC weights file ({type(exc).__name__}: {exc}); "
+                         "reinstall the package or retrain with `gridhvac train dpc`") from None
+    return _weights_from_arrays(arrays, path)
+
+
+def _weights_from_arrays(z: dict[str, np.ndarray], path: Path) -> ArchetypeWeights:
+    """Check the arrays of one NPZ (names, shapes, finiteness) and build the weights."""
+    scalars = ("use_ghi", "archetype", "t_low_c", "t_high_c")
+    missing = [k for k in scalars if k not in z]
+    if missing:
+        raise ValueError(f"{path}: arrays missing: {missing}")
+    if "weights_format" in z and int(z["weights_format"]) != WEIGHTS_FORMAT:
+        raise ValueError(f"{path}: weights format {int(z['weights_format'])}, this package reads "
+                         f"{WEIGHTS_FORMAT}")
+    use_ghi = bool(z["use_ghi"])
+    want = expected_shapes(use_ghi)
+    bad = {k: (z[k].shape if k in z else None) for k, s in want.items()
+           if k not in z or z[k].shape != s}
+    if bad:
+        raise ValueError(f"{path}: arrays missing or of the wrong shape: {bad}")
+    not_finite = [k for k in [*want, "t_low_c", "t_high_c"]
+                  if not np.all(np.isfinite(z[k].astype(np.float64)))]
+    if not_finite:
+        raise ValueError(f"{path}: non-finite values (NaN or inf) in {not_finite}")
+    t_low, t_high = float(z["t_low_c"]), float(z["t_high_c"])
+    if not t_low < t_high:
+        raise ValueError(f"{path}: t_low_c {t_low} must be below t_high_c {t_high}")
+    blocks = {b: {k.split("_", 1)[1]: z[k].astype(np.float32) for k in want if k.startswith(b + "_")}
+              for b in BLOCKS}
+    return ArchetypeWeights(archetype=int(z["archetype"]), t_low_c=t_low, t_high_c=t_high,
+                            use_ghi=use_ghi, **blocks)
 
 
 def load_card(archetype: int, folder: str | Path | None = None) -> dict:
@@ -105,7 +132,13 @@ def load_card(archetype: int, folder: str | Path | None = None) -> dict:
     path = card_path(folder, archetype)
     if not path.is_file():
         raise ValueError(f"no DPC card for archetype {archetype} in {folder}")
-    return json.loads(path.read_text())
+    try:
+        card = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable DPC card ({exc})") from None
+    if not isinstance(card, dict):
+        raise ValueError(f"{path}: a DPC card must be a JSON object, got {type(card).__name__}")
+    return card
 
 
 def write_weights_readme(folder: str | Path | None = None) -> Path:
