@@ -1,14 +1,20 @@
-"""`gridhvac leaderboard render`: the ranked table of the shipped entries -> leaderboard/README.md."""
+"""`gridhvac leaderboard render`: the ranked table of the shipped entries -> leaderboard/README.md.
+
+Controllers are ranked by their ``paper``-track score; built-in oracles (privileged agents
+that read the simulator, :func:`gridhvac_env.agents.registry.is_oracle`) are listed apart,
+labelled as oracles, outside the ranking. Every entry must pass verify's static checks
+(schema, suite, hash, score, headline); render never imports an entry's own code.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from gridhvac_env.leaderboard.schema import EntryError, validate_entry
+from gridhvac_env.leaderboard.schema import MAX_ENTRY_BYTES, SCHEMA_FILE, EntryError
 from gridhvac_env.leaderboard.score import SCORE_DEFINITION
 from gridhvac_env.leaderboard.suite import SUITE, SUITE_ID
-from gridhvac_env.leaderboard.verify import load_entry, static_check
+from gridhvac_env.leaderboard.verify import WALL_TIME_FACTOR, WALL_TIME_SLACK_S, load_entry, static_check
 
 
 def entries_dir() -> Path:
@@ -19,8 +25,8 @@ def entries_dir() -> Path:
 
 
 def load_entries(folder: str | Path | None = None) -> list[dict[str, Any]]:
-    """Every ``*.json`` entry of `folder` that passes the static checks (schema, hash, suite);
-    ValueError naming the file otherwise."""
+    """Every ``*.json`` entry of `folder` that passes the static checks (schema, hash, suite,
+    score, headline); ValueError naming the file otherwise."""
     out = []
     for path in sorted(Path(folder or entries_dir()).glob("*.json")):
         try:
@@ -38,22 +44,42 @@ def _fmt(x: float | None, spec: str = "+.1f", suffix: str = "") -> str:
     return "n/a" if x is None else f"{x:{spec}}{suffix}"
 
 
-def ranked_table(entries: list[dict[str, Any]]) -> str:
-    """Markdown table, ranked by the ``paper`` track score (higher is better)."""
-    ranked = sorted(entries, key=lambda e: -e["score"].get("paper", float("-inf")))
-    head = ("| rank | entry | agent | score (paper) | score (individual) | net energy | VFI | "
-            "tap changes | comfort °C·h/home (base) | eval wall s | package |\n"
-            "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|\n")
-    lines = []
-    for i, e in enumerate(ranked, 1):
-        h = e["headline"].get("paper", {})
-        lines.append(
-            f"| {i} | {e['name']} | `{e['agent']}` | {_fmt(e['score'].get('paper'), '.2f')} | "
+_HEAD = ("| {first} | entry | agent | score (paper) | score (individual) | net energy | VFI | "
+         "tap changes | comfort °C·h/home (base) | eval wall s | package |\n"
+         "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|\n")
+
+
+def _row(first: str, e: dict[str, Any]) -> str:
+    h = e["headline"].get("paper", {})
+    return (f"| {first} | {e['name']} | `{e['agent']}` | {_fmt(e['score'].get('paper'), '.2f')} | "
             f"{_fmt(e['score'].get('individual'), '.2f')} | {_fmt(h.get('net_energy_pct'), '+.1f', ' %')} | "
             f"{_fmt(h.get('vfi_pct'), '+.1f', ' %')} | {_fmt(h.get('taps_pct'), '+.1f', ' %')} | "
             f"{_fmt(h.get('comfort_deg_h'), '.2f')} ({_fmt(h.get('base_comfort_deg_h'), '.2f')}) | "
             f"{e['wall_time_s']:.0f} | {e['package_version']} |")
-    return head + "\n".join(lines) + "\n"
+
+
+def split_oracles(entries: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(controllers, oracles) by :func:`~gridhvac_env.agents.registry.is_oracle`."""
+    from gridhvac_env.agents.registry import is_oracle
+
+    oracles = [e for e in entries if is_oracle(e["agent"])]
+    return [e for e in entries if e not in oracles], oracles
+
+
+def ranked_table(entries: list[dict[str, Any]]) -> str:
+    """Markdown table of the controllers, ranked by the ``paper`` track score (higher is
+    better); oracles are left out (see :func:`oracle_table`)."""
+    controllers, _ = split_oracles(entries)
+    ranked = sorted(controllers, key=lambda e: -e["score"].get("paper", float("-inf")))
+    return _HEAD.format(first="rank") + "\n".join(_row(str(i), e) for i, e in enumerate(ranked, 1)) + "\n"
+
+
+def oracle_table(entries: list[dict[str, Any]]) -> str:
+    """Markdown table of the oracle entries (not ranked); empty string if there are none."""
+    _, oracles = split_oracles(entries)
+    if not oracles:
+        return ""
+    return _HEAD.format(first="oracle") + "\n".join(_row("oracle", e) for e in oracles) + "\n"
 
 
 def render_readme(entries: list[dict[str, Any]]) -> str:
@@ -61,11 +87,22 @@ def render_readme(entries: list[dict[str, Any]]) -> str:
     tracks = "\n".join(
         f"* `{t.name}`: {', '.join(f'`{i}`' for i in t.env_ids)} on day(s) {', '.join(t.days)}"
         for t in SUITE.values())
+    oracles = oracle_table(entries)
+    oracle_part = f"""
+## Reference: oracles (not ranked)
+
+{oracles}
+An oracle reads the simulator (the true home models and perfect forecasts) instead of the
+observations, so it is not a controller one could deploy and is not ranked. The MPC oracle
+solves the DPC's objective exactly: it bounds what DPC can reach on *that* objective, not on
+this grid score.
+""" if oracles else ""
     return f"""# GridHVAC leaderboard
 
 Generated by `gridhvac leaderboard render` from `leaderboard/entries/*.json`; do not edit by
 hand. Every entry here was re-run and matched by `gridhvac leaderboard verify` before it was
-merged (render itself checks each entry's schema, metrics hash and suite).
+merged (render itself repeats verify's static checks: schema, suite, metrics hash, score and
+headline).
 
 ## Ranking
 
@@ -73,10 +110,9 @@ merged (render itself checks each entry's schema, metrics hash and suite).
 Net energy, VFI and tap changes: mean % change against the deadband base case over the
 paper-track cells (negative is better). Comfort: mean violation in °C·h per home, the base
 case's in brackets (the homes have no heating, so nights below the comfort band count for
-every controller). The MPC entry is an *oracle*: it reads the true home model and perfect
-forecasts and solves the DPC's objective exactly, so it bounds what DPC can reach on *that*
-objective, not on this grid score; it is not a deployable controller.
-
+every controller). Eval wall s: the whole evaluation (agent and base case) on the
+submitter's machine.
+{oracle_part}
 ## The suite (`{SUITE_ID}`)
 
 {tracks}
@@ -88,16 +124,62 @@ training command may use.
 
 ## How to submit
 
-1. Implement the agent protocol of `gridhvac_env.agents.base`: subclass `BatchAgent` and
-   implement `act_array(observations (n_homes, 155)) -> actions (n_homes,)` in {{0, 1}}, with
-   `__init__(self, homes)` taking the env's `agent_metadata()` (or a `from_env(env)`
-   classmethod). Agents never own or subclass the env.
-2. Evaluate: `gridhvac leaderboard evaluate your_package.module:YourAgent --name NAME
-   --out results/NAME.json` (both tracks; `--track paper` for the ranked one only).
-3. Verify: `gridhvac leaderboard verify results/NAME.json --agent your_package.module:YourAgent`
-   must exit 0 (it re-runs every cell and names any metric that differs).
+1. Write an agent (the contract is in the main README, "Writing an agent"): a class built
+   as `YourAgent(homes)` from `env.agent_metadata()` that implements
+   `act(observations) -> {{agent id: 0 or 1}}`, or a subclass of
+   `gridhvac_env.agents.base.BatchAgent` implementing
+   `act_array(observations (n_homes, 155)) -> actions (n_homes,)`. Agents see observations
+   and `HomeInfo` only; a class with `from_env(env)` reads the simulator and is refused
+   (only the built-in oracle may).
+2. Evaluate: `gridhvac leaderboard evaluate your_module:YourAgent --name NAME
+   --out results/NAME.json` (both tracks; `--track paper` for the ranked one only). A
+   `your_module.py` in the current directory is found the way `python -m` finds it.
+3. Verify: `gridhvac leaderboard verify results/NAME.json --agent your_module:YourAgent`
+   must exit 0.
 4. Open a pull request adding `leaderboard/entries/NAME.json` (and a pointer to your code);
    the maintainers re-run `verify`, then `gridhvac leaderboard render`.
+
+## The entry format
+
+An entry is one JSON file described by the JSON Schema
+[`{SCHEMA_FILE}`]({SCHEMA_FILE}) (draft 2020-12, shipped in the package as
+`gridhvac_env/leaderboard/{SCHEMA_FILE}`). Any JSON Schema tool can check a file against it,
+e.g. `check-jsonschema --schemafile {SCHEMA_FILE} results/NAME.json`, or
+`jsonschema.validate(entry, schema)` in Python. The
+schema is generated from the suite's constants (`gridhvac leaderboard schema --write`), so it
+changes exactly when the suite does. It requires every field, allows no unknown field and
+bounds every string and array; files over {MAX_ENTRY_BYTES:,} bytes are refused before they
+are parsed, and NaN or Infinity are not numbers.
+
+## What verify checks
+
+`gridhvac leaderboard verify ENTRY...` gives each entry its own `OK` or `REJECTED` line
+(exit 0 only if all are OK) and stops an entry at its first failing stage:
+
+1. the file: size, UTF-8, JSON;
+2. the schema (the error names the field);
+3. static checks: the `suite` block equals this package's suite for the entry's tracks,
+   field by field (suite id, env ids and their versions, days, seeds, episode length,
+   metric keys); the results are exactly the suite's cells; `metrics_hash` matches the
+   metrics; `score` and `headline` equal what the stored metrics give; `package_version`
+   is the verifying package's; the total `wall_time_s` is at least the sum of the cells'
+   agent times;
+4. the re-run: every cell, agent and base case, must reproduce every stored metric
+   (relative tolerance 1e-6; the runs are deterministic);
+5. wall times, which cannot be re-derived exactly: each cell's and the total must lie within
+   a factor {WALL_TIME_FACTOR:g} (plus {WALL_TIME_SLACK_S:g} s) of the re-run's on the verifying machine.
+
+## Verifying a submission runs its code
+
+Step 4 imports and runs the agent, arbitrary Python. `verify` never imports the code an
+entry names by itself: an entry naming `module:Class` is re-run only with
+`--agent module:Class` (you name the code you run) or `--trust-entry-agent`; without
+either it is checked statically and reported as not re-run. Before passing either for a
+submission, read the code, and run it isolated: in a throwaway container without network
+that holds only the package, the submission and its requirements (installed while building
+the image), e.g. `docker run --rm --network none -v "$PWD":/work -w /work IMAGE gridhvac
+leaderboard verify NAME.json --agent mod:Class`, or at least in a throwaway virtual
+environment under a user account that holds no credentials.
 """
 
 
@@ -106,5 +188,5 @@ def render(out: str | Path | None = None, folder: str | Path | None = None) -> P
     from gridhvac_env.paths import leaderboard_dir
 
     path = Path(out) if out else leaderboard_dir() / "README.md"
-    path.write_text(render_readme(load_entries(folder)))
+    path.write_text(render_readme(load_entries(folder)), encoding="utf-8")
     return path

@@ -1,35 +1,54 @@
-"""The versioned JSON of a leaderboard entry: how it is built, validated and hashed.
+"""The versioned JSON of a leaderboard entry: its JSON Schema, how it is read, validated, hashed.
 
-An entry (schema version :data:`SCHEMA_VERSION`)::
+The entry format is written once, as the JSON Schema ``leaderboard/schema.json`` shipped in
+the package, so submitters can check a file with any JSON Schema tool. That file is
+*generated* by :func:`entry_schema` from the suite's constants (tracks, env ids, days, seeds,
+metric keys, the score's tracks and headline keys); regenerate it with
+``gridhvac leaderboard schema --write`` whenever those change (a test fails while the shipped
+file is stale). An entry (schema version :data:`SCHEMA_VERSION`)::
 
     {
       "schema_version": 1,
       "name": "dpc", "agent": "dpc",            # display name, agent spec (built-in or module:Class)
       "package_version": "0.1.0", "created_utc": "2026-...Z",
-      "suite": {"id": "gridhvac-suite-v1", "tracks": {"paper": {"env_ids": [...], "days": [...]}, ...},
-                "seeds": [0], "baseline_agent": "deadband", "metric_keys": [...],
-                "env_versions": {"GridHVAC-NoSync-v0": 0, ...}},
+      "suite": {"id", "tracks": {"paper": {"env_ids": [...], "days": [...]}, ...}, "seeds",
+                "episode_minutes", "baseline_agent", "metric_keys", "env_versions"},
       "results": [{"track", "env_id", "day", "seed", "metrics": {...}, "baseline_metrics": {...},
                    "wall_time_s"}, ...],
       "score": {"paper": float, "individual": float, "definition": "..."},
       "headline": {"paper": {"net_energy_pct", "vfi_pct", "taps_pct", "comfort_deg_h", ...}, ...},
-      "wall_time_s": float,                       # whole evaluation, this machine
+      "wall_time_s": float,                       # whole evaluation, agent + base case runs
       "metrics_hash": "sha256:..."                # of results' metrics (canonical JSON)
     }
 
-:func:`validate_entry` raises :class:`EntryError` naming the first offending field.
+The schema fixes the structure (every field required, no unknown field anywhere, bounded
+strings and arrays) and the vocabulary (track names, env ids, days, seeds, metric keys).
+What needs the package (the suite block equal to this package's, score and headline
+re-derived, the hash, cells re-run) is :mod:`gridhvac_env.leaderboard.verify`'s job.
+:func:`validate_entry` raises :class:`EntryError` naming the offending field.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
+import sys
+from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 SCHEMA_VERSION = 1
+SCHEMA_FILE = "schema.json"
+MAX_ENTRY_BYTES: int = 1_000_000
+"""Entry files larger than this are rejected before they are parsed (a full entry is ~10 kB)."""
+MAX_NAME_CHARS = 64
+MAX_AGENT_CHARS = 200
 SCORED_KEYS = ("net_energy_kwh", "vfi_mean", "tap_changes_total", "comfort_violation_deg_h")
 """Metrics the score uses: always finite numbers (others may be null when undefined)."""
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._+ -]*$"
+"""Entry names: letters, digits and ``._+ -`` (they are printed in a Markdown table)."""
+MODULE_CLASS_PATTERN = r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*"
+"""``package.module:Class``."""
 
 
 class EntryError(ValueError):
@@ -40,6 +59,8 @@ class EntryError(ValueError):
         self.field = field
         self.problem = problem
 
+
+# --- hashing ------------------------------------------------------------------------------
 
 def _canonical_number(x: float | None) -> str:
     return "null" if x is None else repr(float(x))
@@ -58,76 +79,192 @@ def metrics_hash(results: list[dict[str, Any]]) -> str:
     return "sha256:" + hashlib.sha256(blob).hexdigest()
 
 
-def _require(obj: Any, field: str, kind: type | tuple[type, ...], path: str) -> Any:
-    if not isinstance(obj, dict):
-        raise EntryError(path or "(entry)", f"must be an object, got {type(obj).__name__}")
-    if field not in obj:
-        raise EntryError(f"{path}.{field}".lstrip("."), "missing")
-    value = obj[field]
-    if isinstance(value, bool) and kind is not bool:
-        raise EntryError(f"{path}.{field}".lstrip("."), "must not be a boolean")
-    if not isinstance(value, kind):
-        names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
-        raise EntryError(f"{path}.{field}".lstrip("."), f"must be {names}, got {type(value).__name__}")
-    return value
+# --- the schema, generated from the suite -------------------------------------------------
 
-
-def _finite(value: Any, path: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise EntryError(path, f"must be a finite number, got {value!r}")
-    return float(value)
-
-
-def validate_entry(entry: Any) -> None:
-    """Raise :class:`EntryError` (field named) unless `entry` follows schema version 1."""
+def _headline_keys() -> list[str]:
+    """Keys of one track's headline, as :func:`score.headline` writes them."""
+    from gridhvac_env.leaderboard.score import headline
     from gridhvac_env.leaderboard.suite import METRIC_KEYS
 
-    if not isinstance(entry, dict):
-        raise EntryError("(entry)", f"must be a JSON object, got {type(entry).__name__}")
-    version = _require(entry, "schema_version", int, "")
-    if version != SCHEMA_VERSION:
-        raise EntryError("schema_version", f"unsupported version {version} (this package reads {SCHEMA_VERSION})")
-    for f in ("name", "agent", "package_version", "created_utc", "metrics_hash"):
-        if not _require(entry, f, str, ""):
-            raise EntryError(f, "must be a non-empty string")
-    suite = _require(entry, "suite", dict, "")
-    _require(suite, "id", str, "suite")
-    tracks = _require(suite, "tracks", dict, "suite")
-    if not tracks:
-        raise EntryError("suite.tracks", "must name at least one track")
-    for name, spec in tracks.items():
-        _require(spec, "env_ids", list, f"suite.tracks.{name}")
-        _require(spec, "days", list, f"suite.tracks.{name}")
-    _require(suite, "seeds", list, "suite")
-    _require(suite, "baseline_agent", str, "suite")
-    _require(suite, "env_versions", dict, "suite")
-    results = _require(entry, "results", list, "")
-    if not results:
-        raise EntryError("results", "must hold at least one cell")
-    for i, row in enumerate(results):
-        p = f"results[{i}]"
-        track = _require(row, "track", str, p)
-        if track not in tracks:
-            raise EntryError(f"{p}.track", f"{track!r} is not a track of suite.tracks")
-        _require(row, "env_id", str, p)
-        _require(row, "day", str, p)
-        _require(row, "seed", int, p)
-        _finite(_require(row, "wall_time_s", (int, float), p), f"{p}.wall_time_s")
-        for block in ("metrics", "baseline_metrics"):
-            m = _require(row, block, dict, p)
-            for key in METRIC_KEYS:
-                if key not in m:
-                    raise EntryError(f"{p}.{block}.{key}", "missing")
-                if m[key] is not None or key in SCORED_KEYS:  # null: undefined (no PV)
-                    _finite(m[key], f"{p}.{block}.{key}")
-            extra = sorted(set(m) - set(METRIC_KEYS))
-            if extra:
-                raise EntryError(f"{p}.{block}.{extra[0]}", "not a metric of this schema")
-    score = _require(entry, "score", dict, "")
-    _require(score, "definition", str, "score")
-    for name in {r["track"] for r in results}:
-        _finite(_require(score, name, (int, float), "score"), f"score.{name}")
-    _require(entry, "headline", dict, "")
-    _finite(_require(entry, "wall_time_s", (int, float), ""), "wall_time_s")
-    if not entry["metrics_hash"].startswith("sha256:"):
-        raise EntryError("metrics_hash", "must start with 'sha256:'")
+    probe = {k: 1.0 for k in METRIC_KEYS}
+    return list(headline([{"track": "t", "metrics": probe, "baseline_metrics": probe}], "t"))
+
+
+def _agent_pattern() -> str:
+    """A built-in agent name or ``package.module:Class``."""
+    from gridhvac_env.agents.registry import BUILTIN_AGENTS
+
+    return f"^({'|'.join(sorted(BUILTIN_AGENTS))}|{MODULE_CLASS_PATTERN})$"
+
+
+def _object(properties: dict[str, Any], required: list[str] | None = None, **extra: Any) -> dict[str, Any]:
+    return {"type": "object", "additionalProperties": False, "properties": properties,
+            "required": list(properties) if required is None else required, **extra}
+
+
+def entry_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of an entry, from the current suite constants."""
+    from gridhvac_env.leaderboard import suite as su
+
+    tracks = list(su.SUITE)
+    env_ids = sorted({e for t in su.SUITE.values() for e in t.env_ids})
+    days = sorted({d for t in su.SUITE.values() for d in t.days})
+    n_cells = len(su.cells(tuple(tracks)))
+    number = {"type": "number"}
+    nonneg = {"type": "number", "minimum": 0}
+    metrics = _object({k: (number if k in SCORED_KEYS else {"type": ["number", "null"]})
+                       for k in su.METRIC_KEYS})
+    track_spec = _object({
+        "env_ids": {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"enum": env_ids}},
+        "days": {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"enum": days}},
+    })
+    suite_block = _object({
+        "id": {"type": "string", "maxLength": 64},
+        "tracks": {"type": "object", "minProperties": 1, "propertyNames": {"enum": tracks},
+                   "additionalProperties": {"$ref": "#/$defs/track"}},
+        "seeds": {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"type": "integer"},
+                  "maxItems": 16},
+        "episode_minutes": {"type": ["integer", "null"], "minimum": 1},
+        "baseline_agent": {"type": "string", "maxLength": MAX_AGENT_CHARS, "pattern": _agent_pattern()},
+        "metric_keys": {"type": "array", "uniqueItems": True, "items": {"enum": list(su.METRIC_KEYS)}},
+        "env_versions": {"type": "object", "propertyNames": {"enum": env_ids},
+                         "additionalProperties": {"type": "integer", "minimum": 0}},
+    })
+    cell = _object({
+        "track": {"enum": tracks},
+        "env_id": {"enum": env_ids},
+        "day": {"enum": days},
+        "seed": {"type": "integer"},
+        "metrics": {"$ref": "#/$defs/metrics"},
+        "baseline_metrics": {"$ref": "#/$defs/metrics"},
+        "wall_time_s": nonneg,
+    })
+    headline = _object({k: {"type": ["number", "null"]} for k in _headline_keys()})
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": f"urn:gridhvac:leaderboard-entry:{SCHEMA_VERSION}",
+        "title": f"GridHVAC leaderboard entry, schema version {SCHEMA_VERSION}",
+        "description": (
+            f"Generated by `gridhvac leaderboard schema --write` from suite {su.SUITE_ID} "
+            "(gridhvac_env.leaderboard.suite); do not edit by hand. Files over "
+            f"{MAX_ENTRY_BYTES} bytes are rejected before parsing; NaN and Infinity are not "
+            "JSON numbers. `gridhvac leaderboard verify` also re-derives score and headline, "
+            "checks the suite block, the metrics hash and the wall times, and re-runs every cell."),
+        **_object({
+            "schema_version": {"const": SCHEMA_VERSION},
+            "name": {"type": "string", "minLength": 1, "maxLength": MAX_NAME_CHARS,
+                     "pattern": NAME_PATTERN},
+            "agent": {"type": "string", "minLength": 1, "maxLength": MAX_AGENT_CHARS,
+                      "pattern": _agent_pattern()},
+            "package_version": {"type": "string", "maxLength": 40,
+                                "pattern": r"^[0-9]+(\.[0-9]+)*[A-Za-z0-9.+-]*$"},
+            "created_utc": {"type": "string",
+                            "pattern": r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}Z$"},
+            "suite": {"$ref": "#/$defs/suite"},
+            "results": {"type": "array", "minItems": 1, "maxItems": n_cells,
+                        "items": {"$ref": "#/$defs/cell"}},
+            "score": _object({"definition": {"type": "string", "maxLength": 1000},
+                              **{t: number for t in tracks}}, required=["definition"]),
+            "headline": {"type": "object", "propertyNames": {"enum": tracks},
+                         "additionalProperties": {"$ref": "#/$defs/headline"}},
+            "wall_time_s": nonneg,
+            "metrics_hash": {"type": "string", "pattern": "^sha256:[0-9a-f]{64}$"},
+        }),
+        "$defs": {"suite": suite_block, "track": track_spec, "cell": cell, "metrics": metrics,
+                  "headline": headline},
+    }
+
+
+def schema_path() -> Path:
+    """Path of the shipped ``leaderboard/schema.json``."""
+    from gridhvac_env.paths import leaderboard_dir
+
+    return leaderboard_dir() / SCHEMA_FILE
+
+
+def schema_text(schema: dict[str, Any] | None = None) -> str:
+    """The schema as the shipped file's text (indented, trailing newline)."""
+    return json.dumps(entry_schema() if schema is None else schema, indent=2) + "\n"
+
+
+def write_schema(path: str | Path | None = None) -> Path:
+    """Write the generated schema (default: over the shipped file); returns the path."""
+    out = Path(path) if path is not None else schema_path()
+    out.write_text(schema_text(), encoding="utf-8")
+    return out
+
+
+@lru_cache(maxsize=1)
+def shipped_schema() -> dict[str, Any]:
+    """The shipped schema file, parsed."""
+    return json.loads(schema_path().read_text(encoding="utf-8"))
+
+
+# --- reading and validating -----------------------------------------------------------------
+
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise EntryError(str(key), "appears twice in one object")
+        out[key] = value
+    return out
+
+
+def parse_entry(raw: bytes) -> Any:
+    """Entry bytes -> JSON value; EntryError for oversized, non-UTF-8 or invalid JSON.
+
+    ``NaN``/``Infinity`` are read as the strings "NaN"/"Infinity", so the schema rejects them
+    naming the field; a key repeated in one object is rejected.
+    """
+    if len(raw) > MAX_ENTRY_BYTES:
+        raise EntryError("(file)", f"{len(raw)} bytes, over the limit of {MAX_ENTRY_BYTES}")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise EntryError("(file)", f"not UTF-8 text (byte {raw[exc.start]:#04x} at offset "
+                                   f"{exc.start})") from None
+    try:
+        return json.loads(text, parse_constant=str, object_pairs_hook=_no_duplicate_keys)
+    except json.JSONDecodeError as exc:
+        raise EntryError("(file)", f"not valid JSON: {exc}") from None
+
+
+def _field(path: Any) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _describe(error: Any) -> EntryError:
+    """A jsonschema ValidationError -> EntryError naming the field."""
+    path = list(error.absolute_path)
+    if error.validator == "required":
+        missing = [k for k in error.validator_value if k not in error.instance]
+        return EntryError(_field([*path, missing[0]]), "missing")
+    if error.validator == "additionalProperties" and isinstance(error.instance, dict):
+        known = set(error.schema.get("properties", {}))
+        extra = sorted(k for k in error.instance if k not in known)
+        return EntryError(_field([*path, extra[0]]), "unknown field (not in the schema)")
+    if error.validator == "propertyNames":
+        bad = sorted(k for k in error.instance if k not in error.validator_value.get("enum", []))
+        if bad:
+            return EntryError(_field([*path, bad[0]]), f"not one of {error.validator_value['enum']}")
+    message = error.message if len(error.message) <= 200 else error.message[:200] + "..."
+    return EntryError(_field(path) or "(entry)", message)
+
+
+def validate_entry(entry: Any, schema: dict[str, Any] | None = None) -> None:
+    """Raise :class:`EntryError` (field named) unless `entry` follows the shipped schema
+    (or `schema`)."""
+    import jsonschema
+
+    validator = jsonschema.Draft202012Validator(shipped_schema() if schema is None else schema)
+    errors = sorted(validator.iter_errors(entry), key=lambda e: (list(map(str, e.absolute_path)), e.validator))
+    if errors:
+        raise _describe(errors[0])
+
+
+if __name__ == "__main__":  # pragma: no cover - `python -m gridhvac_env.leaderboard.schema`
+    sys.stdout.write(schema_text())

@@ -1,25 +1,54 @@
-"""`gridhvac leaderboard verify`: check an entry's schema and hash, re-run it, compare.
+"""`gridhvac leaderboard verify`: check every published field of an entry, then re-run it.
 
-An entry is accepted only if (1) it follows the schema, (2) its ``metrics_hash`` matches its
-metrics, (3) its suite is this package's suite, and (4) re-running the agent on every cell
-reproduces every stored metric (agent and base case) within :data:`REL_TOL` — the runs are
-deterministic, so the tolerance only absorbs floating-point noise across machines.
+An entry is accepted only if every field that ``render`` publishes is either re-derived or
+checked, in this order; the first stage that fails ends the entry's check (no cell of an
+entry that failed a static check is ever re-run):
+
+1. **File**: at most :data:`~gridhvac_env.leaderboard.schema.MAX_ENTRY_BYTES`, UTF-8, JSON.
+2. **Schema** (``leaderboard/schema.json``, with ``jsonschema``): structure, vocabulary, no
+   unknown field; the error names the field.
+3. **Static** (no simulation): the ``suite`` block equals this package's suite block for the
+   entry's tracks, field by field (stale ids, days, env versions, episode length); the
+   results are exactly the suite's cells; ``metrics_hash`` matches the metrics; ``score`` and
+   ``headline`` equal what the stored metrics give; ``package_version`` is this package's;
+   ``created_utc`` is not in the future; the total ``wall_time_s`` is at least the sum of the
+   cells' agent times (it also includes the base-case runs).
+4. **Re-run**: every cell is run again, agent and base case; every stored metric must match
+   within :data:`REL_TOL` (the runs are deterministic; the tolerance only absorbs
+   floating-point noise across machines).
+5. **Wall time** (it cannot be re-derived exactly): each cell's stored agent time, and the
+   entry's total, must lie within a factor :data:`WALL_TIME_FACTOR` (plus
+   :data:`WALL_TIME_SLACK_S`) of the time the re-run took on the verifying machine.
+
+Verifying runs the entry's agent code. Built-in agents are package code; an entry naming
+``module:Class`` is re-run only when the caller passes the agent explicitly (``agent=``) or
+``trust_entry_agent=True``: the entry file alone never makes verify import code. Privileged
+agents (``from_env``, which read the simulator) are accepted only when built in (the MPC
+oracle), and ``render`` lists those apart from the ranking.
 """
 
 from __future__ import annotations
 
-import json
+import datetime as _dt
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from gridhvac_env.leaderboard import score as sc
-from gridhvac_env.leaderboard.schema import EntryError, metrics_hash, validate_entry
-from gridhvac_env.leaderboard.suite import BASELINE_AGENT, SUITE_ID, run_cell
+from gridhvac_env.leaderboard.schema import EntryError, metrics_hash, parse_entry, validate_entry
 
 REL_TOL: float = 1e-6
 ABS_TOL: float = 1e-9
+SCORE_TOL: float = 1e-9
+"""Relative and absolute tolerance of the re-derived score and headline."""
+WALL_TIME_FACTOR: float = 5.0
+"""Stored and re-run wall times may differ by at most this factor (machines differ)."""
+WALL_TIME_SLACK_S: float = 2.0
+"""... plus this many seconds (short cells are dominated by start-up noise)."""
+ROUNDING_SLACK_S: float = 0.1
+"""Rounding of the stored wall times (total to 0.1 s, cells to 1 ms)."""
 
 
 @dataclass
@@ -29,53 +58,124 @@ class VerifyReport:
     path: str
     problems: list[str] = field(default_factory=list)
     cells_checked: int = 0
+    stage: str = "file"          # the last stage reached: file, schema, static, rerun, done
+    agent: str | None = None     # the agent spec that was re-run
+    missing_file: bool = False   # the path does not exist (a usage error, not a bad entry)
 
     @property
     def ok(self) -> bool:
-        return not self.problems
+        return not self.problems and self.stage == "done"
 
 
 def load_entry(path: str | Path) -> dict[str, Any]:
-    """Read an entry JSON; EntryError for unreadable JSON."""
-    try:
-        return json.loads(Path(path).read_text())
-    except json.JSONDecodeError as exc:
-        raise EntryError("(file)", f"not valid JSON: {exc}") from exc
+    """Read an entry file; FileNotFoundError if absent, EntryError if too large, not UTF-8
+    or not JSON (the size is checked before anything is parsed)."""
+    from gridhvac_env.leaderboard.schema import MAX_ENTRY_BYTES
+
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(2, "No such file or directory", str(p))
+    if p.is_dir():
+        raise EntryError("(file)", "is a folder, not an entry file")
+    size = p.stat().st_size
+    if size > MAX_ENTRY_BYTES:
+        raise EntryError("(file)", f"{size} bytes, over the limit of {MAX_ENTRY_BYTES}")
+    with p.open("rb") as fh:
+        return parse_entry(fh.read(MAX_ENTRY_BYTES + 1))
 
 
-def static_check(entry: dict[str, Any]) -> list[str]:
-    """Schema, hash, suite and score checks that need no simulation."""
+def _first_difference(have: Any, want: Any, where: str) -> str | None:
+    """Path and values of the first difference between two JSON values, or None."""
+    if isinstance(have, dict) and isinstance(want, dict):
+        for key in [*want, *(k for k in have if k not in want)]:
+            if key not in have:
+                return f"{where}.{key}: missing (this package's suite has {want[key]!r})"
+            if key not in want:
+                return f"{where}.{key}: not in this package's suite (entry has {have[key]!r})"
+            diff = _first_difference(have[key], want[key], f"{where}.{key}")
+            if diff:
+                return diff
+        return None
+    if isinstance(have, list) and isinstance(want, list) and len(have) == len(want):
+        for i, (h, w) in enumerate(zip(have, want)):
+            diff = _first_difference(h, w, f"{where}[{i}]")
+            if diff:
+                return diff
+        return None
+    if have != want or type(have) is not type(want):
+        return f"{where}: entry has {have!r}, this package's suite has {want!r} (stale entry: re-evaluate)"
+    return None
+
+
+def _close(a: float | None, b: float | None, rel: float, abs_: float) -> bool:
+    if a is None or b is None:
+        return a is b
+    return math.isclose(a, b, rel_tol=rel, abs_tol=abs_)
+
+
+def static_check(entry: Any) -> list[str]:
+    """Schema (EntryError on the first violation), then every static check; the problems."""
+    from gridhvac_env._version import __version__
+    from gridhvac_env.leaderboard.evaluate import suite_block
+    from gridhvac_env.leaderboard.suite import cells
+
     validate_entry(entry)
+    tracks = tuple(entry["suite"]["tracks"])
+    rows = entry["results"]
+    diff = _first_difference(entry["suite"], suite_block(tracks), "suite")
+    if diff:
+        return [diff]
     problems = []
-    expected = metrics_hash(entry["results"])
+    want = cells(tracks)
+    have = [(r["track"], r["env_id"], r["day"], r["seed"]) for r in rows]
+    for i, cell in enumerate(have):
+        if cell not in want:
+            problems.append(f"results[{i}]: cell {cell} is not part of the suite")
+        elif cell in have[:i]:
+            problems.append(f"results[{i}]: cell {cell} appears twice")
+    problems += [f"results: missing suite cell {cell}" for cell in want if cell not in have]
+    if problems:
+        return problems
+    expected = metrics_hash(rows)
     if entry["metrics_hash"] != expected:
         problems.append(f"metrics_hash: stored {entry['metrics_hash'][:19]}... does not match the "
                         f"metrics ({expected[:19]}...): the metrics were edited after evaluation")
-    if entry["suite"]["id"] != SUITE_ID:
-        problems.append(f"suite.id: entry was evaluated on {entry['suite']['id']!r}, this package "
-                        f"runs {SUITE_ID!r} (stale entry: re-evaluate)")
-    from gridhvac_env.leaderboard import suite as _suite
-    from gridhvac_env.leaderboard.suite import cells
-
-    if entry["suite"].get("episode_minutes") != _suite.EPISODE_MINUTES:
-        problems.append(f"suite.episode_minutes: entry ran {entry['suite'].get('episode_minutes')!r}, "
-                        f"the suite runs {_suite.EPISODE_MINUTES!r} (None = whole day)")
-
-    tracks = tuple(entry["suite"]["tracks"])
-    try:
-        want = cells(tracks)
-    except ValueError as exc:
-        return problems + [f"suite.tracks: {exc}"]
-    have = [(r["track"], r["env_id"], r["day"], r["seed"]) for r in entry["results"]]
-    for cell in want:
-        if cell not in have:
-            problems.append(f"results: missing suite cell {cell}")
-    for cell in have:
-        if cell not in want:
-            problems.append(f"results: cell {cell} is not part of the suite")
-    for name, value in sc.track_scores(entry["results"]).items():
-        if not math.isclose(entry["score"][name], value, rel_tol=1e-9, abs_tol=1e-9):
-            problems.append(f"score.{name}: stored {entry['score'][name]!r}, the metrics give {value!r}")
+    score = entry["score"]
+    if score["definition"] != sc.SCORE_DEFINITION:
+        problems.append(f"score.definition: {score['definition']!r} is not this package's "
+                        f"({sc.SCORE_DEFINITION!r})")
+    derived = sc.track_scores(rows)
+    for name in sorted(set(score) - {"definition"} - set(derived)):
+        problems.append(f"score.{name}: the entry has no cells of track {name!r}")
+    for name, value in derived.items():
+        if name not in score:
+            problems.append(f"score.{name}: missing (the metrics give {value!r})")
+        elif not _close(score[name], value, SCORE_TOL, SCORE_TOL):
+            problems.append(f"score.{name}: stored {score[name]!r}, the metrics give {value!r}")
+    headline = entry["headline"]
+    for name in sorted(set(headline) - set(tracks)):
+        problems.append(f"headline.{name}: not a track of this entry")
+    for t in tracks:
+        want_h = sc.headline(rows, t)
+        have_h = headline.get(t)
+        if have_h is None:
+            problems.append(f"headline.{t}: missing")
+            continue
+        for key, value in want_h.items():
+            if key not in have_h:
+                problems.append(f"headline.{t}.{key}: missing (the metrics give {value!r})")
+            elif not _close(have_h[key], value, SCORE_TOL, SCORE_TOL):
+                problems.append(f"headline.{t}.{key}: stored {have_h[key]!r}, the metrics give {value!r}")
+    if entry["package_version"] != __version__:
+        problems.append(f"package_version: entry made with {entry['package_version']!r}, this "
+                        f"package is {__version__!r} (re-evaluate with this version)")
+    created = _dt.datetime.strptime(entry["created_utc"], "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=_dt.timezone.utc)
+    if created > _dt.datetime.now(_dt.timezone.utc) + _dt.timedelta(hours=1):
+        problems.append(f"created_utc: {entry['created_utc']} is in the future")
+    cells_s = sum(r["wall_time_s"] for r in rows)
+    if entry["wall_time_s"] + ROUNDING_SLACK_S < cells_s:
+        problems.append(f"wall_time_s: {entry['wall_time_s']} s is less than the sum of its cells' "
+                        f"agent times ({cells_s:.1f} s), which it includes")
     return problems
 
 
@@ -84,34 +184,95 @@ def compare_metrics(stored: dict[str, float], fresh: dict[str, float], where: st
     out = []
     for key, value in stored.items():
         new = fresh.get(key, "missing")
-        if value is None or new is None or new == "missing":
-            same = value is new
-        else:
-            same = math.isclose(value, new, rel_tol=REL_TOL, abs_tol=ABS_TOL)
+        same = new != "missing" and _close(value, new, REL_TOL, ABS_TOL)
         if not same:
             out.append(f"{where}.{key}: stored {value!r}, re-run gives {new!r}")
     return out
 
 
-def verify_entry(path: str | Path, agent: str | None = None, progress: bool = True) -> VerifyReport:
-    """Verify the entry at `path` by re-running `agent` (default: the entry's own spec)."""
-    from tqdm import tqdm
+def wall_time_problem(stored_s: float, rerun_s: float, where: str) -> str | None:
+    """The wall-time rule (module docstring, 5.): None if `stored_s` is plausible."""
+    low = rerun_s / WALL_TIME_FACTOR - WALL_TIME_SLACK_S
+    high = rerun_s * WALL_TIME_FACTOR + WALL_TIME_SLACK_S
+    if low <= stored_s <= high:
+        return None
+    return (f"{where}: stored {stored_s:.3g} s, the re-run took {rerun_s:.3g} s (accepted: within "
+            f"a factor {WALL_TIME_FACTOR:g} plus {WALL_TIME_SLACK_S:g} s)")
 
+
+def _agent_to_run(entry: dict[str, Any], agent: str | None, trust_entry_agent: bool) -> str:
+    """The spec to re-run; EntryError where the entry alone would make verify import code or
+    where a non-built-in agent is privileged."""
+    from gridhvac_env.agents.registry import BUILTIN_AGENTS, is_privileged, resolve_agent_class
+
+    spec = agent or entry["agent"]
+    if agent is None and spec not in BUILTIN_AGENTS and not trust_entry_agent:
+        raise EntryError("agent", f"names code ({spec!r}) and was not re-run: pass "
+                                  f"--agent {spec} to run it (in a sandbox, see leaderboard/README.md) "
+                                  "or --trust-entry-agent")
+    if spec not in BUILTIN_AGENTS and is_privileged(resolve_agent_class(spec)):
+        raise EntryError("agent", f"{spec!r} has from_env(): it reads the simulator, which only "
+                                  "the built-in oracle may (agents see observations and HomeInfo)")
+    return spec
+
+
+def verify_entry(path: str | Path, agent: str | None = None, progress: bool = True,
+                 trust_entry_agent: bool = False) -> VerifyReport:
+    """Verify the entry at `path` (module docstring). `agent`: the spec to re-run (default:
+    the entry's own, for built-in agents or with `trust_entry_agent`)."""
     report = VerifyReport(str(path))
     try:
         entry = load_entry(path)
+        report.stage = "schema"
         report.problems += static_check(entry)
-    except EntryError as exc:
-        report.problems.append(f"schema: {exc}")
+        report.stage = "static"
+        if report.problems:
+            return report
+        spec = report.agent = _agent_to_run(entry, agent, trust_entry_agent)
+    except FileNotFoundError:
+        report.missing_file = True
+        report.problems.append("no such file")
         return report
-    spec = agent or entry["agent"]
+    except EntryError as exc:
+        report.problems.append(str(exc) if report.stage != "schema" else f"schema: {exc}")
+        return report
+    except ValueError as exc:  # the agent cannot be resolved (unknown class, missing module)
+        report.problems.append(f"agent: {exc}")
+        return report
+    report.stage = "rerun"
+    try:
+        _rerun(entry, spec, report, progress)
+    except ValueError as exc:  # a cell could not be run (the agent's or the env's error)
+        report.problems.append(f"re-run failed at cell {report.cells_checked}: {exc}")
+        return report
+    report.stage = "done"
+    return report
+
+
+def _rerun(entry: dict[str, Any], spec: str, report: VerifyReport, progress: bool) -> None:
+    """Stages 4 and 5 of the module docstring; problems go into `report`."""
+    from tqdm import tqdm
+
+    from gridhvac_env.leaderboard.suite import BASELINE_AGENT, run_cell
+
     rows = entry["results"]
+    total_s = 0.0
+    timing: list[tuple[float, float, str]] = []
     with tqdm(rows, desc=f"verify {entry['name']}", unit="cell", disable=not progress) as bar:
         for i, row in enumerate(bar):
             where = f"results[{i}] ({row['env_id']} {row['day']})"
-            fresh, _ = run_cell(spec, row["env_id"], row["day"], row["seed"])
+            t0 = time.perf_counter()
+            fresh, wall = run_cell(spec, row["env_id"], row["day"], row["seed"])
             report.problems += compare_metrics(row["metrics"], fresh, f"{where}.metrics")
-            base = fresh if spec == BASELINE_AGENT else run_cell(BASELINE_AGENT, row["env_id"], row["day"], row["seed"])[0]
+            if spec == BASELINE_AGENT:
+                base = fresh
+            else:
+                base = run_cell(BASELINE_AGENT, row["env_id"], row["day"], row["seed"])[0]
             report.problems += compare_metrics(row["baseline_metrics"], base, f"{where}.baseline_metrics")
+            total_s += time.perf_counter() - t0
+            timing.append((row["wall_time_s"], wall, f"results[{i}].wall_time_s"))
             report.cells_checked += 1
-    return report
+    for stored, rerun, where in [*timing, (entry["wall_time_s"], total_s, "wall_time_s")]:
+        problem = wall_time_problem(stored, rerun, where)
+        if problem:
+            report.problems.append(problem)

@@ -1,11 +1,15 @@
-"""Leaderboard: evaluate -> verify round trip; tampered, stale and malformed entries rejected;
-render ranks the entries. Runs the real suite code on shortened episodes (EPISODE_MINUTES)."""
+"""Leaderboard: evaluate -> verify round trip; every published field of an entry re-derived or
+rejected naming the field; the JSON Schema shipped and current; lists of entries checked one by
+one; verify never imports an entry's code unless asked; render lists oracles apart.
+Runs the real suite code on shortened episodes (EPISODE_MINUTES)."""
 
 from __future__ import annotations
 
 import copy
 import json
+import sys
 
+import jsonschema
 import numpy as np
 import pytest
 
@@ -13,10 +17,11 @@ from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.cli import main
 from gridhvac_env.leaderboard import suite
 from gridhvac_env.leaderboard.evaluate import evaluate, write_entry
-from gridhvac_env.leaderboard.render import render
-from gridhvac_env.leaderboard.schema import EntryError, metrics_hash, validate_entry
+from gridhvac_env.leaderboard.render import entries_dir, render
+from gridhvac_env.leaderboard.schema import (MAX_ENTRY_BYTES, EntryError, entry_schema, metrics_hash,
+                                             schema_path, schema_text, validate_entry)
 from gridhvac_env.leaderboard.score import cell_score
-from gridhvac_env.leaderboard.verify import static_check, verify_entry
+from gridhvac_env.leaderboard.verify import load_entry, static_check, verify_entry
 
 
 class AlwaysOffAgent(BatchAgent):
@@ -31,9 +36,10 @@ OFF = f"{__name__}:AlwaysOffAgent"
 
 @pytest.fixture()
 def short_suite(monkeypatch):
-    """One env id and one day per track, 20-minute episodes at noon-ish hours."""
+    """One env id and one day per track, 20-minute episodes."""
     monkeypatch.setattr(suite, "EPISODE_MINUTES", 20)
-    monkeypatch.setitem(suite.SUITE, "paper", suite.Track("paper", ("GridHVAC-NoSync-v0",), ("07-15",)))
+    env_id = suite.SUITE["paper"].env_ids[0]
+    monkeypatch.setitem(suite.SUITE, "paper", suite.Track("paper", (env_id,), suite.SUITE_DAYS[:1]))
 
 
 @pytest.fixture()
@@ -42,15 +48,26 @@ def entry_file(short_suite, tmp_path):
     return write_entry(entry, tmp_path / "always-off.json"), entry
 
 
+def _write(tmp_path, entry, name="edited.json"):
+    return write_entry(entry, tmp_path / name)
+
+
+def _rehash(entry):
+    entry["metrics_hash"] = metrics_hash(entry["results"])  # a careful forger rehashes
+    return entry
+
+
+# --- the round trip and the re-run ---------------------------------------------------------
+
 def test_evaluate_then_verify_round_trip_passes(entry_file):
     path, entry = entry_file
     validate_entry(entry)
     assert entry["score"]["paper"] == pytest.approx(
         cell_score(entry["results"][0]["metrics"], entry["results"][0]["baseline_metrics"]))
     assert entry["metrics_hash"] == metrics_hash(entry["results"])
-    report = verify_entry(path, progress=False)
+    report = verify_entry(path, agent=OFF, progress=False)
     assert report.ok, report.problems
-    assert report.cells_checked == 1
+    assert report.cells_checked == 1 and report.agent == OFF
 
 
 def test_deadband_scores_zero_against_itself(short_suite):
@@ -58,16 +75,17 @@ def test_deadband_scores_zero_against_itself(short_suite):
     assert entry["score"]["paper"] == 0.0
 
 
-def test_tampered_entry_is_rejected_naming_the_metric(entry_file, tmp_path):
+def test_tampered_metric_is_rejected_by_the_rerun_naming_it(entry_file, tmp_path, capsys):
     path, entry = entry_file
     bad = copy.deepcopy(entry)
-    bad["results"][0]["metrics"]["tap_changes_total"] += 1
-    bad["metrics_hash"] = metrics_hash(bad["results"])  # a careful forger rehashes
-    tampered = write_entry(bad, tmp_path / "tampered.json")
-    report = verify_entry(tampered, progress=False)
-    assert not report.ok
-    assert any("metrics.tap_changes_total" in p for p in report.problems)
-    assert main(["leaderboard", "verify", str(tampered), "--quiet"]) == 1
+    bad["results"][0]["metrics"]["hvac_energy_kwh"] += 1.0  # not in the score: only the re-run sees it
+    tampered = _write(tmp_path, _rehash(bad))
+    report = verify_entry(tampered, agent=OFF, progress=False)
+    assert not report.ok and report.cells_checked == 1
+    assert any("metrics.hvac_energy_kwh" in p for p in report.problems)
+    assert main(["leaderboard", "verify", str(tampered), "--agent", OFF, "--quiet"]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith(f"REJECTED {tampered}:") and "metrics.hvac_energy_kwh" in out
 
 
 def test_edited_metrics_without_rehash_fail_the_hash():
@@ -78,15 +96,57 @@ def test_edited_metrics_without_rehash_fail_the_hash():
     assert metrics_hash(entry["results"]) != h
 
 
-def test_stale_entry_from_another_suite_is_rejected(entry_file):
-    _, entry = entry_file
-    stale = copy.deepcopy(entry)
-    stale["suite"]["id"] = "gridhvac-suite-v0"
-    assert any(p.startswith("suite.id") for p in static_check(stale))
-    shorter = copy.deepcopy(entry)
-    shorter["suite"]["episode_minutes"] = 10
-    assert any(p.startswith("suite.episode_minutes") for p in static_check(shorter))
+# --- every published field: static checks name it, and nothing is re-run -------------------
 
+def _bump_env_version(e):
+    env_id = next(iter(e["suite"]["env_versions"]))
+    e["suite"]["env_versions"][env_id] += 1
+    return f"suite.env_versions.{env_id}"
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda e: e["headline"]["paper"].update(taps_pct=-10.0), "headline.paper.taps_pct"),
+    (lambda e: e["headline"]["paper"].update(comfort_deg_h=0.0), "headline.paper.comfort_deg_h"),
+    (lambda e: e["score"].update(paper=e["score"]["paper"] + 1.0), "score.paper"),
+    (lambda e: e["score"].update(definition="higher is better"), "score.definition"),
+    (lambda e: e["suite"].update(id="gridhvac-suite-v0"), "suite.id"),
+    (lambda e: e["suite"].update(episode_minutes=10), "suite.episode_minutes"),
+    (lambda e: e["suite"].update(seeds=[0, 1]), "suite.seeds"),
+    (lambda e: e["suite"]["tracks"]["paper"].update(days=["07-08"]), "suite.tracks.paper.days"),
+    (_bump_env_version, None),
+    (lambda e: e.update(package_version="0.0.1"), "package_version"),
+    (lambda e: e.update(created_utc="2999-01-01T00:00:00Z"), "created_utc"),
+    (lambda e: e.update(wall_time_s=0.0) or e["results"][0].update(wall_time_s=5.0), "wall_time_s"),
+    (lambda e: e["results"][0].update(day="07-08"), "results[0]"),
+])
+def test_edited_published_field_is_rejected_naming_it_without_a_rerun(entry_file, tmp_path, edit, field):
+    _, entry = entry_file
+    bad = copy.deepcopy(entry)
+    bad["wall_time_s"] = max(bad["wall_time_s"], 1.0)  # so that only `edit` is wrong
+    named = edit(bad)
+    field = field or named
+    path = _write(tmp_path, _rehash(bad))
+    report = verify_entry(path, agent=OFF, progress=False)
+    assert not report.ok and report.cells_checked == 0, report.problems
+    assert report.problems[0].startswith(field), report.problems
+
+
+def test_edited_wall_time_is_rejected_by_the_rerun(entry_file, tmp_path):
+    _, entry = entry_file
+    for where in ("total", "cell"):
+        bad = copy.deepcopy(entry)
+        if where == "total":
+            bad["wall_time_s"] = 1e4
+        else:
+            bad["results"][0]["wall_time_s"] = 1e3
+            bad["wall_time_s"] = 1e3 + 1.0
+        report = verify_entry(_write(tmp_path, bad), agent=OFF, progress=False)
+        field = "wall_time_s" if where == "total" else "results[0].wall_time_s"
+        assert report.cells_checked == 1
+        assert [p for p in report.problems if p.startswith(f"{field}:")], report.problems
+
+
+# --- the schema ------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("edit, field", [
     (lambda e: e.pop("metrics_hash"), "metrics_hash"),
@@ -94,7 +154,14 @@ def test_stale_entry_from_another_suite_is_rejected(entry_file):
     (lambda e: e["results"][0]["metrics"].pop("vfi_mean"), "results[0].metrics.vfi_mean"),
     (lambda e: e["results"][0]["baseline_metrics"].update(vfi_mean="low"), "results[0].baseline_metrics.vfi_mean"),
     (lambda e: e["results"][0].update(track="moon"), "results[0].track"),
-    (lambda e: e["score"].pop("paper"), "score.paper"),
+    (lambda e: e["results"][0].update(env_id="GridHVAC-Moon-v0"), "results[0].env_id"),
+    (lambda e: e["results"][0].update(day="13-45"), "results[0].day"),
+    (lambda e: e.update(agent="nosuch"), "agent"),
+    (lambda e: e.update(name="x | y"), "name"),
+    (lambda e: e.update(blob="x" * 1000), "blob"),
+    (lambda e: e["results"][0]["metrics"].update(extra=1.0), "results[0].metrics.extra"),
+    (lambda e: e["headline"]["paper"].update(spin=1.0), "headline.paper.spin"),
+    (lambda e: e["score"].update(moon=1.0), "score.moon"),
 ])
 def test_malformed_entry_is_rejected_with_the_field_named(entry_file, tmp_path, edit, field, capsys):
     _, entry = entry_file
@@ -103,23 +170,169 @@ def test_malformed_entry_is_rejected_with_the_field_named(entry_file, tmp_path, 
     with pytest.raises(EntryError) as err:
         validate_entry(bad)
     assert err.value.field == field
-    path = tmp_path / "bad.json"
-    path.write_text(json.dumps(bad))
-    assert main(["leaderboard", "verify", str(path), "--quiet"]) == 1
-    assert field in capsys.readouterr().err
+    path = _write(tmp_path, bad, "bad.json")
+    assert main(["leaderboard", "verify", str(path), "--agent", OFF, "--quiet"]) == 1
+    out = capsys.readouterr().out
+    assert f"REJECTED {path}: schema: {field}:" in out
 
 
-def test_render_ranks_entries_and_explains_how_to_submit(entry_file, tmp_path):
+def test_nan_is_not_a_number_and_names_the_field(entry_file, tmp_path):
+    _, entry = entry_file
+    text = json.dumps(entry).replace(f'"vfi_mean": {json.dumps(entry["results"][0]["metrics"]["vfi_mean"])}',
+                                     '"vfi_mean": NaN', 1)
+    path = tmp_path / "nan.json"
+    path.write_text(text)
+    with pytest.raises(EntryError) as err:
+        validate_entry(load_entry(path))
+    assert err.value.field == "results[0].metrics.vfi_mean"
+
+
+@pytest.mark.parametrize("content, needle", [
+    (b"\xff\xfe{\x00", "not UTF-8"),
+    (b"{\"name\": ", "not valid JSON"),
+    (b"{\"name\": \"a\", \"name\": \"b\"}", "appears twice"),
+    (b" " * (MAX_ENTRY_BYTES + 1), "over the limit"),
+])
+def test_unreadable_files_are_rejected_before_the_schema(tmp_path, content, needle):
+    path = tmp_path / "garbage.json"
+    path.write_bytes(content)
+    report = verify_entry(path, progress=False)
+    assert not report.ok and report.stage == "file" and needle in report.problems[0]
+
+
+def test_shipped_schema_is_the_generated_one():
+    assert schema_path().read_text(encoding="utf-8") == schema_text(), \
+        "leaderboard/schema.json is stale: run `gridhvac leaderboard schema --write`"
+    assert main(["leaderboard", "schema", "--check"]) == 0
+
+
+def test_plain_jsonschema_checks_entries_with_the_shipped_file(entry_file):
+    shipped = json.loads(schema_path().read_text(encoding="utf-8"))
+    jsonschema.Draft202012Validator.check_schema(shipped)
+    _, entry = entry_file
+    jsonschema.validate(entry, shipped)  # any JSON Schema tool, no package code
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate({**entry, "blob": 1}, shipped)
+
+
+def test_schema_follows_the_suite_constants(monkeypatch):
+    monkeypatch.setattr(suite, "METRIC_KEYS", (*suite.METRIC_KEYS, "new_metric"))
+    schema = entry_schema()
+    assert "new_metric" in schema["$defs"]["metrics"]["required"]
+    assert schema_text(schema) != schema_path().read_text(encoding="utf-8")
+
+
+def test_shipped_entries_pass_the_static_checks():
+    for path in sorted(entries_dir().glob("*.json")):
+        assert static_check(load_entry(path)) == [], path.name
+
+
+# --- lists of entries, trust -----------------------------------------------------------------
+
+def test_verify_list_checks_every_entry_and_fails_if_any_does(entry_file, tmp_path, capsys):
     path, entry = entry_file
-    other = copy.deepcopy(entry)
-    other["name"], other["score"]["paper"] = "better", entry["score"]["paper"] + 1.0
+    b = _write(tmp_path, copy.deepcopy(entry), "b.json")
+    garbage = tmp_path / "garbage.json"
+    garbage.write_bytes(b"\x80\x81 not json")
+    code = main(["leaderboard", "verify", str(path), str(garbage), str(b), "--agent", OFF, "--quiet"])
+    out = capsys.readouterr()
+    assert code == 1
+    lines = out.out.splitlines()
+    assert lines[0].startswith(f"OK {path}:") and lines[1].startswith(f"REJECTED {garbage}:")
+    assert lines[2].startswith(f"OK {b}:")
+    assert "Traceback" not in out.err and out.err.count("\n") == 1
+
+
+def test_verify_missing_path_is_a_usage_error_after_the_others(entry_file, tmp_path, capsys):
+    path, _ = entry_file
+    missing = tmp_path / "missing.json"
+    code = main(["leaderboard", "verify", str(missing), str(path), "--agent", OFF, "--quiet"])
+    out = capsys.readouterr()
+    assert code == 2
+    assert out.out.splitlines()[0] == f"REJECTED {missing}: no such file"
+    assert out.out.splitlines()[1].startswith(f"OK {path}:")
+    assert out.err == f"gridhvac: error: No such entry file: {missing}\n"
+
+
+def test_unknown_env_day_or_agent_with_a_recomputed_hash_is_rejected(entry_file, tmp_path, capsys):
+    _, entry = entry_file
+    paths = []
+    for i, edit in enumerate((lambda e: e["results"][0].update(env_id="GridHVAC-Nope-v9"),
+                              lambda e: e["results"][0].update(day="02-30"),
+                              lambda e: e.update(agent="gridhvac_env.nope:Agent"))):
+        bad = copy.deepcopy(entry)
+        edit(bad)
+        paths.append(str(_write(tmp_path, _rehash(bad), f"bad{i}.json")))
+    assert main(["leaderboard", "verify", *paths, "--trust-entry-agent", "--quiet"]) == 1
+    out = capsys.readouterr()
+    assert [line.split(":")[0] for line in out.out.splitlines() if not line.startswith("  ")] == \
+        [f"REJECTED {p}" for p in paths]
+    assert "Traceback" not in out.err
+
+
+def test_verify_does_not_import_the_entry_module_unless_asked(entry_file, tmp_path, monkeypatch, capsys):
+    _, entry = entry_file
+    module = "entry_code_not_to_import_a9f3"
+    marker = tmp_path / "imported"
+    (tmp_path / f"{module}.py").write_text(
+        f"open({str(marker)!r}, 'w').write('x')\n"
+        "from gridhvac_env.agents.base import BatchAgent\n"
+        "import numpy as np\n"
+        "class Off(BatchAgent):\n"
+        "    def act_array(self, obs):\n"
+        "        return np.zeros(len(obs), dtype=np.int64)\n")
+    monkeypatch.chdir(tmp_path)
+    bad = copy.deepcopy(entry)
+    bad["agent"] = f"{module}:Off"
+    path = _write(tmp_path, bad, "untrusted.json")
+    report = verify_entry(path, progress=False)
+    assert not report.ok and report.cells_checked == 0
+    assert report.problems[0].startswith("agent: names code") and "--agent" in report.problems[0]
+    assert not marker.exists() and module not in sys.modules
+    assert main(["leaderboard", "verify", str(path), "--quiet"]) == 1
+    assert not marker.exists()
+    # asked explicitly: it runs, and the always-off metrics reproduce
+    assert main(["leaderboard", "verify", str(path), "--trust-entry-agent", "--quiet"]) == 0
+    assert marker.exists()
+    capsys.readouterr()
+
+
+def test_a_privileged_submission_is_refused(entry_file, tmp_path):
+    _, entry = entry_file
+    bad = copy.deepcopy(entry)
+    bad["agent"] = "gridhvac_env.agents.mpc:MPCAgent"  # from_env: reads the simulator
+    report = verify_entry(_write(tmp_path, bad), trust_entry_agent=True, progress=False)
+    assert report.problems and "from_env" in report.problems[0] and report.cells_checked == 0
+
+
+# --- render ------------------------------------------------------------------------------------
+
+def test_render_ranks_controllers_lists_oracles_apart_and_refuses_edits(entry_file, tmp_path):
+    path, entry = entry_file
     folder = tmp_path / "entries"
     folder.mkdir()
     write_entry(entry, folder / "a.json")
-    # a hand-edited score must not pass render's static checks
-    write_entry(other, folder / "b.json")
+    oracle = copy.deepcopy(entry)
+    oracle["name"], oracle["agent"] = "mpc-oracle", "mpc"
+    write_entry(oracle, folder / "oracle.json")
+    other = copy.deepcopy(entry)
+    other["name"], other["score"]["paper"] = "better", entry["score"]["paper"] + 1.0
+    write_entry(other, folder / "b.json")  # a hand-edited score must not pass render's checks
     with pytest.raises(ValueError, match="score.paper"):
         render(out=tmp_path / "README.md", folder=folder)
     (folder / "b.json").unlink()
     text = render(out=tmp_path / "README.md", folder=folder).read_text()
-    assert "| 1 | always-off |" in text and "How to submit" in text and "verify" in text
+    ranking = text[text.index("## Ranking"):text.index("## Reference: oracles")]
+    oracles = text[text.index("## Reference: oracles"):text.index("## The suite")]
+    assert "| 1 | always-off |" in ranking and "mpc-oracle" not in ranking
+    assert "| oracle | mpc-oracle | `mpc` |" in oracles
+    assert "How to submit" in text and "schema.json" in text
+    assert "Verifying a submission runs its code" in text and "--trust-entry-agent" in text
+
+
+def test_shipped_readme_is_what_render_writes(tmp_path):
+    from gridhvac_env.paths import leaderboard_dir
+
+    fresh = render(out=tmp_path / "README.md").read_text()
+    assert (leaderboard_dir() / "README.md").read_text() == fresh, \
+        "leaderboard/README.md is stale: run `gridhvac leaderboard render`"

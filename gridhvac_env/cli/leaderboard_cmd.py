@@ -1,9 +1,11 @@
-"""`gridhvac leaderboard evaluate|verify|render`: verified, versioned leaderboard entries."""
+"""`gridhvac leaderboard evaluate|verify|render|schema`: verified, versioned leaderboard entries."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+
+from gridhvac_env.cli._common import agent_arg
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -28,28 +30,49 @@ def _verify(args: argparse.Namespace) -> int:
         from gridhvac_env.leaderboard.render import entries_dir
 
         paths = sorted(str(p) for p in entries_dir().glob("*.json"))
-    status = 0
+    rejected, missing = [], []
     for path in paths:
-        report = verify_entry(path, agent=args.agent, progress=not args.quiet)
+        report = verify_entry(path, agent=args.agent, progress=not args.quiet,
+                              trust_entry_agent=args.trust_entry_agent)
         if report.ok:
-            print(f"OK {path}: {report.cells_checked} cells re-run, every metric matches")
-        else:
-            status = 1
-            print(f"REJECTED {path}:", file=sys.stderr)
-            for problem in report.problems:
-                print(f"  - {problem}", file=sys.stderr)
-    return status
+            print(f"OK {path}: {report.cells_checked} cells re-run with agent {report.agent!r}, "
+                  "every metric and field matches", flush=True)
+            continue
+        (missing if report.missing_file else rejected).append(path)
+        print(f"REJECTED {path}: {report.problems[0]}", flush=True)
+        for problem in report.problems[1:]:
+            print(f"  - {problem}", flush=True)
+    if missing:
+        raise FileNotFoundError(2, "No such entry file", ", ".join(missing))
+    if rejected:
+        print(f"gridhvac: {len(rejected)} of {len(paths)} entries rejected: {', '.join(rejected)}",
+              file=sys.stderr)
+        return 1
+    return 0
 
 
 def _render(args: argparse.Namespace) -> int:
     from gridhvac_env.leaderboard.render import render
 
-    try:
-        path = render(out=args.out, folder=args.entries)
-    except ValueError as exc:
-        print(f"render failed: {exc}", file=sys.stderr)
-        return 1
-    print(f"wrote {path}")
+    print(f"wrote {render(out=args.out, folder=args.entries)}")
+    return 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from gridhvac_env.leaderboard.schema import schema_path, schema_text, write_schema
+
+    if args.write:
+        print(f"wrote {write_schema()}")
+        return 0
+    if args.check:
+        current = schema_path().read_text(encoding="utf-8") if schema_path().is_file() else ""
+        if current != schema_text():
+            print(f"gridhvac: {schema_path()} is stale: run `gridhvac leaderboard schema --write`",
+                  file=sys.stderr)
+            return 1
+        print(f"{schema_path()} is up to date")
+        return 0
+    sys.stdout.write(schema_text())
     return 0
 
 
@@ -57,7 +80,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("leaderboard", help="evaluate, verify and render leaderboard entries",
                        description="The GridHVAC leaderboard: a fixed suite (both scenarios, "
                                    "held-out days, fixed seeds, paper + individual tracks), "
-                                   "entries verified by re-running them.")
+                                   "entries verified by re-running them. Submission guide and "
+                                   "entry format: leaderboard/README.md.")
     lsub = p.add_subparsers(dest="leaderboard_cmd", metavar="ACTION", required=True)
     fmt = argparse.ArgumentDefaultsHelpFormatter
 
@@ -65,8 +89,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Run the fixed suite for AGENT (and the deadband base case on "
                                     "every cell) and write a versioned entry JSON with metrics, "
                                     "score, wall time and a metrics hash.")
-    e.add_argument("agent", nargs="?", default="deadband",
-                   help="deadband, dpc, ppo, mpc, or 'package.module:Class'")
+    e.add_argument("agent", nargs="?", default="deadband", type=agent_arg,
+                   help="deadband, dpc, ppo, mpc, or 'module:Class' (a module.py in the current "
+                        "directory is found first, as with python -m)")
     e.add_argument("--name", default=None, help="entry name (default: the agent spec)")
     e.add_argument("--out", default=None, help="entry path (default: results/NAME.json)")
     e.add_argument("--track", action="append", choices=("paper", "individual"),
@@ -74,18 +99,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_evaluate)
 
-    v = lsub.add_parser("verify", formatter_class=fmt, help="re-run entries and reject mismatches",
-                        description="Check each entry's schema (field named on error), hash and "
-                                    "suite, re-run every cell and compare every metric; exit 1 "
-                                    "naming what differs.")
-    v.add_argument("entries", nargs="*", help="entry JSON file(s); none given = every shipped entry", default=None)
-    v.add_argument("--agent", default=None, help="agent spec to re-run (default: the entry's 'agent')")
+    v = lsub.add_parser(
+        "verify", formatter_class=fmt, help="check every field of entries and re-run them",
+        description="Check each entry (file size and encoding, JSON Schema, suite block, cells, "
+                    "metrics hash, score, headline, package version, wall times) and re-run "
+                    "every cell, agent and base case, comparing every metric. Prints one OK or "
+                    "REJECTED line per entry and goes on with the next; exit 0 if all are OK, 1 "
+                    "if any is rejected, 2 if a file does not exist. An entry naming "
+                    "'module:Class' is re-run only with --agent or --trust-entry-agent: that "
+                    "runs its code (see leaderboard/README.md on sandboxing).")
+    v.add_argument("entries", nargs="*", default=None,
+                   help="entry JSON file(s); none given: every shipped entry")
+    v.add_argument("--agent", default=None, type=agent_arg,
+                   help="agent spec to re-run for every entry given (default: the entry's own "
+                        "if it is built in)")
+    v.add_argument("--trust-entry-agent", action="store_true",
+                   help="import and run the 'module:Class' an entry names (only for code you trust)")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
     v.set_defaults(func=_verify)
 
     r = lsub.add_parser("render", formatter_class=fmt, help="write leaderboard/README.md",
-                        description="Rank the entries of leaderboard/entries by paper-track score "
-                                    "and write the README with the submission guide.")
+                        description="Rank the controllers of leaderboard/entries by paper-track "
+                                    "score, list oracles apart, and write the README with the "
+                                    "submission guide (entries must pass verify's static checks).")
     r.add_argument("--entries", default=None, help="folder of entries (default: the shipped ones)")
     r.add_argument("--out", default=None, help="README path (default: leaderboard/README.md)")
     r.set_defaults(func=_render)
+
+    s = lsub.add_parser("schema", help="print, check or rewrite the entry JSON Schema",
+                        description="The JSON Schema of an entry, generated from the suite's "
+                                    "constants. Prints it; --check compares it with the shipped "
+                                    "leaderboard/schema.json; --write rewrites that file.")
+    mode = s.add_mutually_exclusive_group()
+    mode.add_argument("--write", action="store_true", help="rewrite the shipped schema.json")
+    mode.add_argument("--check", action="store_true", help="exit 1 if the shipped schema.json is stale")
+    s.set_defaults(func=_schema)
