@@ -133,6 +133,7 @@ class Feeder:
         self.tables: FeederTables = load_feeder_tables(name)
         self._dss = _DSS_PRIME.NewContext()
         self._dss.AllowForms = False
+        self._dss.AllowChangeDir = False  # OpenDSS would move the process to its first cwd
         self._dss.Text.Commands(circuit_commands(name, modified=modified))
         self._circuit = self._dss.ActiveCircuit
         self._solution = self._circuit.Solution

@@ -121,17 +121,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = DEBUG_FLAG in args_in or os.environ.get(DEBUG_ENV, "") not in ("", "0")
     args_in = [a for a in args_in if a != DEBUG_FLAG]
     parser = build_parser()
-    args = parser.parse_args(args_in)
-    if not getattr(args, "func", None):
-        if args.command is None:
-            # No arguments: run the main job on its defaults.
-            if "simulate" not in _subcommands(parser):
-                parser.print_help()
+    try:  # argparse exits on --help, --version and bad arguments: return its code instead
+        args = parser.parse_args(args_in)
+        if not getattr(args, "func", None):
+            if args.command is None:
+                # No arguments: run the main job on its defaults.
+                if "simulate" not in _subcommands(parser):
+                    parser.print_help()
+                    return 0
+                args = parser.parse_args(["simulate"])
+            else:
+                parser.parse_args([args.command, "--help"])
                 return 0
-            args = parser.parse_args(["simulate"])
-        else:
-            parser.parse_args([args.command, "--help"])
-            return 0
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_USER_ERROR)
     try:
         result = args.func(args)
     except USER_ERRORS as exc:
