@@ -12,6 +12,14 @@ Two forms are supported:
   and an SB3-style ``predict(obs, state, episode_start, deterministic)``.
 
 Subclasses implement only :meth:`BatchAgent.act_array`.
+
+The contract every command relies on (README "Writing an agent"; enforced with one-line
+errors by :mod:`gridhvac_env.agents.registry`): the class is built as ``cls(homes)`` with
+``homes = env.agent_metadata()`` (a list of :class:`HomeInfo` in the order of the
+observation's rows), or ``cls()`` if its constructor takes no argument; the object has
+``act`` (dict form) or is a :class:`BatchAgent` with ``act_array``; ``reset(seed)`` is
+optional. :class:`Agent` below is that dict form as a typing Protocol (an ``isinstance``
+check against it only looks for the two method names; the registry checks what matters).
 """
 
 from __future__ import annotations

@@ -121,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = DEBUG_FLAG in args_in or os.environ.get(DEBUG_ENV, "") not in ("", "0")
     args_in = [a for a in args_in if a != DEBUG_FLAG]
     parser = build_parser()
-    try:  # argparse exits on --help, --version and bad arguments: return its code instead
+    try:  # argparse exits on bad arguments (code 2): return the code; --help exits as usual
         args = parser.parse_args(args_in)
         if not getattr(args, "func", None):
             if args.command is None:
@@ -134,7 +134,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.parse_args([args.command, "--help"])
                 return 0
     except SystemExit as exc:
-        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_USER_ERROR)
+        if exc.code in (0, None):  # --help, --version
+            raise
+        return exc.code if isinstance(exc.code, int) else EXIT_USER_ERROR
     try:
         result = args.func(args)
     except USER_ERRORS as exc:
