@@ -27,8 +27,14 @@ def entries_dir() -> Path:
 def load_entries(folder: str | Path | None = None) -> list[dict[str, Any]]:
     """Every ``*.json`` entry of `folder` that passes the static checks (schema, hash, suite,
     score, headline); ValueError naming the file otherwise."""
+    root = Path(folder or entries_dir())
+    if not root.is_dir():
+        raise FileNotFoundError(2, "No such entries folder", str(root))
     out = []
-    for path in sorted(Path(folder or entries_dir()).glob("*.json")):
+    paths = sorted(root.glob("*.json"))
+    if not paths:
+        raise ValueError(f"{root}: no *.json entries to render")
+    for path in paths:
         try:
             entry = load_entry(path)
             problems = static_check(entry)

@@ -40,7 +40,7 @@ def _one_line_error(err: str, *needles: str) -> None:
     (["train", "ppo", "--timesteps", "-5"], "--timesteps"),
     (["leaderboard", "verify", "missing.json", "--quiet"], "missing.json"),
     (["leaderboard", "evaluate", "dcp"], "unknown agent 'dcp'"),
-    (["leaderboard", "render", "--entries", "no/such/folder", "--out", "x.md"], None),
+    (["leaderboard", "render", "--entries", "no/such/folder", "--out", "x.md"], "no/such/folder"),
     (["nosuchcommand"], "invalid choice"),
 ])
 def test_user_error_is_one_line_with_exit_2(argv, needle, tmp_path, monkeypatch, capsys):
@@ -49,9 +49,6 @@ def test_user_error_is_one_line_with_exit_2(argv, needle, tmp_path, monkeypatch,
         argv = [*argv, "--out", str(tmp_path / "out")]
     code = main(argv)
     out = capsys.readouterr()
-    if needle is None:  # render of an empty folder: nothing to reject, a README is written
-        assert code == 0
-        return
     assert code == 2, out
     _one_line_error(out.err, needle)
 

@@ -140,7 +140,7 @@ def test_sb3_example_quick_mode_runs_and_writes_its_curve(tmp_path):
 def _without_times(text: str) -> list[str]:
     text = re.sub(r"[\d.]+ s of training", "T s of training", text)
     text = re.sub(r"\([\d.]+ s with evaluations\)", "(T s with evaluations)", text)
-    return [line.rstrip() for line in text.strip().splitlines()]
+    return [" ".join(line.split()) for line in text.strip().splitlines()]  # padding varies with the times
 
 
 @pytest.mark.slow
