@@ -163,6 +163,7 @@ class Feeder:
 
         self._dss = _DSS_PRIME.NewContext()
         self._dss.AllowForms = False
+        self._dss.AllowChangeDir = False  # OpenDSS would move the process to its first cwd
         self._dss.Text.Commands(circuit_commands(self.spec, modified=modified))
         self._circuit = self._dss.ActiveCircuit
         self._solution = self._circuit.Solution

@@ -96,7 +96,7 @@ def test_one_cell_has_no_confidence_interval_and_mismatched_cells_are_refused():
         aggregate(runs)
 
 
-def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys):
+def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys, cli_error):
     out = tmp_path / "cmp"
     assert main(["compare", "--agents", "deadband", ON, "--days", "2", "--minutes", "20",
                  "--out", str(out), "--quiet"]) == 0
@@ -131,31 +131,29 @@ def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys):
                  "voltage_envelope_", "s890_panel_deadband"):
         assert sum(kind in f for f in figures) == 2, kind
     # an existing output needs --overwrite (refused before anything runs)
-    with pytest.raises(ValueError, match="already exists.*--overwrite"):
-        main(["compare", "--agents", "deadband", "--days", "1", "--minutes", "5", "--out", str(out),
-              "--quiet", "--no-figures"])
+    cli_error(["compare", "--agents", "deadband", "--days", "1", "--minutes", "5", "--out", str(out),
+               "--quiet", "--no-figures"], "already exists.*--overwrite")
     assert main(["compare", "--agents", "deadband", "--days", "1", "--home-seeds", "0", "--minutes", "5",
                  "--out", str(out), "--quiet", "--no-figures", "--overwrite"]) == 0
     again = json.loads((out / "compare.json").read_text())
     assert again["config"]["agents"] == ["deadband"] and not (out / "figures").exists()
 
 
-def test_unknown_agent_is_a_value_error_before_any_output(tmp_path):
+def test_unknown_agent_is_a_value_error_before_any_output(tmp_path, cli_error):
     out = tmp_path / "never"
-    with pytest.raises(ValueError, match="unknown agent 'foo'"):
-        main(["compare", "--agents", "deadband", "foo", "--out", str(out), "--quiet"])
+    cli_error(["compare", "--agents", "deadband", "foo", "--out", str(out), "--quiet"], "unknown agent 'foo'")
     assert not out.exists() and not list(tmp_path.iterdir())
 
 
-def test_an_agent_error_is_raised_naming_where_never_skipped(tmp_path):
+def test_an_agent_error_is_raised_naming_where_never_skipped(tmp_path, cli_error):
     out = tmp_path / "cmp"
-    with pytest.raises(AgentError) as err:
-        main(["compare", "--agents", BROKEN, "--days", "1", "--home-seeds", "0", "--minutes", "5",
-              "--out", str(out), "--quiet", "--no-figures"])
-    msg = str(err.value)
-    for part in (BROKEN, NOSYNC, "day 07-08", "home_seed 0", "reset seed 0", "minute 2",
-                 "weights disagree"):
+    argv = ["compare", "--agents", BROKEN, "--days", "1", "--home-seeds", "0", "--minutes", "5",
+            "--out", str(out), "--quiet", "--no-figures"]
+    msg = cli_error(argv, "weights disagree")             # one line on the CLI, exit 2
+    for part in (BROKEN, NOSYNC, "day 07-08", "home_seed 0", "reset seed 0", "minute 2"):
         assert part in msg
+    with pytest.raises(AgentError) as err:               # the library raises it, naming where
+        main([*argv, "--debug"])
     assert isinstance(err.value, ValueError) and err.value.where["minute"] == 2
     assert not out.exists() and not list(tmp_path.iterdir())
 
@@ -166,9 +164,8 @@ def test_an_agent_error_is_raised_naming_where_never_skipped(tmp_path):
     (["--fast", "--days", "2"], "--fast runs one cell"),
     (["--minutes", "1"], "episode_minutes"),
 ])
-def test_bad_arguments_are_value_errors_before_any_output(tmp_path, argv, match):
-    with pytest.raises(ValueError, match=match):
-        main(["compare", "--out", str(tmp_path / "x"), "--quiet", *argv])
+def test_bad_arguments_are_value_errors_before_any_output(tmp_path, argv, match, cli_error):
+    cli_error(["compare", "--out", str(tmp_path / "x"), "--quiet", *argv], match)
     assert not list(tmp_path.iterdir())
 
 

@@ -187,7 +187,7 @@ def tiny_suite(monkeypatch):
     monkeypatch.setitem(suite.SUITE, "paper", suite.Track("paper", (NOSYNC,), ("07-15",)))
 
 
-def test_leaderboard_evaluate_deadband_end_to_end_then_verify(tiny_suite, tmp_path, capsys):
+def test_leaderboard_evaluate_deadband_end_to_end_then_verify(tiny_suite, tmp_path, capsys, cli_error):
     from gridhvac_env.cli import main
     from gridhvac_env.leaderboard.schema import metrics_hash
 
@@ -208,5 +208,5 @@ def test_leaderboard_evaluate_deadband_end_to_end_then_verify(tiny_suite, tmp_pa
     swapped["results"][0]["home_seed"], swapped["results"][1]["home_seed"] = 1, 0
     assert metrics_hash(swapped["results"]) != entry["metrics_hash"]
     # an existing entry needs --overwrite, refused before the suite runs
-    with pytest.raises(ValueError, match="already exists"):
-        main(["leaderboard", "evaluate", "deadband", "--track", "paper", "--out", str(out), "--quiet"])
+    cli_error(["leaderboard", "evaluate", "deadband", "--track", "paper", "--out", str(out), "--quiet"],
+              "already exists")

@@ -135,9 +135,8 @@ def test_file_claims_replace_atomically(tmp_path):
     (["--episode-minutes", "1"], "episode_minutes"),
     (["--start-minute", "1439"], "start_minute"),
 ])
-def test_simulate_validates_everything_before_creating_a_folder(tmp_path, argv, match):
-    with pytest.raises(ValueError, match=match):
-        main(["simulate", "--out", str(tmp_path / "run"), "--no-progress", *argv])
+def test_simulate_validates_everything_before_creating_a_folder(tmp_path, argv, match, cli_error):
+    cli_error(["simulate", "--out", str(tmp_path / "run"), "--no-progress", *argv], match)
     assert not list(tmp_path.iterdir())
 
 

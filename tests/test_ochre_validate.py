@@ -155,12 +155,7 @@ def test_cli_validate_without_ochre_is_a_user_error(monkeypatch, tmp_path, capsy
     assert not (tmp_path / "o").exists()                # nothing written
 
 
-def test_cli_rejects_unknown_home_and_bad_days_before_running(tmp_path):
-    from gridhvac_env.cli import main
-
-    with pytest.raises((ValueError, SystemExit)):
-        main(["homes", "validate", "--homes", "no_such_home", "--out", str(tmp_path)])
-    with pytest.raises((ValueError, SystemExit)):
-        main(["homes", "validate", "--fit-days", "07-15", "--days", "07-15", "--out", str(tmp_path)])
-    with pytest.raises((ValueError, SystemExit)):
-        main(["homes", "node", "--days", "2", "--out", str(tmp_path)])
+def test_cli_rejects_unknown_home_and_bad_days_before_running(tmp_path, cli_error):
+    cli_error(["homes", "validate", "--homes", "no_such_home", "--out", str(tmp_path)], "")
+    cli_error(["homes", "validate", "--fit-days", "07-15", "--days", "07-15", "--out", str(tmp_path)], "")
+    cli_error(["homes", "node", "--days", "2", "--out", str(tmp_path)], "")

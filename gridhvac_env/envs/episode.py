@@ -31,7 +31,8 @@ column                       meaning
 before the first step), ``comfort_low_c`` / ``comfort_high_c`` / ``home_weight`` of the
 homes in the columns (dicts by agent), ``initial_ac_on`` (their AC state at reset, 0/1),
 ``home_load`` (their load), ``load_homes`` (represented homes of each load), ``load_bus``
-(load -> bus), ``day``, ``scenario``, ``layout``, ``data_options``. Every metric can be recomputed from the
+(load -> bus), ``source_held_buses``
+(buses the source holds, not customer nodes), ``day``, ``scenario``, ``layout``, ``data_options``. Every metric can be recomputed from the
 frame (``homes="all"``) with :func:`gridhvac_env.metrics.episode_metrics` (tested).
 """
 
@@ -139,6 +140,7 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "layout": core.layout,
         "data_options": core.data_options,
         "load_bus": dict(zip(t.load_names, t.load_bus)),
+        "source_held_buses": list(f.source_held_buses),
         "initial_taps": dict(zip(f.regulator_names, rec.tap_positions[0].tolist())),
         "comfort_low_c": dict(zip(names, core.comfort_low_c[idx].tolist())),
         "comfort_high_c": dict(zip(names, core.comfort_high_c[idx].tolist())),
