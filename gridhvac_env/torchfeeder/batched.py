@@ -1,0 +1,304 @@
+"""`BatchedFeeder`: B independent copies of a feeder stepped one minute at a time in torch.
+
+The torch counterpart of :class:`gridhvac_env.feeder.Feeder` (same inputs, readings and order:
+``tables.load_names`` kW, ``tables.pv_names`` kW, ``node_names``, ``regulator_names``), with a
+leading batch axis. Each `step` runs OpenDSS's daily-mode, ``ControlMode=TIME`` control loop
+for all B feeders: solve, sample every regulator, run the regulator actions due at this
+minute; a feeder whose actions ran solves again (only those feeders), until none ran. `reset`
+settles the regulators from neutral as ``Feeder.reset`` does (``ControlMode=STATIC``).
+
+`solve_voltages` is the differentiable, control-free entry: voltages for given injections,
+minutes and taps (each row an independent power flow), with autograd to the kW inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
+from gridhvac_env.feeder import DEFAULT_MAX_CONTROL_ITER, RESET_MAX_CONTROL_ITER, Feeder
+from gridhvac_env.torchfeeder import powerflow as pf
+from gridhvac_env.torchfeeder import regcontrol as rc
+from gridhvac_env.torchfeeder.loads import branch_currents
+from gridhvac_env.torchfeeder.network import MINUTES_PER_DAY, Network, extract_network
+
+DEFAULT_TOL_PU = 1e-6
+DEFAULT_MAX_ITERATIONS = 100
+
+
+class TorchFeederError(RuntimeError):
+    """The torch feeder failed at a step (power flow or control loop); the state is unchanged."""
+
+    def __init__(self, cause: str, step: int | None = None):
+        self.cause, self.step = cause, step
+        where = f" at step {step} (minute {step * STEP_MINUTES})" if step is not None else ""
+        super().__init__(f"torch feeder failed{where}: {cause}")
+
+
+@dataclass
+class _Readings:
+    v_pu: torch.Tensor | None = None          # (B, n)
+    power: torch.Tensor | None = None         # (B, 2) kW, kvar delivered by the source
+    losses_kw: torch.Tensor | None = None     # (B,)
+
+
+class BatchedFeeder:
+    """B copies of feeder `name` (``"ieee34"``) in torch; see the module docstring.
+
+    Arguments: `batch_size` B; `dtype` float64 (validated against OpenDSS) or float32;
+    `device`; `tol_pu` the power-flow tolerance (max |dV| between iterations, p.u.);
+    `max_iterations` per solution; `max_control_iter` per step (OpenDSS's MaxControlIterations);
+    `network` a prebuilt `extract_network` result (else read from a `Feeder(name)`).
+    """
+
+    def __init__(self, name: str = "ieee34", batch_size: int = 1, *, dtype: torch.dtype = torch.float64,
+                 device: torch.device | str = "cpu", tol_pu: float = DEFAULT_TOL_PU,
+                 max_iterations: int = DEFAULT_MAX_ITERATIONS, max_control_iter: int = DEFAULT_MAX_CONTROL_ITER,
+                 network: Network | None = None):
+        if int(batch_size) < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if dtype not in (torch.float64, torch.float32):
+            raise ValueError(f"dtype must be torch.float64 or torch.float32, got {dtype}")
+        if not tol_pu > 0 or max_iterations < 1 or max_control_iter < 1:
+            raise ValueError("tol_pu must be > 0, max_iterations and max_control_iter >= 1")
+        feeder = Feeder(name) if network is None else None
+        net = network if network is not None else extract_network(feeder)
+        self.network = net
+        self.name, self.batch_size = net.name, int(batch_size)
+        self.dtype, self.device = dtype, torch.device(device)
+        self.cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
+        self.tol_pu, self.max_iterations, self.max_control_iter = float(tol_pu), int(max_iterations), int(max_control_iter)
+        self.node_names: tuple[str, ...] = net.node_names
+        self.regulator_elements: tuple[str, ...] = net.regulators.names
+        if feeder is not None:
+            self.tables = feeder.tables
+            self.regulator_names: tuple[str, ...] = feeder.regulator_names
+            self.customer_node_mask = feeder.customer_node_mask
+            self.capacitor_names = feeder.capacitor_names
+            feeder.close()
+        self.ops = pf.operators(net, dtype, self.device)
+        self.params = rc.RegParams.from_regulators(net.regulators, self.device)
+        self._build_injection_maps()
+        self.reset()
+
+    # --- construction -------------------------------------------------------------------------
+    def _build_injection_maps(self) -> None:
+        """y_nom = res_kw @ c_res + pv_kw @ c_pv + c_fixed[minute] (complex, (B, nb))."""
+        net, b = self.network, self.network.branches
+        scale = np.where(b.kind == 3, -1.0, 1.0) / b.vbase_v**2 * 1000.0 * b.share        # per kW
+        nb = len(b.kind)
+        c_res = np.zeros((net.n_res, nb), dtype=complex)
+        m = b.res_index >= 0
+        c_res[b.res_index[m], np.nonzero(m)[0]] = scale[m] * (1.0 - 1j * net.res_tan_phi[b.res_index[m]])
+        c_pv = np.zeros((net.n_pv, nb), dtype=complex)
+        m = b.pv_index >= 0
+        c_pv[b.pv_index[m], np.nonzero(m)[0]] = scale[m] * (1.0 - 1j * net.pv_tan_phi[b.pv_index[m]])
+        sh = b.shape_index
+        mp = np.where(sh[None, :] >= 0, net.shape_p[np.maximum(sh, 0)].T if len(net.shape_p) else 1.0, 1.0)
+        mq = np.where(sh[None, :] >= 0, net.shape_q[np.maximum(sh, 0)].T if len(net.shape_q) else 1.0, 1.0)
+        dirv = np.where(b.kind == 3, -1.0, 1.0) / b.vbase_v**2
+        c_fixed = dirv * (b.p_fixed_w * mp - 1j * b.q_fixed_var * mq)                     # (1440, nb)
+        t = lambda a: torch.as_tensor(a, dtype=self.cdtype, device=self.device)  # noqa: E731
+        self._c_res, self._c_pv, self._c_fixed = t(c_res), t(c_pv), t(np.ascontiguousarray(np.broadcast_to(c_fixed, (MINUTES_PER_DAY, nb))))
+        nr = len(net.regulators.names)
+        self._p_in, self._p_out = self.ops.p_slot[0::2], self.ops.p_slot[1::2]
+        self._reg_index = torch.arange(nr, device=self.device)
+        self._load_w = torch.as_tensor(net.load_node_weights, dtype=self.dtype, device=self.device)
+
+    # --- inputs ---------------------------------------------------------------------------------
+    def _kw(self, values, n: int, what: str, default: float | None = None) -> torch.Tensor:
+        if values is None:
+            if default is None:
+                raise ValueError(f"{what} is required")
+            return torch.full((self.batch_size, n), default, dtype=self.dtype, device=self.device)
+        arr = torch.as_tensor(values, dtype=self.dtype, device=self.device)
+        if arr.shape == (n,):
+            arr = arr.expand(self.batch_size, n)
+        if arr.shape != (self.batch_size, n):
+            raise ValueError(f"{what} must have shape ({self.batch_size}, {n}) or ({n},), got {tuple(arr.shape)}")
+        if n and not (bool(torch.isfinite(arr).all()) and bool((arr >= 0).all())):
+            raise ValueError(f"{what} must be finite and >= 0 kW")
+        return arr
+
+    def y_nom(self, residential_kw: torch.Tensor, pv_kw: torch.Tensor, minute: torch.Tensor) -> torch.Tensor:
+        """(B, nb) complex ``direction * conj(S) / vbase**2`` of every branch (differentiable in
+        the kW inputs (B, n_res), (B, n_pv); `minute` (B,) int, minute of the day)."""
+        out = self._c_fixed[minute % MINUTES_PER_DAY]
+        if self._c_res.shape[0]:
+            out = out + residential_kw.to(self.cdtype) @ self._c_res
+        if self._c_pv.shape[0]:
+            out = out + pv_kw.to(self.cdtype) @ self._c_pv
+        return out
+
+    # --- the control loop -------------------------------------------------------------------------
+    def _taps_now(self, s: rc.RegState) -> torch.Tensor:
+        return s.taps(self.params)
+
+    def _v_ctrl(self, v: torch.Tensor, taps: torch.Tensor) -> torch.Tensor:
+        y_reg = self.ops.yprim_by_tap[self._reg_index, taps - self.ops.tap_min]          # (B, R, 2, 2)
+        y_reg = y_reg.to(torch.complex128)
+        v_in = v[:, self._p_in].to(torch.complex128)
+        v_out = v[:, self._p_out].to(torch.complex128)
+        return rc.control_voltage(self.params, v_in, v_out, y_reg)
+
+    def _solve_rows(self, rows: torch.Tensor | None, v: torch.Tensor, j: torch.Tensor, m: torch.Tensor,
+                    y_nom: torch.Tensor) -> None:
+        """Solve the feeders `rows` (None = all) in place in v, j (warm start from v)."""
+        if rows is None:
+            v_new, j_new, _ = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu, max_iter=self.max_iterations)
+            v.copy_(v_new)
+            j.copy_(j_new)
+            return
+        v_new, j_new, _ = pf.solve(self.ops, y_nom[rows], m[rows], v[rows], tol_pu=self.tol_pu,
+                                   max_iter=self.max_iterations)
+        v[rows] = v_new
+        j[rows] = j_new
+
+    def _control_loop(self, minute: torch.Tensor, y_nom: torch.Tensor, s: rc.RegState, v, j, m, taps,
+                      static: bool, max_iter: int, step: int | None):
+        """OpenDSS's SolveSnap: solve / sample / act until no feeder ran an action."""
+        now_s = minute.to(torch.float64) * 60.0
+        rows: torch.Tensor | None = None
+        active = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
+        for _ in range(max_iter):
+            try:
+                self._solve_rows(rows, v, j, m, y_nom)
+            except pf.PowerFlowError as exc:
+                raise TorchFeederError(str(exc), step) from exc
+            rc.sample(s, self.params, self._v_ctrl(v, taps), now_s, active)
+            ran = (rc.do_nearest_actions(s, self.params, active) if static
+                   else rc.do_actions(s, self.params, now_s, active))
+            new_taps = s.taps(self.params)
+            moved = (new_taps != taps).any(dim=1)
+            if bool(moved.any()):
+                idx = torch.nonzero(moved).flatten()
+                m[idx] = pf.woodbury(self.ops, new_taps[idx])
+                taps.copy_(new_taps)
+            active = ran
+            if not bool(active.any()):
+                return
+            rows = None if bool(active.all()) else torch.nonzero(active).flatten()
+        raise TorchFeederError(f"max control iterations ({max_iter}) exceeded", step)
+
+    # --- public API ---------------------------------------------------------------------------------
+    @property
+    def minute(self) -> int:
+        """Minutes since midnight of the next step."""
+        return self.step_count * STEP_MINUTES
+
+    def reset(self, residential_kw=None, pv_kw=None, *, start_minute: int = 0) -> None:
+        """Back to `start_minute`: taps to neutral, STATIC settling solve, then TIME mode
+        (as ``Feeder.reset``); the next `step` solves `start_minute`. kW (B, n) or (n,)."""
+        if not 0 <= int(start_minute) < STEPS_PER_DAY * STEP_MINUTES or int(start_minute) % STEP_MINUTES:
+            raise ValueError(f"start_minute must be a multiple of {STEP_MINUTES} in [0, 1440), got {start_minute}")
+        res = self._kw(residential_kw, self.network.n_res, "residential_kw", default=0.0)
+        pv = self._kw(pv_kw, self.network.n_pv, "pv_kw", default=0.0)
+        minute = torch.full((self.batch_size,), int(start_minute), dtype=torch.long, device=self.device)
+        s = rc.RegState.neutral(self.batch_size, self.params)
+        taps = s.taps(self.params)
+        m = pf.woodbury(self.ops, taps)
+        j = torch.zeros(self.batch_size, self.ops.n_ports + 1, dtype=self.cdtype, device=self.device)
+        v = pf.fixed_point(self.ops, j, m)
+        with torch.no_grad():
+            y_nom = self.y_nom(res, pv, minute)
+            self._control_loop(minute, y_nom, s, v, j, m, taps, static=True,
+                               max_iter=RESET_MAX_CONTROL_ITER, step=None)
+        s.clear_queue()                                   # TIME mode from here on
+        self._reg, self._v, self._j, self._m, self._taps = s, v, j, m, taps
+        self._y_nom = y_nom
+        self.step_count = int(start_minute) // STEP_MINUTES
+        self._read = _Readings()
+
+    def step(self, residential_kw, pv_kw) -> None:
+        """Solve the next minute for all feeders: residential kW (B, n_res) and PV kW (B, n_pv)
+        (or unbatched (n,), the same for every feeder). A failure raises `TorchFeederError`
+        and leaves the feeders as they were."""
+        res = self._kw(residential_kw, self.network.n_res, "residential_kw")
+        pv = self._kw(pv_kw, self.network.n_pv, "pv_kw")
+        minute = torch.full((self.batch_size,), self.step_count * STEP_MINUTES, dtype=torch.long,
+                            device=self.device)
+        s = self._reg.clone()
+        v, j, m, taps = self._v.clone(), self._j.clone(), self._m.clone(), self._taps.clone()
+        with torch.no_grad():
+            y_nom = self.y_nom(res, pv, minute)
+            self._control_loop(minute, y_nom, s, v, j, m, taps, static=False,
+                               max_iter=self.max_control_iter, step=self.step_count)
+        self._reg, self._v, self._j, self._m, self._taps, self._y_nom = s, v, j, m, taps, y_nom
+        self.step_count += 1
+        self._read = _Readings()
+
+    def voltages_pu(self) -> torch.Tensor:
+        """(B, n_nodes) line-to-neutral voltage magnitude of every node (p.u.), `node_names` order."""
+        if self._read.v_pu is None:
+            with torch.no_grad():
+                v = pf.node_voltages(self.ops, self._j, self._m)
+                self._read.v_pu = v.abs() * self.ops.inv_vbase_n
+        return self._read.v_pu
+
+    def load_voltages_pu(self) -> torch.Tensor:
+        """(B, n_res) voltage at each residential load: mean p.u. magnitude over its nodes."""
+        return self.voltages_pu() @ self._load_w.T
+
+    def tap_positions(self) -> torch.Tensor:
+        """(B, R) regulator tap positions (int64), `regulator_names` order."""
+        return self._taps.clone()
+
+    def substation_power(self) -> torch.Tensor:
+        """(B, 2) kW, kvar delivered by the source into the feeder at the last step."""
+        if self._read.power is None:
+            with torch.no_grad():
+                v = pf.node_voltages(self.ops, self._j, self._m)
+                net = self.network
+                vs = v[:, torch.as_tensor(net.source_nodes, device=self.device)]
+                i_out = (torch.as_tensor(net.i_src[net.source_nodes], dtype=self.cdtype, device=self.device)
+                         - vs @ torch.as_tensor(net.y_source.T, dtype=self.cdtype, device=self.device))
+                s = (vs * i_out.conj()).sum(dim=1) / 1000.0
+                self._read.power = torch.stack([s.real, s.imag], dim=1)
+        return self._read.power
+
+    def losses_kw(self) -> torch.Tensor:
+        """(B,) active losses of the network at the last step: source power minus the power
+        the loads draw plus what the PV delivers (kW; the source's own impedance excluded)."""
+        if self._read.losses_kw is None:
+            with torch.no_grad():
+                ops = self.ops
+                vb = self._v.index_select(1, ops.branch_a) - self._v.index_select(1, ops.branch_b)
+                i = branch_currents(ops.branches, self._y_nom, vb)
+                absorbed = (vb * i.conj()).real.sum(dim=1) / 1000.0
+                self._read.losses_kw = self.substation_power()[:, 0] - absorbed
+        return self._read.losses_kw
+
+    def set_taps(self, taps) -> None:
+        """Put every regulator at `taps` (B, R) or (R,) (as OpenDSS's TapNumber setter; the
+        control state is cleared). The next `step` solves with these taps before sampling."""
+        t = torch.as_tensor(taps, dtype=torch.long, device=self.device)
+        t = t.expand(self.batch_size, -1) if t.dim() == 1 else t
+        if t.shape != self._taps.shape:
+            raise ValueError(f"taps must have shape {tuple(self._taps.shape)}, got {tuple(t.shape)}")
+        s = rc.RegState.neutral(self.batch_size, self.params)
+        s.set_taps(t, self.params)
+        self._reg, self._taps = s, s.taps(self.params)
+        self._m = pf.woodbury(self.ops, self._taps)
+
+    # --- differentiable, control-free ---------------------------------------------------------------
+    def solve_voltages(self, residential_kw: torch.Tensor, pv_kw: torch.Tensor, minute, taps,
+                       *, v0: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, n_nodes) complex node voltages (V) of N independent power flows: kW (N, n_res),
+        (N, n_pv), `minute` int or (N,), `taps` (N, R) or (R,). Differentiable in the kW inputs
+        (autograd through the unrolled iteration). N need not equal `batch_size`."""
+        res = torch.as_tensor(residential_kw, dtype=self.dtype, device=self.device)
+        pv = torch.as_tensor(pv_kw, dtype=self.dtype, device=self.device)
+        n = res.shape[0]
+        minute = torch.as_tensor(minute, dtype=torch.long, device=self.device).expand(n)
+        t = torch.as_tensor(taps, dtype=torch.long, device=self.device)
+        t = t.expand(n, -1) if t.dim() == 1 else t
+        m = pf.woodbury(self.ops, t)
+        y_nom = self.y_nom(res, pv, minute)
+        if v0 is None:
+            v0 = pf.fixed_point(self.ops, torch.zeros(n, self.ops.n_ports + 1, dtype=self.cdtype,
+                                                       device=self.device), m)
+        _, j, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations)
+        return pf.node_voltages(self.ops, j, m)
