@@ -101,10 +101,11 @@ class BatchedFeeder:
         mq = np.where(sh[None, :] >= 0, net.shape_q[np.maximum(sh, 0)].T if len(net.shape_q) else 1.0, 1.0)
         dirv = np.where(b.kind == 3, -1.0, 1.0) / b.vbase_v**2
         c_fixed = dirv * (b.p_fixed_w * mp - 1j * b.q_fixed_var * mq)                     # (1440, nb)
-        t = lambda a: torch.as_tensor(a, dtype=self.cdtype, device=self.device)  # noqa: E731
-        self._c_res, self._c_pv, self._c_fixed = t(c_res), t(c_pv), t(np.ascontiguousarray(np.broadcast_to(c_fixed, (MINUTES_PER_DAY, nb))))
+        two = lambda a: torch.as_tensor(np.ascontiguousarray(  # noqa: E731  ([re | im] halves)
+            np.concatenate([a.real, a.imag], axis=-1)), dtype=self.dtype, device=self.device)
+        self._c_res, self._c_pv = two(c_res), two(c_pv)
+        self._c_fixed = two(np.broadcast_to(c_fixed, (MINUTES_PER_DAY, nb)))                # (1440, 2 nb)
         nr = len(net.regulators.names)
-        self._p_in, self._p_out = self.ops.p_slot[0::2], self.ops.p_slot[1::2]
         self._reg_index = torch.arange(nr, device=self.device)
         self._load_w = torch.as_tensor(net.load_node_weights, dtype=self.dtype, device=self.device)
 
@@ -124,25 +125,23 @@ class BatchedFeeder:
         return arr
 
     def y_nom(self, residential_kw: torch.Tensor, pv_kw: torch.Tensor, minute: torch.Tensor) -> torch.Tensor:
-        """(B, nb) complex ``direction * conj(S) / vbase**2`` of every branch (differentiable in
-        the kW inputs (B, n_res), (B, n_pv); `minute` (B,) int, minute of the day)."""
+        """(B, 2 nb) [re | im] ``direction * conj(S) / vbase**2`` of every branch (differentiable
+        in the kW inputs (B, n_res), (B, n_pv); `minute` (B,) int, minute of the day)."""
         out = self._c_fixed[minute % MINUTES_PER_DAY]
         if self._c_res.shape[0]:
-            out = out + residential_kw.to(self.cdtype) @ self._c_res
+            out = torch.addmm(out, residential_kw, self._c_res)
         if self._c_pv.shape[0]:
-            out = out + pv_kw.to(self.cdtype) @ self._c_pv
+            out = torch.addmm(out, pv_kw, self._c_pv)
         return out
 
     # --- the control loop -------------------------------------------------------------------------
     def _taps_now(self, s: rc.RegState) -> torch.Tensor:
         return s.taps(self.params)
 
-    def _v_ctrl(self, v: torch.Tensor, taps: torch.Tensor) -> torch.Tensor:
+    def _v_ctrl(self, x: torch.Tensor, taps: torch.Tensor) -> torch.Tensor:
         y_reg = self.ops.yprim_by_tap[self._reg_index, taps - self.ops.tap_min]          # (B, R, 2, 2)
-        y_reg = y_reg.to(torch.complex128)
-        v_in = v[:, self._p_in].to(torch.complex128)
-        v_out = v[:, self._p_out].to(torch.complex128)
-        return rc.control_voltage(self.params, v_in, v_out, y_reg)
+        vp = self.ops.vp(x)                                                            # (B, 2R)
+        return rc.control_voltage(self.params, vp[:, 0::2], vp[:, 1::2], y_reg)
 
     def _solve_rows(self, rows: torch.Tensor | None, v: torch.Tensor, j: torch.Tensor, m: torch.Tensor,
                     y_nom: torch.Tensor) -> None:
@@ -200,8 +199,8 @@ class BatchedFeeder:
         s = rc.RegState.neutral(self.batch_size, self.params)
         taps = s.taps(self.params)
         m = pf.woodbury(self.ops, taps)
-        j = torch.zeros(self.batch_size, self.ops.n_ports + 1, dtype=self.cdtype, device=self.device)
-        v = pf.fixed_point(self.ops, j, m)
+        v = pf.no_load_state(self.ops, m)
+        j = torch.zeros(self.batch_size, 2 * self.ops.nb, dtype=self.dtype, device=self.device)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
             self._control_loop(minute, y_nom, s, v, j, m, taps, static=True,
@@ -234,8 +233,7 @@ class BatchedFeeder:
         """(B, n_nodes) line-to-neutral voltage magnitude of every node (p.u.), `node_names` order."""
         if self._read.v_pu is None:
             with torch.no_grad():
-                v = pf.node_voltages(self.ops, self._j, self._m)
-                self._read.v_pu = v.abs() * self.ops.inv_vbase_n
+                self._read.v_pu = pf.magnitude_pu(self.ops, pf.node_voltages_real(self.ops, self._j, self._m))
         return self._read.v_pu
 
     def load_voltages_pu(self) -> torch.Tensor:
@@ -250,13 +248,13 @@ class BatchedFeeder:
         """(B, 2) kW, kvar delivered by the source into the feeder at the last step."""
         if self._read.power is None:
             with torch.no_grad():
-                v = pf.node_voltages(self.ops, self._j, self._m)
+                v = pf.node_voltages(self.ops, self._j, self._m).to(torch.complex128)
                 net = self.network
                 vs = v[:, torch.as_tensor(net.source_nodes, device=self.device)]
-                i_out = (torch.as_tensor(net.i_src[net.source_nodes], dtype=self.cdtype, device=self.device)
-                         - vs @ torch.as_tensor(net.y_source.T, dtype=self.cdtype, device=self.device))
+                i_out = (torch.as_tensor(net.i_src[net.source_nodes], dtype=torch.complex128, device=self.device)
+                         - vs @ torch.as_tensor(net.y_source.T, dtype=torch.complex128, device=self.device))
                 s = (vs * i_out.conj()).sum(dim=1) / 1000.0
-                self._read.power = torch.stack([s.real, s.imag], dim=1)
+                self._read.power = torch.stack([s.real, s.imag], dim=1).to(self.dtype)
         return self._read.power
 
     def losses_kw(self) -> torch.Tensor:
@@ -264,10 +262,9 @@ class BatchedFeeder:
         the loads draw plus what the PV delivers (kW; the source's own impedance excluded)."""
         if self._read.losses_kw is None:
             with torch.no_grad():
-                ops = self.ops
-                vb = self._v.index_select(1, ops.branch_a) - self._v.index_select(1, ops.branch_b)
-                i = branch_currents(ops.branches, self._y_nom, vb)
-                absorbed = (vb * i.conj()).real.sum(dim=1) / 1000.0
+                vb = self.ops.vb(self._v)
+                i = branch_currents(self.ops.branches, self._y_nom, vb)
+                absorbed = (vb * i).sum(dim=1) / 1000.0               # Re(v conj(i)) = vr ir + vi ii
                 self._read.losses_kw = self.substation_power()[:, 0] - absorbed
         return self._read.losses_kw
 
@@ -298,7 +295,6 @@ class BatchedFeeder:
         m = pf.woodbury(self.ops, t)
         y_nom = self.y_nom(res, pv, minute)
         if v0 is None:
-            v0 = pf.fixed_point(self.ops, torch.zeros(n, self.ops.n_ports + 1, dtype=self.cdtype,
-                                                       device=self.device), m)
-        _, j, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations)
-        return pf.node_voltages(self.ops, j, m)
+            v0 = pf.no_load_state(self.ops, m)
+        x, c, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations)
+        return pf.node_voltages(self.ops, c, m)

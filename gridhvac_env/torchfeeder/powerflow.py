@@ -1,23 +1,32 @@
 """Batched three-phase power flow in torch: B independent feeders, one fixed-point iteration each.
 
-The network is linear apart from the loads, so with ``Z0 = Y0^-1`` (all regulators at tap 0)
-every node voltage is ``V = Z(t) (i_src + J(V))``, ``J`` the load/PV injection currents (see
-:mod:`gridhvac_env.torchfeeder.loads`). Only the *port* nodes K (where a branch or a regulator
-connects; 62 of IEEE 34's 138) enter the iteration. Regulators at taps t change Y by a small
-block-diagonal ``D(t)`` on their 2R port nodes P; by the Woodbury identity
+The network is linear apart from the loads: with ``Z0 = Y0^-1`` (all regulators at tap 0) and
+E the branch incidence (load/PV branch k from node a_k to b_k), every node voltage is
+``V = Z(t) (i_src - E c)``, c the branch currents (:mod:`gridhvac_env.torchfeeder.loads`). The
+iteration runs on what the nonlinearity and the regulators see: the branch voltages
+``vb = E^T V`` and the 2R regulator nodes P. Regulators at taps t change Y by a small
+block-diagonal ``D(t)`` on P; by the Woodbury identity
 
     Z(t) = Z0 - Z0_P M(t) Z0_P^T,   M(t) = (I + D(t) W)^-1 D(t),   W = Z0_PP   (2R x 2R),
 
 so B feeders with different taps share one factorisation and differ only by M (B, 2R, 2R).
 One iteration (row form, batch first)::
 
-    V_pre = vnl0_K + J @ A_KK           # taps at 0 (one GEMM shared by all feeders)
-    V     = V_pre - (M V_pre[:, P]) @ A_PK   # tap correction (rank 2R)
+    c            = currents(vb)                          # elementwise
+    [vb, vP]_pre = [vb, vP]_nl0 + c @ A                  # taps at 0: one GEMM for all feeders
+    d            = M vP_pre                              # (B, 2R) per feeder
+    [vb, vP]     = [vb, vP]_pre - d @ C                  # tap correction (rank 2R)
 
-iterated from a warm start until ``max |dV| / vbase <= tol`` (per feeder; a converged feeder is
-frozen, so its result does not depend on the rest of the batch). Every op is a tensor op over
-(B, ...): no Python loop over feeders. Ports carry an extra zero slot (index nK) standing for
-ground, so that wye branches need no special case. Autograd flows through the iterations.
+iterated from a warm start until the largest change of a branch or regulator-node voltage is
+``<= tol`` p.u. (of the node base of the branch's first node), per feeder: a converged feeder
+is frozen, so its result does not depend on the rest of the batch. Every op is a tensor op over
+(B, ...): no Python loop over feeders, no gather or scatter in the loop. Autograd flows through
+the iterations. All node voltages follow from the final c and d by one more GEMM.
+
+Complex quantities are real tensors: n complex entries are (B, 2n) [real | imaginary]; a complex
+matrix A acting on row vectors is ``[[Re A, Im A], [-Im A, Re A]]`` (`row_matrix`), M acting on
+column vectors ``[[Re M, -Im M], [Im M, Re M]]``. torch's CPU complex128 matmul and several
+complex elementwise ops are an order of magnitude slower than these real ones.
 """
 
 from __future__ import annotations
@@ -41,116 +50,198 @@ class PowerFlowError(RuntimeError):
                          f"feeders {shown}{' ...' if len(feeders) > 10 else ''} (max |dV| {err_pu:.3g} pu)")
 
 
+def row_matrix(a: np.ndarray) -> np.ndarray:
+    """Real (2n, 2m) form of complex (n, m) `a` acting on row vectors [re | im]."""
+    return np.block([[a.real, a.imag], [-a.imag, a.real]])
+
+
+def halves(x: torch.Tensor) -> torch.Tensor:
+    """Complex (B, n) from a real (B, 2n) [re | im] tensor."""
+    n = x.shape[-1] // 2
+    return torch.complex(x[..., :n], x[..., n:])
+
+
 @dataclass(frozen=True)
 class Operators:
-    """Everything the iteration needs, as tensors on one device/dtype (built by `operators`)."""
+    """Everything the iteration needs, as real tensors on one device/dtype (see `operators`)."""
 
-    n_ports: int                # nK (+1 ground slot in every port-sized tensor)
-    port_nodes: torch.Tensor    # (nK,) network node of each port
-    a_kk: torch.Tensor          # (nK+1, nK+1) complex, Z0_KK^T, ground row/col zero
-    a_pk: torch.Tensor          # (nP, nK+1) complex, Z0_KP^T
-    a_kn: torch.Tensor          # (nK+1, n) complex, Z0_NK^T (all nodes, for the output)
-    a_pn: torch.Tensor          # (nP, n) complex, Z0_NP^T
-    w_pp: torch.Tensor          # (nP, nP) complex, Z0_PP
-    vnl0_k: torch.Tensor        # (nK+1,) complex, no-load port voltages at tap 0 (0 at ground)
-    vnl0_n: torch.Tensor        # (n,) complex, no-load node voltages at tap 0
-    inv_vbase_k: torch.Tensor   # (nK+1,) real, 1/vbase of each port (0 at ground)
-    inv_vbase_n: torch.Tensor   # (n,) real
-    p_slot: torch.Tensor        # (nP,) port slot of regulator node 2r (in) and 2r+1 (out)
-    branch_a: torch.Tensor      # (nb,) port slot of each branch's first node
-    branch_b: torch.Tensor      # (nb,) port slot of its second node (nK = ground)
+    nb: int                     # branches
+    np_: int                    # regulator nodes P (2R)
+    nx: int                     # nb + nP: the state is x = [vb | vP], real (B, 2 nx) [Re x | Im x]
+    a_x: torch.Tensor           # (2nb, 2nx) c -> x at taps 0
+    c_x: torch.Tensor           # (2nP, 2nx) d -> tap correction of x
+    x_nl0: torch.Tensor         # (2nx,) no-load x at taps 0
+    p_index: torch.Tensor       # (2nP,) columns of [Re vP | Im vP] in the state
+    a_n: torch.Tensor           # (2nb, 2n) c -> all node voltages at taps 0
+    c_n: torch.Tensor           # (2nP, 2n) d -> their tap correction
+    v_nl0: torch.Tensor         # (2n,) no-load node voltages at taps 0
+    inv_vbase2_x: torch.Tensor  # (nx,) 1 / vbase**2 for the convergence test
+    inv_vbase_n: torch.Tensor   # (n,)
+    w_pp_real: torch.Tensor     # (2nP, 2nP) float64, Z0_PP acting on [Re | Im] columns (for M)
+    t_inv_real: torch.Tensor    # (2nP, 2nP) float64, T^-1 (d -> d')
+    u_inv_real: torch.Tensor    # (2nP, 2nP) float64, U^-1 (u -> vP)
     branches: BranchModel
-    dy_by_tap: torch.Tensor     # (R, n_taps, 2, 2) complex, Yprim(tap) - Yprim(0) per regulator
-    yprim_by_tap: torch.Tensor  # (R, n_taps, 2, 2) complex
+    dy_by_tap: torch.Tensor     # (R, n_taps, 2, 2) complex128, Yprim(tap) - Yprim(0)
+    yprim_by_tap: torch.Tensor  # (R, n_taps, 2, 2) complex128
     tap_min: int
+
+    def vp(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, nP) complex128 regulator-node voltages (in, out per regulator) from a state x."""
+        u = torch.complex(x[:, self.nb:self.nx].double(), x[:, self.nx + self.nb:].double())
+        vp = u.clone()
+        vp[:, 1::2] = u[:, 0::2] + u[:, 1::2]                  # V_out = V_in + (V_out - V_in)
+        return vp
+
+    def vb(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 2nb) branch voltages [re | im] from a state x (a copy)."""
+        return torch.cat([x[:, :self.nb], x[:, self.nx:self.nx + self.nb]], dim=1)
 
 
 def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu") -> Operators:
     """Factor the network once (float64 numpy) and move the operators to `dtype`/`device`."""
-    cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
     b, regs = net.branches, net.regulators
-    p_nodes = np.stack([regs.node_in, regs.node_out], axis=1).reshape(-1)          # (2R,)
-    ports = np.array(sorted(set(b.node_a) | set(b.node_b[b.node_b != GROUND]) | set(p_nodes)), dtype=int)
-    slot = {int(n): k for k, n in enumerate(ports)}
-    nk = len(ports)
+    n, nb = len(net.node_names), len(b.kind)
+    p_nodes = np.stack([regs.node_in, regs.node_out], axis=1).reshape(-1)          # (nP,)
+    e = np.zeros((n, nb))
+    e[b.node_a, np.arange(nb)] = 1.0
+    grounded = b.node_b == GROUND
+    e[b.node_b[~grounded], np.nonzero(~grounded)[0]] = -1.0
     z0 = np.linalg.inv(net.y0)
-    vnl0 = z0 @ net.i_src
-    pad = lambda a, rows, cols: np.pad(a, ((0, rows), (0, cols)))  # noqa: E731
-    a_kk = pad(z0[np.ix_(ports, ports)].T, 1, 1)
-    a_pk = pad(z0[np.ix_(ports, p_nodes)].T, 0, 1)
-    a_kn = pad(z0[:, ports].T, 1, 0)
-    a_pn = z0[:, p_nodes].T
-    inv_vb_n = 1.0 / net.node_vbase_v
-    t = lambda a, dt=cdtype: torch.as_tensor(a, dtype=dt, device=device)  # noqa: E731
+    v_nl0 = z0 @ net.i_src
+    z_e = z0 @ e                                            # (n, nb): node voltage per unit current
+    # Regulator coordinates, per regulator (in, out): the state holds u = U vP = (V_in, V_out - V_in)
+    # and the correction currents are d' = T^-1 d = (d_in + d_out, d_out), so that neither the
+    # nearly equal voltages nor the large, nearly opposite correction currents of a nearly ideal
+    # regulator are ever subtracted at run time (float32 would lose them).
+    nr = len(regs.names)
+    u_blk, t_blk = np.array([[1.0, 0.0], [-1.0, 1.0]]), np.array([[1.0, -1.0], [0.0, 1.0]])
+    u_mat, t_mat = np.kron(np.eye(nr), u_blk), np.kron(np.eye(nr), t_blk)
+    # column form: vb = E^T V, u = U V[P]; V = v_nl0 - Z0 E c - Z0_P T d'
+    z_pt = z0[:, p_nodes] @ t_mat                           # (n, nP)
+    a_b, a_p = -(e.T @ z_e), -(u_mat @ z_e[p_nodes])        # (nb, nb), (nP, nb)
+    c_b, c_p = e.T @ z_pt, u_mat @ z_pt[p_nodes]            # (nb, nP), (nP, nP)
+    w_pp = z0[np.ix_(p_nodes, p_nodes)]
+
+    def state_matrix(col_b: np.ndarray, col_p: np.ndarray) -> np.ndarray:
+        """Row-form real matrix of (column-form) x = [col_b; col_p] u: rows [Re u | Im u],
+        columns the state [Re x | Im x]."""
+        return row_matrix(np.concatenate([col_b, col_p], axis=0).T)
+
+    node_base_a = net.node_vbase_v[b.node_a]
+    t = lambda a, dt=dtype: torch.as_tensor(np.ascontiguousarray(a), dtype=dt, device=device)  # noqa: E731
     k0 = -int(regs.tap_min[0]) if len(regs.names) else 0
     dy = regs.yprim_by_tap - regs.yprim_by_tap[:, k0:k0 + 1]
+    nx = nb + len(p_nodes)
+    x_nl0 = np.concatenate([e.T @ v_nl0, u_mat @ v_nl0[p_nodes]])
+    real2 = lambda a: np.kron(np.eye(2), a)  # noqa: E731  (column-real form of a real matrix)
     return Operators(
-        n_ports=nk, port_nodes=t(ports, torch.long), a_kk=t(a_kk), a_pk=t(a_pk), a_kn=t(a_kn), a_pn=t(a_pn),
-        w_pp=t(z0[np.ix_(p_nodes, p_nodes)]), vnl0_k=t(np.append(vnl0[ports], 0.0)), vnl0_n=t(vnl0),
-        inv_vbase_k=t(np.append(inv_vb_n[ports], 0.0), dtype), inv_vbase_n=t(inv_vb_n, dtype),
-        p_slot=t([slot[int(n)] for n in p_nodes], torch.long),
-        branch_a=t([slot[int(n)] for n in b.node_a], torch.long),
-        branch_b=t([slot[int(n)] if n != GROUND else nk for n in b.node_b], torch.long),
-        branches=branch_model(b, dtype, device), dy_by_tap=t(dy), yprim_by_tap=t(regs.yprim_by_tap),
-        tap_min=-k0,
+        nb=nb, np_=len(p_nodes), nx=nx,
+        a_x=t(state_matrix(a_b, a_p)), c_x=t(-state_matrix(c_b, c_p)),
+        x_nl0=t(np.concatenate([x_nl0.real, x_nl0.imag])),
+        p_index=t(np.concatenate([np.arange(nb, nx), np.arange(nx + nb, 2 * nx)]), torch.long),
+        a_n=t(row_matrix(-z_e.T)), c_n=t(row_matrix(-z_pt.T)),
+        v_nl0=t(np.concatenate([v_nl0.real, v_nl0.imag])),
+        inv_vbase2_x=t(np.concatenate([1.0 / node_base_a**2, 1.0 / net.node_vbase_v[p_nodes] ** 2])),
+        inv_vbase_n=t(1.0 / net.node_vbase_v),
+        w_pp_real=t(np.block([[w_pp.real, -w_pp.imag], [w_pp.imag, w_pp.real]]), torch.float64),
+        t_inv_real=t(real2(np.linalg.inv(t_mat)), torch.float64), u_inv_real=t(real2(np.linalg.inv(u_mat)), torch.float64),
+        branches=branch_model(b, dtype, device), dy_by_tap=t(dy, torch.complex128),
+        yprim_by_tap=t(regs.yprim_by_tap, torch.complex128), tap_min=-k0,
     )
 
 
+def _column_real(a: torch.Tensor) -> torch.Tensor:
+    """Real (..., 2n, 2n) form [[Re, -Im], [Im, Re]] of complex (..., n, n) acting on columns."""
+    return torch.cat([torch.cat([a.real, -a.imag], dim=-1), torch.cat([a.imag, a.real], dim=-1)], dim=-2)
+
+
 def woodbury(ops: Operators, taps: torch.Tensor) -> torch.Tensor:
-    """(B, 2R, 2R) complex M(t) = (I + D W)^-1 D for integer taps (B, R)."""
+    """(B, 2nP, 2nP) real form of T^-1 M(t) U^-1, M(t) = (I + D W)^-1 D, for integer taps (B, R):
+    it maps the state's u to the correction currents d' (computed in float64)."""
     bsz, nr = taps.shape
     sel = ops.dy_by_tap[torch.arange(nr, device=taps.device), taps - ops.tap_min]   # (B, R, 2, 2)
     d = torch.zeros(bsz, nr, 2, nr, 2, dtype=sel.dtype, device=sel.device)
-    r = torch.arange(nr, device=taps.device)
-    d[:, r, :, r, :] = sel.permute(1, 0, 2, 3)
-    d = d.reshape(bsz, 2 * nr, 2 * nr)
-    eye = torch.eye(2 * nr, dtype=d.dtype, device=d.device)
-    return torch.linalg.solve(eye + d @ ops.w_pp, d)
+    d.diagonal(dim1=1, dim2=3).copy_(sel.permute(0, 2, 3, 1))                       # block diagonal
+    d = _column_real(d.reshape(bsz, 2 * nr, 2 * nr))                                 # (B, 2nP, 2nP)
+    lhs = torch.eye(4 * nr, dtype=d.dtype, device=d.device) + d @ ops.w_pp_real
+    return (ops.t_inv_real @ torch.linalg.solve(lhs, d) @ ops.u_inv_real).to(ops.a_x.dtype)
 
 
-def injections(ops: Operators, y_nom: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """(B, nK+1) complex port injection currents J(V) of the branches at port voltages v."""
-    vb = v.index_select(1, ops.branch_a) - v.index_select(1, ops.branch_b)       # (B, nb)
-    i = branch_currents(ops.branches, y_nom, vb)                                 # a -> b
-    j = torch.zeros_like(v)
-    return j.index_add(1, ops.branch_a, -i).index_add(1, ops.branch_b, i)
+def tap_correction(ops: Operators, x_pre: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """(B, 2nP) correction currents d' = (T^-1 M U^-1) u_pre (real [re | im])."""
+    vp = x_pre.index_select(1, ops.p_index)
+    return torch.bmm(m, vp.unsqueeze(2)).squeeze(2)
 
 
-def fixed_point(ops: Operators, j: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """(B, nK+1) port voltages produced by injections j with tap correction m."""
-    v_pre = ops.vnl0_k + j @ ops.a_kk
-    d = torch.bmm(m, v_pre[:, ops.p_slot].unsqueeze(2)).squeeze(2)               # (B, 2R)
-    return v_pre - d @ ops.a_pk
+def iterate(ops: Operators, y_nom: torch.Tensor, x: torch.Tensor, m: torch.Tensor
+            ) -> tuple[torch.Tensor, torch.Tensor]:
+    """One fixed-point step from state x (B, 2nx): (new state, branch currents used)."""
+    c = branch_currents(ops.branches, y_nom, x, ops.nx)
+    x_pre = torch.addmm(ops.x_nl0, c, ops.a_x)
+    return torch.addmm(x_pre, tap_correction(ops, x_pre, m), ops.c_x), c
 
 
-def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, v0: torch.Tensor, *,
+def no_load_state(ops: Operators, m: torch.Tensor) -> torch.Tensor:
+    """(B, 2nx) state of the no-load feeders at the taps of m (the cold start)."""
+    x_pre = ops.x_nl0.expand(m.shape[0], -1)
+    return torch.addmm(x_pre, tap_correction(ops, x_pre, m), ops.c_x)
+
+
+def change_pu(ops: Operators, dx: torch.Tensor) -> torch.Tensor:
+    """(B,) largest |dv| / vbase over the branch and regulator-node voltages of a state change."""
+    re, im = dx[:, :ops.nx], dx[:, ops.nx:]
+    return torch.sqrt(((re * re + im * im) * ops.inv_vbase2_x).amax(dim=1))
+
+
+def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor, *,
           tol_pu: float = 1e-6, max_iter: int = 100) -> tuple[torch.Tensor, torch.Tensor, int]:
-    """Iterate ``v <- fixed_point(J(v))`` from v0 (B, nK+1) to ``max |dv|/vbase <= tol_pu``.
+    """Iterate from state x0 until the largest voltage change is ``<= tol_pu`` (per feeder).
 
-    Returns (v, j, iterations): the port voltages, the injections that produced them (so that
-    `node_voltages(ops, j, m)` agrees with v at the ports) and the iterations done (max over
-    the batch). Raises `PowerFlowError` naming the feeders that did not converge."""
-    v = v0
-    active = torch.ones(v.shape[0], dtype=torch.bool, device=v.device)
-    j = torch.zeros_like(v)
-    it = 0
-    err = None
+    Returns (x, c, iterations): the state, the branch currents that produced it (so that
+    `node_voltages(ops, c, m)` is consistent with x) and the iterations done (max over the
+    batch). Converged feeders keep their values; once half of the rows in work have converged,
+    the rest continue alone (fewer rows per op). Raises `PowerFlowError` naming the feeders
+    that did not converge."""
+    bsz = x0.shape[0]
+    x_out, c_out = x0, torch.zeros(bsz, 2 * ops.nb, dtype=x0.dtype, device=x0.device)
+    rows = None                                         # indices of the rows in work (None: all)
+    x, y, mm = x0, y_nom, m
+    live = torch.ones(bsz, 1, dtype=x0.dtype, device=x0.device)                 # 0 = converged
+    c = c_out
+    it, err = 0, None
     for it in range(1, max_iter + 1):
-        j_new = injections(ops, y_nom, v)
-        v_new = fixed_point(ops, j_new, m)
-        err = ((v_new - v).abs() * ops.inv_vbase_k).amax(dim=1)                 # (B,)
-        keep = active.unsqueeze(1)
-        v = torch.where(keep, v_new, v)
-        j = torch.where(keep, j_new, j)
-        active = active & (err > tol_pu)
-        if not bool(active.any()):
-            return v, j, it
-    bad = torch.nonzero(active).flatten().tolist()
-    raise PowerFlowError(bad, it, float(err[active].max()))
+        x_new, c_new = iterate(ops, y, x, mm)
+        dx = x_new - x
+        err = change_pu(ops, dx)
+        x = x + live * dx                               # converged rows keep their values exactly
+        c = c + live * (c_new - c)
+        live = live * (err > tol_pu).to(x.dtype).unsqueeze(1)
+        n_live = int(live.sum())
+        if n_live == 0 or 2 * n_live <= x.shape[0]:     # write back; continue with the live rows
+            x_out = x if rows is None else x_out.index_copy(0, rows, x)
+            c_out = c if rows is None else c_out.index_copy(0, rows, c)
+            if n_live == 0:
+                return x_out, c_out, it
+            keep = torch.nonzero(live.squeeze(1)).squeeze(1)
+            rows = keep if rows is None else rows[keep]
+            x, c, y, mm = x[keep], c[keep], y[keep], mm[keep]
+            live = live[keep]
+    bad = rows if rows is not None else torch.arange(bsz)
+    raise PowerFlowError(bad[live.squeeze(1) > 0].tolist(), it, float(err.max()))
 
 
-def node_voltages(ops: Operators, j: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """(B, n) complex voltage of every node (V) from the injections j and tap correction m."""
-    u = (ops.vnl0_k + j @ ops.a_kk)[:, ops.p_slot]                               # (B, 2R)
-    d = torch.bmm(m, u.unsqueeze(2)).squeeze(2)
-    return ops.vnl0_n + j @ ops.a_kn - d @ ops.a_pn
+def node_voltages_real(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """(B, 2n) [Re V | Im V] of every node from the branch currents c."""
+    x_pre = torch.addmm(ops.x_nl0, c, ops.a_x)
+    return torch.addmm(torch.addmm(ops.v_nl0, c, ops.a_n), tap_correction(ops, x_pre, m), ops.c_n)
+
+
+def magnitude_pu(ops: Operators, v_real: torch.Tensor) -> torch.Tensor:
+    """(B, n) |V| / vbase from [Re V | Im V] (B, 2n)."""
+    n = v_real.shape[1] // 2
+    return torch.sqrt(v_real[:, :n] ** 2 + v_real[:, n:] ** 2) * ops.inv_vbase_n
+
+
+def node_voltages(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """(B, n) complex voltage of every node from the branch currents c."""
+    return halves(node_voltages_real(ops, c, m))
