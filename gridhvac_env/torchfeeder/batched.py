@@ -19,10 +19,10 @@ import numpy as np
 import torch
 
 from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
-from gridhvac_env.feeder import DEFAULT_MAX_CONTROL_ITER, RESET_MAX_CONTROL_ITER, Feeder
+from gridhvac_env.feeder import DEFAULT_MAX_CONTROL_ITER, RESET_MAX_CONTROL_ITER
 from gridhvac_env.torchfeeder import powerflow as pf
 from gridhvac_env.torchfeeder import regcontrol as rc
-from gridhvac_env.torchfeeder.loads import branch_currents
+from gridhvac_env.torchfeeder.loads import injection_maps, pair_currents
 from gridhvac_env.torchfeeder.network import MINUTES_PER_DAY, Network, extract_network
 
 DEFAULT_TOL_PU = 1e-6
@@ -51,21 +51,22 @@ class BatchedFeeder:
     Arguments: `batch_size` B; `dtype` float64 (validated against OpenDSS) or float32;
     `device`; `tol_pu` the power-flow tolerance (max |dV| between iterations, p.u.);
     `max_iterations` per solution; `max_control_iter` per step (OpenDSS's MaxControlIterations);
-    `network` a prebuilt `extract_network` result (else read from a `Feeder(name)`).
+    `network` a prebuilt `extract_network` result (else read from a `Feeder(name)`); `compile`
+    runs the power-flow iteration through ``torch.compile`` (faster steps after a one-off
+    compilation; the results agree with the eager ones to rounding).
     """
 
     def __init__(self, name: str = "ieee34", batch_size: int = 1, *, dtype: torch.dtype = torch.float64,
                  device: torch.device | str = "cpu", tol_pu: float = DEFAULT_TOL_PU,
                  max_iterations: int = DEFAULT_MAX_ITERATIONS, max_control_iter: int = DEFAULT_MAX_CONTROL_ITER,
-                 network: Network | None = None):
+                 network: Network | None = None, compile: bool = False):
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if dtype not in (torch.float64, torch.float32):
             raise ValueError(f"dtype must be torch.float64 or torch.float32, got {dtype}")
         if not tol_pu > 0 or max_iterations < 1 or max_control_iter < 1:
             raise ValueError("tol_pu must be > 0, max_iterations and max_control_iter >= 1")
-        feeder = Feeder(name) if network is None else None
-        net = network if network is not None else extract_network(feeder)
+        net = network if network is not None else extract_network(name)
         self.network = net
         self.name, self.batch_size = net.name, int(batch_size)
         self.dtype, self.device = dtype, torch.device(device)
@@ -73,40 +74,29 @@ class BatchedFeeder:
         self.tol_pu, self.max_iterations, self.max_control_iter = float(tol_pu), int(max_iterations), int(max_control_iter)
         self.node_names: tuple[str, ...] = net.node_names
         self.regulator_elements: tuple[str, ...] = net.regulators.names
-        if feeder is not None:
-            self.tables = feeder.tables
-            self.regulator_names: tuple[str, ...] = feeder.regulator_names
-            self.customer_node_mask = feeder.customer_node_mask
-            self.capacitor_names = feeder.capacitor_names
-            feeder.close()
+        """OpenDSS RegControl names, `regulator_names` order."""
+        self.tables = net.tables
+        self.regulator_names: tuple[str, ...] = net.regulator_names
+        self.capacitor_names: tuple[str, ...] = net.capacitor_names
+        self.customer_node_mask: np.ndarray = net.customer_node_mask
+        self.source_held_buses: tuple[str, ...] = net.source_held_buses
         self.ops = pf.operators(net, dtype, self.device)
+        # torch.compile fuses one iteration into a few kernels (the first call compiles: tens of
+        # seconds on CPU; dynamic batch size, so sub-batches reuse it).
+        self._kernels = pf.compiled_kernels() if compile else pf.EAGER
         self.params = rc.RegParams.from_regulators(net.regulators, self.device)
         self._build_injection_maps()
         self.reset()
 
     # --- construction -------------------------------------------------------------------------
     def _build_injection_maps(self) -> None:
-        """y_nom = res_kw @ c_res + pv_kw @ c_pv + c_fixed[minute] (complex, (B, nb))."""
-        net, b = self.network, self.network.branches
-        scale = np.where(b.kind == 3, -1.0, 1.0) / b.vbase_v**2 * 1000.0 * b.share        # per kW
-        nb = len(b.kind)
-        c_res = np.zeros((net.n_res, nb), dtype=complex)
-        m = b.res_index >= 0
-        c_res[b.res_index[m], np.nonzero(m)[0]] = scale[m] * (1.0 - 1j * net.res_tan_phi[b.res_index[m]])
-        c_pv = np.zeros((net.n_pv, nb), dtype=complex)
-        m = b.pv_index >= 0
-        c_pv[b.pv_index[m], np.nonzero(m)[0]] = scale[m] * (1.0 - 1j * net.pv_tan_phi[b.pv_index[m]])
-        sh = b.shape_index
-        mp = np.where(sh[None, :] >= 0, net.shape_p[np.maximum(sh, 0)].T if len(net.shape_p) else 1.0, 1.0)
-        mq = np.where(sh[None, :] >= 0, net.shape_q[np.maximum(sh, 0)].T if len(net.shape_q) else 1.0, 1.0)
-        dirv = np.where(b.kind == 3, -1.0, 1.0) / b.vbase_v**2
-        c_fixed = dirv * (b.p_fixed_w * mp - 1j * b.q_fixed_var * mq)                     # (1440, nb)
+        """y_slot = res_kw @ c_res + pv_kw @ c_pv + c_fixed[minute] ([re | im], (B, 2 ns))."""
+        net = self.network
+        c_res, c_pv, c_fixed = injection_maps(net, self.ops.layout)
         two = lambda a: torch.as_tensor(np.ascontiguousarray(  # noqa: E731  ([re | im] halves)
             np.concatenate([a.real, a.imag], axis=-1)), dtype=self.dtype, device=self.device)
-        self._c_res, self._c_pv = two(c_res), two(c_pv)
-        self._c_fixed = two(np.broadcast_to(c_fixed, (MINUTES_PER_DAY, nb)))                # (1440, 2 nb)
-        nr = len(net.regulators.names)
-        self._reg_index = torch.arange(nr, device=self.device)
+        self._c_res, self._c_pv, self._c_fixed = two(c_res), two(c_pv), two(c_fixed)
+        self._reg_index = torch.arange(len(net.regulators.names), device=self.device)
         self._load_w = torch.as_tensor(net.load_node_weights, dtype=self.dtype, device=self.device)
 
     # --- inputs ---------------------------------------------------------------------------------
@@ -125,7 +115,7 @@ class BatchedFeeder:
         return arr
 
     def y_nom(self, residential_kw: torch.Tensor, pv_kw: torch.Tensor, minute: torch.Tensor) -> torch.Tensor:
-        """(B, 2 nb) [re | im] ``direction * conj(S) / vbase**2`` of every branch (differentiable
+        """(B, 2 ns) [re | im] ``direction * conj(S) / vbase**2`` of every load slot (differentiable
         in the kW inputs (B, n_res), (B, n_pv); `minute` (B,) int, minute of the day)."""
         out = self._c_fixed[minute % MINUTES_PER_DAY]
         if self._c_res.shape[0]:
@@ -147,12 +137,13 @@ class BatchedFeeder:
                     y_nom: torch.Tensor) -> None:
         """Solve the feeders `rows` (None = all) in place in v, j (warm start from v)."""
         if rows is None:
-            v_new, j_new, _ = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu, max_iter=self.max_iterations)
+            v_new, j_new, _ = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu, max_iter=self.max_iterations,
+                                       kernels=self._kernels)
             v.copy_(v_new)
             j.copy_(j_new)
             return
         v_new, j_new, _ = pf.solve(self.ops, y_nom[rows], m[rows], v[rows], tol_pu=self.tol_pu,
-                                   max_iter=self.max_iterations)
+                                   max_iter=self.max_iterations, kernels=self._kernels)
         v[rows] = v_new
         j[rows] = j_new
 
@@ -263,7 +254,7 @@ class BatchedFeeder:
         if self._read.losses_kw is None:
             with torch.no_grad():
                 vb = self.ops.vb(self._v)
-                i = branch_currents(self.ops.branches, self._y_nom, vb)
+                i = pair_currents(self.ops.branches, self._y_nom, vb, self.ops.nb)
                 absorbed = (vb * i).sum(dim=1) / 1000.0               # Re(v conj(i)) = vr ir + vi ii
                 self._read.losses_kw = self.substation_power()[:, 0] - absorbed
         return self._read.losses_kw

@@ -29,7 +29,7 @@ import numpy as np
 from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.feeder import Feeder
+from gridhvac_env.feeder import Feeder, FeederTables
 from gridhvac_env.feeder_build import circuit_commands
 
 GROUND = -1
@@ -110,6 +110,12 @@ class Network:
     n_pv: int
     res_tan_phi: np.ndarray      # (n_res,) kvar per kW of each residential load (from its PF)
     pv_tan_phi: np.ndarray       # (n_pv,) kvar per kW of each PV generator (0 at unity PF)
+    # The Feeder's public facts, so that a torch feeder needs no OpenDSS context of its own:
+    tables: FeederTables
+    regulator_names: tuple[str, ...]   # (R,) e.g. "RG10.A", regulators order
+    capacitor_names: tuple[str, ...]
+    customer_node_mask: np.ndarray     # (n,) bool
+    source_held_buses: tuple[str, ...]
 
 
 def _tan_phi(pf: float) -> float:
@@ -418,4 +424,7 @@ def extract_network(feeder: Feeder | str = "ieee34") -> Network:
         y_source=y_src if y_src is not None else np.zeros((0, 0), complex), branches=branches,
         regulators=regs, shape_p=shape_p, shape_q=shape_q, load_node_weights=weights,
         n_res=len(res_names), n_pv=len(pv_names), res_tan_phi=res_tan, pv_tan_phi=pv_tan,
+        tables=feeder.tables, regulator_names=tuple(feeder.regulator_names),
+        capacitor_names=tuple(feeder.capacitor_names), customer_node_mask=np.asarray(feeder.customer_node_mask),
+        source_held_buses=tuple(feeder.source_held_buses),
     )

@@ -1,9 +1,9 @@
 """Batched three-phase power flow in torch: B independent feeders, one fixed-point iteration each.
 
 The network is linear apart from the loads: with ``Z0 = Y0^-1`` (all regulators at tap 0) and
-E the branch incidence (load/PV branch k from node a_k to b_k), every node voltage is
-``V = Z(t) (i_src - E c)``, c the branch currents (:mod:`gridhvac_env.torchfeeder.loads`). The
-iteration runs on what the nonlinearity and the regulators see: the branch voltages
+E the incidence of the loads' terminal pairs (pair k from node a_k to b_k), every node voltage is
+``V = Z(t) (i_src - E c)``, c the pairs' total currents (:mod:`gridhvac_env.torchfeeder.loads`). The
+iteration runs on what the nonlinearity and the regulators see: the pair voltages
 ``vb = E^T V`` and the 2R regulator nodes P. Regulators at taps t change Y by a small
 block-diagonal ``D(t)`` on P; by the Woodbury identity
 
@@ -31,12 +31,13 @@ complex elementwise ops are an order of magnitude slower than these real ones.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from gridhvac_env.torchfeeder.loads import BranchModel, branch_currents, branch_model
+from gridhvac_env.torchfeeder.loads import SlotLayout, SlotModel, pair_currents, slot_layout, slot_model
 from gridhvac_env.torchfeeder.network import GROUND, Network
 
 
@@ -65,23 +66,24 @@ def halves(x: torch.Tensor) -> torch.Tensor:
 class Operators:
     """Everything the iteration needs, as real tensors on one device/dtype (see `operators`)."""
 
-    nb: int                     # branches
+    nb: int                     # branch pairs (the loads' terminal pairs; see loads.SlotLayout)
     np_: int                    # regulator nodes P (2R)
-    nx: int                     # nb + nP: the state is x = [vb | vP], real (B, 2 nx) [Re x | Im x]
-    a_x: torch.Tensor           # (2nb, 2nx) c -> x at taps 0
+    nx: int                     # nb + nP: the state is x = [vb | u], real (B, 2 nx) [Re x | Im x]
+    a_x: torch.Tensor           # (2nb, 2nx) pair currents c -> x at taps 0
     c_x: torch.Tensor           # (2nP, 2nx) d -> tap correction of x
     x_nl0: torch.Tensor         # (2nx,) no-load x at taps 0
     p_index: torch.Tensor       # (2nP,) columns of [Re vP | Im vP] in the state
     a_n: torch.Tensor           # (2nb, 2n) c -> all node voltages at taps 0
+    layout: SlotLayout
     c_n: torch.Tensor           # (2nP, 2n) d -> their tap correction
     v_nl0: torch.Tensor         # (2n,) no-load node voltages at taps 0
     inv_vbase2_x: torch.Tensor  # (nx,) 1 / vbase**2 for the convergence test
     inv_vbase_n: torch.Tensor   # (n,)
-    w_pp_real: torch.Tensor     # (2nP, 2nP) float64, Z0_PP acting on [Re | Im] columns (for M)
-    t_inv_real: torch.Tensor    # (2nP, 2nP) float64, T^-1 (d -> d')
-    u_inv_real: torch.Tensor    # (2nP, 2nP) float64, U^-1 (u -> vP)
-    branches: BranchModel
+    wt_pp: torch.Tensor         # (nP, nP) complex128, Z0_PP T (for M)
+    t_mat: torch.Tensor         # (nP, nP) complex128, T (d = T d')
+    branches: SlotModel
     dy_by_tap: torch.Tensor     # (R, n_taps, 2, 2) complex128, Yprim(tap) - Yprim(0)
+    dyu_by_tap: torch.Tensor    # (R, n_taps, 2, 2) complex128, the same times U^-1 (per block)
     yprim_by_tap: torch.Tensor  # (R, n_taps, 2, 2) complex128
     tap_min: int
 
@@ -100,12 +102,13 @@ class Operators:
 def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu") -> Operators:
     """Factor the network once (float64 numpy) and move the operators to `dtype`/`device`."""
     b, regs = net.branches, net.regulators
-    n, nb = len(net.node_names), len(b.kind)
+    lay = slot_layout(b)
+    n, nb = len(net.node_names), len(lay.pair_a)
     p_nodes = np.stack([regs.node_in, regs.node_out], axis=1).reshape(-1)          # (nP,)
-    e = np.zeros((n, nb))
-    e[b.node_a, np.arange(nb)] = 1.0
-    grounded = b.node_b == GROUND
-    e[b.node_b[~grounded], np.nonzero(~grounded)[0]] = -1.0
+    e = np.zeros((n, nb))                                   # pair incidence
+    e[lay.pair_a, np.arange(nb)] = 1.0
+    grounded = lay.pair_b == GROUND
+    e[lay.pair_b[~grounded], np.nonzero(~grounded)[0]] = -1.0
     z0 = np.linalg.inv(net.y0)
     v_nl0 = z0 @ net.i_src
     z_e = z0 @ e                                            # (n, nb): node voltage per unit current
@@ -127,13 +130,12 @@ def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.de
         columns the state [Re x | Im x]."""
         return row_matrix(np.concatenate([col_b, col_p], axis=0).T)
 
-    node_base_a = net.node_vbase_v[b.node_a]
+    node_base_a = net.node_vbase_v[lay.pair_a]
     t = lambda a, dt=dtype: torch.as_tensor(np.ascontiguousarray(a), dtype=dt, device=device)  # noqa: E731
     k0 = -int(regs.tap_min[0]) if len(regs.names) else 0
     dy = regs.yprim_by_tap - regs.yprim_by_tap[:, k0:k0 + 1]
     nx = nb + len(p_nodes)
     x_nl0 = np.concatenate([e.T @ v_nl0, u_mat @ v_nl0[p_nodes]])
-    real2 = lambda a: np.kron(np.eye(2), a)  # noqa: E731  (column-real form of a real matrix)
     return Operators(
         nb=nb, np_=len(p_nodes), nx=nx,
         a_x=t(state_matrix(a_b, a_p)), c_x=t(-state_matrix(c_b, c_p)),
@@ -143,9 +145,9 @@ def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.de
         v_nl0=t(np.concatenate([v_nl0.real, v_nl0.imag])),
         inv_vbase2_x=t(np.concatenate([1.0 / node_base_a**2, 1.0 / net.node_vbase_v[p_nodes] ** 2])),
         inv_vbase_n=t(1.0 / net.node_vbase_v),
-        w_pp_real=t(np.block([[w_pp.real, -w_pp.imag], [w_pp.imag, w_pp.real]]), torch.float64),
-        t_inv_real=t(real2(np.linalg.inv(t_mat)), torch.float64), u_inv_real=t(real2(np.linalg.inv(u_mat)), torch.float64),
-        branches=branch_model(b, dtype, device), dy_by_tap=t(dy, torch.complex128),
+        wt_pp=t(w_pp @ t_mat, torch.complex128), t_mat=t(t_mat, torch.complex128),
+        dyu_by_tap=t(dy @ np.linalg.inv(u_blk), torch.complex128),
+        layout=lay, branches=slot_model(b, lay, dtype, device), dy_by_tap=t(dy, torch.complex128),
         yprim_by_tap=t(regs.yprim_by_tap, torch.complex128), tap_min=-k0,
     )
 
@@ -157,14 +159,18 @@ def _column_real(a: torch.Tensor) -> torch.Tensor:
 
 def woodbury(ops: Operators, taps: torch.Tensor) -> torch.Tensor:
     """(B, 2nP, 2nP) real form of T^-1 M(t) U^-1, M(t) = (I + D W)^-1 D, for integer taps (B, R):
-    it maps the state's u to the correction currents d' (computed in float64)."""
+    it maps the state's u to the correction currents d'. Computed in complex128 as
+    ``solve((I + D W) T, D U^-1)`` with D block diagonal (one 2x2 block per regulator)."""
     bsz, nr = taps.shape
-    sel = ops.dy_by_tap[torch.arange(nr, device=taps.device), taps - ops.tap_min]   # (B, R, 2, 2)
-    d = torch.zeros(bsz, nr, 2, nr, 2, dtype=sel.dtype, device=sel.device)
-    d.diagonal(dim1=1, dim2=3).copy_(sel.permute(0, 2, 3, 1))                       # block diagonal
-    d = _column_real(d.reshape(bsz, 2 * nr, 2 * nr))                                 # (B, 2nP, 2nP)
-    lhs = torch.eye(4 * nr, dtype=d.dtype, device=d.device) + d @ ops.w_pp_real
-    return (ops.t_inv_real @ torch.linalg.solve(lhs, d) @ ops.u_inv_real).to(ops.a_x.dtype)
+    k = taps - ops.tap_min
+    r = torch.arange(nr, device=taps.device)
+    d, du = ops.dy_by_tap[r, k], ops.dyu_by_tap[r, k]                              # (B, R, 2, 2)
+    wt = ops.wt_pp.view(nr, 2, 2 * nr)                                            # rows of W T
+    lhs = (d[..., 0:1] * wt[:, 0].unsqueeze(1) + d[..., 1:2] * wt[:, 1].unsqueeze(1)).reshape(bsz, 2 * nr, 2 * nr)
+    lhs = lhs + ops.t_mat
+    rhs = torch.zeros(bsz, nr, 2, nr, 2, dtype=du.dtype, device=du.device)
+    rhs.diagonal(dim1=1, dim2=3).copy_(du.permute(0, 2, 3, 1))                      # block diagonal
+    return _column_real(torch.linalg.solve(lhs, rhs.reshape(bsz, 2 * nr, 2 * nr))).to(ops.a_x.dtype)
 
 
 def tap_correction(ops: Operators, x_pre: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -173,31 +179,65 @@ def tap_correction(ops: Operators, x_pre: torch.Tensor, m: torch.Tensor) -> torc
     return torch.bmm(m, vp.unsqueeze(2)).squeeze(2)
 
 
+def linear_part(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """(B, 2nx) state produced by pair currents c (B, 2nb) with tap correction m (two GEMMs)."""
+    x_pre = torch.addmm(ops.x_nl0, c, ops.a_x)
+    return torch.addmm(x_pre, tap_correction(ops, x_pre, m), ops.c_x)
+
+
 def iterate(ops: Operators, y_nom: torch.Tensor, x: torch.Tensor, m: torch.Tensor
             ) -> tuple[torch.Tensor, torch.Tensor]:
-    """One fixed-point step from state x (B, 2nx): (new state, branch currents used)."""
-    c = branch_currents(ops.branches, y_nom, x, ops.nx)
-    x_pre = torch.addmm(ops.x_nl0, c, ops.a_x)
-    return torch.addmm(x_pre, tap_correction(ops, x_pre, m), ops.c_x), c
+    """One fixed-point step from state x (B, 2nx): (new state, pair currents used)."""
+    c = pair_currents(ops.branches, y_nom, x, ops.nx)
+    return linear_part(ops, c, m), c
 
 
 def no_load_state(ops: Operators, m: torch.Tensor) -> torch.Tensor:
     """(B, 2nx) state of the no-load feeders at the taps of m (the cold start)."""
-    x_pre = ops.x_nl0.expand(m.shape[0], -1)
-    return torch.addmm(x_pre, tap_correction(ops, x_pre, m), ops.c_x)
+    return linear_part(ops, torch.zeros(m.shape[0], 2 * ops.nb, dtype=ops.a_x.dtype, device=m.device), m)
 
 
-def change_pu(ops: Operators, dx: torch.Tensor) -> torch.Tensor:
-    """(B,) largest |dv| / vbase over the branch and regulator-node voltages of a state change."""
-    re, im = dx[:, :ops.nx], dx[:, ops.nx:]
-    return torch.sqrt(((re * re + im * im) * ops.inv_vbase2_x).amax(dim=1))
+def change_pu(inv_vbase2_x: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+    """(B,) largest |dv| / vbase over the pair and regulator-node voltages of a state change."""
+    nx = dx.shape[1] // 2
+    re, im = dx[:, :nx], dx[:, nx:]
+    return torch.sqrt(((re * re + im * im) * inv_vbase2_x).amax(dim=1))
+
+
+def update(inv_vbase2_x: torch.Tensor, x: torch.Tensor, x_new: torch.Tensor, c: torch.Tensor,
+           c_new: torch.Tensor, live: torch.Tensor, tol_pu: float):
+    """Accept an iteration for the live rows: (x, c, live, change). Rows with live == 0 keep x
+    and c exactly; a row stays live while its change is above tol_pu."""
+    dx = x_new - x
+    err = change_pu(inv_vbase2_x, dx)
+    x = x + live * dx
+    c = c + live * (c_new - c)
+    live = live * (err > tol_pu).to(x.dtype).unsqueeze(1)
+    return x, c, live, err
+
+
+@dataclass(frozen=True)
+class Kernels:
+    """The elementwise parts of an iteration, eager or fused by ``torch.compile`` (the GEMMs
+    stay eager: inductor's versions of these small GEMMs are slower than MKL's)."""
+
+    currents: Callable = pair_currents
+    update: Callable = update
+
+
+EAGER = Kernels()
+
+
+def compiled_kernels() -> Kernels:
+    """`Kernels` through ``torch.compile`` (dynamic batch size; compiled at first use)."""
+    return Kernels(currents=torch.compile(pair_currents, dynamic=True), update=torch.compile(update, dynamic=True))
 
 
 def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor, *,
-          tol_pu: float = 1e-6, max_iter: int = 100) -> tuple[torch.Tensor, torch.Tensor, int]:
+          tol_pu: float = 1e-6, max_iter: int = 100, kernels: Kernels = EAGER) -> tuple[torch.Tensor, torch.Tensor, int]:
     """Iterate from state x0 until the largest voltage change is ``<= tol_pu`` (per feeder).
 
-    Returns (x, c, iterations): the state, the branch currents that produced it (so that
+    Returns (x, c, iterations): the state, the pair currents that produced it (so that
     `node_voltages(ops, c, m)` is consistent with x) and the iterations done (max over the
     batch). Converged feeders keep their values; once half of the rows in work have converged,
     the rest continue alone (fewer rows per op). Raises `PowerFlowError` naming the feeders
@@ -205,17 +245,12 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
     bsz = x0.shape[0]
     x_out, c_out = x0, torch.zeros(bsz, 2 * ops.nb, dtype=x0.dtype, device=x0.device)
     rows = None                                         # indices of the rows in work (None: all)
-    x, y, mm = x0, y_nom, m
+    x, y, mm, c = x0, y_nom, m, c_out
     live = torch.ones(bsz, 1, dtype=x0.dtype, device=x0.device)                 # 0 = converged
-    c = c_out
     it, err = 0, None
     for it in range(1, max_iter + 1):
-        x_new, c_new = iterate(ops, y, x, mm)
-        dx = x_new - x
-        err = change_pu(ops, dx)
-        x = x + live * dx                               # converged rows keep their values exactly
-        c = c + live * (c_new - c)
-        live = live * (err > tol_pu).to(x.dtype).unsqueeze(1)
+        c_new = kernels.currents(ops.branches, y, x, ops.nx)
+        x, c, live, err = kernels.update(ops.inv_vbase2_x, x, linear_part(ops, c_new, mm), c, c_new, live, tol_pu)
         n_live = int(live.sum())
         if n_live == 0 or 2 * n_live <= x.shape[0]:     # write back; continue with the live rows
             x_out = x if rows is None else x_out.index_copy(0, rows, x)
@@ -224,8 +259,7 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
                 return x_out, c_out, it
             keep = torch.nonzero(live.squeeze(1)).squeeze(1)
             rows = keep if rows is None else rows[keep]
-            x, c, y, mm = x[keep], c[keep], y[keep], mm[keep]
-            live = live[keep]
+            x, c, y, mm, live = x[keep], c[keep], y[keep], mm[keep], live[keep]
     bad = rows if rows is not None else torch.arange(bsz)
     raise PowerFlowError(bad[live.squeeze(1) > 0].tolist(), it, float(err.max()))
 
