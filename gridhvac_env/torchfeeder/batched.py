@@ -92,7 +92,7 @@ class BatchedFeeder:
     def _build_injection_maps(self) -> None:
         """y_slot = res_kw @ c_res + pv_kw @ c_pv + c_fixed[minute] ([re | im], (B, 2 ns))."""
         net = self.network
-        c_res, c_pv, c_fixed = injection_maps(net, self.ops.layout)
+        c_res, c_pv, c_fixed = injection_maps(net, self.ops.layout, self.ops.base_x[:self.ops.nb].numpy())
         two = lambda a: torch.as_tensor(np.ascontiguousarray(  # noqa: E731  ([re | im] halves)
             np.concatenate([a.real, a.imag], axis=-1)), dtype=self.dtype, device=self.device)
         self._c_res, self._c_pv, self._c_fixed = two(c_res), two(c_pv), two(c_fixed)
@@ -224,7 +224,7 @@ class BatchedFeeder:
         """(B, n_nodes) line-to-neutral voltage magnitude of every node (p.u.), `node_names` order."""
         if self._read.v_pu is None:
             with torch.no_grad():
-                self._read.v_pu = pf.magnitude_pu(self.ops, pf.node_voltages_real(self.ops, self._j, self._m))
+                self._read.v_pu = pf.magnitude_pu(pf.node_voltages_real(self.ops, self._j, self._m))
         return self._read.v_pu
 
     def load_voltages_pu(self) -> torch.Tensor:
@@ -239,9 +239,10 @@ class BatchedFeeder:
         """(B, 2) kW, kvar delivered by the source into the feeder at the last step."""
         if self._read.power is None:
             with torch.no_grad():
-                v = pf.node_voltages(self.ops, self._j, self._m).to(torch.complex128)
                 net = self.network
-                vs = v[:, torch.as_tensor(net.source_nodes, device=self.device)]
+                src = torch.as_tensor(net.source_nodes, device=self.device)
+                base = torch.as_tensor(net.node_vbase_v[net.source_nodes], dtype=torch.float64, device=self.device)
+                vs = pf.node_voltages(self.ops, self._j, self._m)[:, src].to(torch.complex128) * base   # V
                 i_out = (torch.as_tensor(net.i_src[net.source_nodes], dtype=torch.complex128, device=self.device)
                          - vs @ torch.as_tensor(net.y_source.T, dtype=torch.complex128, device=self.device))
                 s = (vs * i_out.conj()).sum(dim=1) / 1000.0
@@ -253,9 +254,10 @@ class BatchedFeeder:
         the loads draw plus what the PV delivers (kW; the source's own impedance excluded)."""
         if self._read.losses_kw is None:
             with torch.no_grad():
-                vb = self.ops.vb(self._v)
-                i = pair_currents(self.ops.branches, self._y_nom, vb, self.ops.nb)
-                absorbed = (vb * i).sum(dim=1) / 1000.0               # Re(v conj(i)) = vr ir + vi ii
+                vb = self.ops.vb(self._v)                                   # p.u. [re | im]
+                i = pair_currents(self.ops.branches, self._y_nom, vb, self.ops.nb)   # A
+                base = self.ops.base_x[:self.ops.nb].to(self.dtype).repeat(2)
+                absorbed = (vb * base * i).sum(dim=1) / 1000.0        # Re(v conj(i)) = vr ir + vi ii
                 self._read.losses_kw = self.substation_power()[:, 0] - absorbed
         return self._read.losses_kw
 
@@ -274,7 +276,7 @@ class BatchedFeeder:
     # --- differentiable, control-free ---------------------------------------------------------------
     def solve_voltages(self, residential_kw: torch.Tensor, pv_kw: torch.Tensor, minute, taps,
                        *, v0: torch.Tensor | None = None) -> torch.Tensor:
-        """(N, n_nodes) complex node voltages (V) of N independent power flows: kW (N, n_res),
+        """(N, n_nodes) complex node voltages (p.u.) of N independent power flows: kW (N, n_res),
         (N, n_pv), `minute` int or (N,), `taps` (N, R) or (R,). Differentiable in the kW inputs
         (autograd through the unrolled iteration). N need not equal `batch_size`."""
         res = torch.as_tensor(residential_kw, dtype=self.dtype, device=self.device)

@@ -82,7 +82,7 @@ class SlotModel:
     form; the others (1-phase delta: OpenDSS divides their impedance by 3 there too) are
     `exact`: recomputed with the table's thresholds. Empty slots: g = 1, no power."""
 
-    inv_vbase2: torch.Tensor    # (vcmp_scale / vbase)**2: s = |V|**2 * inv_vbase2 = x**2
+    inv_vbase2: torch.Tensor    # (vcmp_scale * pair base / vbase)**2: s = |v_pu|**2 * inv_vbase2 = x**2
     inv_lo: torch.Tensor
     inv_hi: torch.Tensor
     c0: torch.Tensor
@@ -101,8 +101,10 @@ class SlotModel:
 _BIG = 1e30
 
 
-def slot_model(b: Branches, lay: SlotLayout, dtype: torch.dtype, device: torch.device | str) -> SlotModel:
-    """The constants of `SlotModel` (see the module table) from each slot's branch parameters."""
+def slot_model(b: Branches, lay: SlotLayout, pair_base_v: np.ndarray, dtype: torch.dtype,
+               device: torch.device | str) -> SlotModel:
+    """The constants of `SlotModel` (see the module table) from each slot's branch parameters,
+    for pair voltages in per unit of `pair_base_v` (n_pairs,)."""
     ns = lay.k * len(lay.pair_a)
     used = lay.rep >= 0
     i = np.where(used, lay.rep, 0)
@@ -130,7 +132,8 @@ def slot_model(b: Branches, lay: SlotLayout, dtype: torch.dtype, device: torch.d
     shape = (lay.k, len(lay.pair_a))
     t = lambda a, dt=dtype: torch.as_tensor(np.asarray(a), dtype=dt, device=device)  # noqa: E731
     r = lambda a: t(np.asarray(a, dtype=float).reshape(shape))  # noqa: E731
-    inv_vb2 = np.where(used, (vcmp / b.vbase_v[i]) ** 2, 1.0)
+    base = np.repeat(pair_base_v[None, :], lay.k, axis=0).reshape(-1)             # per flat slot
+    inv_vb2 = np.where(used, (vcmp * base / b.vbase_v[i]) ** 2, 1.0)
     return SlotModel(
         inv_vbase2=r(inv_vb2), inv_lo=r(inv_lo), inv_hi=r(inv_hi), c0=r(c0), c1=r(c1), k0=r(k0), k1=r(k1),
         k2=r(k2), exact=t(e, torch.long), exact_lo=t(vmin[e] ** 2), exact_hi=t(vmax[e] ** 2),
@@ -140,9 +143,9 @@ def slot_model(b: Branches, lay: SlotLayout, dtype: torch.dtype, device: torch.d
 
 def pair_currents(m: SlotModel, y_slot: torch.Tensor, x: torch.Tensor, half: int) -> torch.Tensor:
     """(B, 2 n_pairs) total current of every pair (A, from its first node to its second) as
-    [real | imaginary] halves, from ``y_slot = direction * conj(S) / vbase**2`` per slot
-    (B, 2 k n_pairs) and the pair voltages: the first n_pairs columns of each half of `x`
-    (halves of width `half`)."""
+    [real | imaginary] halves, from ``y_slot = direction * conj(S) * pair base / vbase**2`` per
+    slot (B, 2 k n_pairs; A per p.u.) and the pair voltages (p.u.): the first n_pairs columns
+    of each half of `x` (halves of width `half`)."""
     k, npr = m.k0.shape
     vr, vi = x[:, :npr], x[:, half:half + npr]
     bsz = x.shape[0]
@@ -160,12 +163,14 @@ def pair_currents(m: SlotModel, y_slot: torch.Tensor, x: torch.Tensor, half: int
     return torch.cat([yr * vr - yi * vi, yr * vi + yi * vr], dim=1)
 
 
-def injection_maps(net, lay: SlotLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def injection_maps(net, lay: SlotLayout, pair_base_v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Complex maps to ``y_slot = res_kw @ c_res + pv_kw @ c_pv + c_fixed[minute]``:
-    (n_res, ns), (n_pv, ns), (1440, ns) with ns = k * n_pairs."""
+    (n_res, ns), (n_pv, ns), (1440, ns) with ns = k * n_pairs (pair voltages in p.u. of
+    `pair_base_v`)."""
     b = net.branches
     ns = lay.k * len(lay.pair_a)
-    scale = np.where(b.kind == GEN_PQ, -1.0, 1.0) / b.vbase_v**2           # direction / vbase**2
+    pair_of = lay.slot % len(lay.pair_a)
+    scale = np.where(b.kind == GEN_PQ, -1.0, 1.0) * pair_base_v[pair_of] / b.vbase_v**2
     c_res = np.zeros((net.n_res, ns), dtype=complex)
     c_pv = np.zeros((net.n_pv, ns), dtype=complex)
     c_fixed = np.zeros((net.shape_p.shape[1] if len(net.shape_p) else 1440, ns), dtype=complex)

@@ -17,9 +17,8 @@ One iteration (row form, batch first)::
     d            = M vP_pre                              # (B, 2R) per feeder
     [vb, vP]     = [vb, vP]_pre - d @ C                  # tap correction (rank 2R)
 
-iterated from a warm start until the largest change of a branch or regulator-node voltage is
-``<= tol`` p.u. (of the node base of the branch's first node), per feeder: a converged feeder
-is frozen, so its result does not depend on the rest of the batch. Every op is a tensor op over
+iterated (with Anderson acceleration) from a warm start until the largest change of a pair or
+regulator-node voltage is ``<= tol`` p.u. (the state is per unit of the node bases). Every op is a tensor op over
 (B, ...): no Python loop over feeders, no gather or scatter in the loop. Autograd flows through
 the iterations. All node voltages follow from the final c and d by one more GEMM.
 
@@ -68,17 +67,17 @@ class Operators:
 
     nb: int                     # branch pairs (the loads' terminal pairs; see loads.SlotLayout)
     np_: int                    # regulator nodes P (2R)
-    nx: int                     # nb + nP: the state is x = [vb | u], real (B, 2 nx) [Re x | Im x]
+    nx: int                     # nb + nP: the state is x = [vb | u] p.u., real (B, 2 nx) [Re x | Im x]
     a_x: torch.Tensor           # (2nb, 2nx) pair currents c -> x at taps 0
     c_x: torch.Tensor           # (2nP, 2nx) d -> tap correction of x
     x_nl0: torch.Tensor         # (2nx,) no-load x at taps 0
     p_index: torch.Tensor       # (2nP,) columns of [Re vP | Im vP] in the state
-    a_n: torch.Tensor           # (2nb, 2n) c -> all node voltages at taps 0
+    a_n: torch.Tensor           # (2nb, 2n) c -> all node voltages (p.u.) at taps 0
     layout: SlotLayout
     c_n: torch.Tensor           # (2nP, 2n) d -> their tap correction
-    v_nl0: torch.Tensor         # (2n,) no-load node voltages at taps 0
-    inv_vbase2_x: torch.Tensor  # (nx,) 1 / vbase**2 for the convergence test
-    inv_vbase_n: torch.Tensor   # (n,)
+    v_nl0: torch.Tensor         # (2n,) no-load node voltages (p.u.) at taps 0
+    base_x: torch.Tensor        # (nx,) float64, voltage base of each state entry (V)
+    base_p: torch.Tensor        # (nP,) complex128, that of the u entries (to scale M)
     wt_pp: torch.Tensor         # (nP, nP) complex128, Z0_PP T (for M)
     t_mat: torch.Tensor         # (nP, nP) complex128, T (d = T d')
     branches: SlotModel
@@ -88,8 +87,9 @@ class Operators:
     tap_min: int
 
     def vp(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, nP) complex128 regulator-node voltages (in, out per regulator) from a state x."""
-        u = torch.complex(x[:, self.nb:self.nx].double(), x[:, self.nx + self.nb:].double())
+        """(B, nP) complex128 regulator-node voltages (V; in, out per regulator) from a state x."""
+        base = self.base_x[self.nb:]
+        u = torch.complex(x[:, self.nb:self.nx].double() * base, x[:, self.nx + self.nb:].double() * base)
         vp = u.clone()
         vp[:, 1::2] = u[:, 0::2] + u[:, 1::2]                  # V_out = V_in + (V_out - V_in)
         return vp
@@ -130,7 +130,10 @@ def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.de
         columns the state [Re x | Im x]."""
         return row_matrix(np.concatenate([col_b, col_p], axis=0).T)
 
-    node_base_a = net.node_vbase_v[lay.pair_a]
+    # The state is per unit: each pair voltage of its first node's base, both entries of a
+    # regulator's u of its input node's base; node outputs per unit of their own base.
+    base_x = np.concatenate([net.node_vbase_v[lay.pair_a], net.node_vbase_v[np.repeat(regs.node_in, 2)]])
+    base_x2, base_n2 = np.tile(base_x, 2), np.tile(net.node_vbase_v, 2)
     t = lambda a, dt=dtype: torch.as_tensor(np.ascontiguousarray(a), dtype=dt, device=device)  # noqa: E731
     k0 = -int(regs.tap_min[0]) if len(regs.names) else 0
     dy = regs.yprim_by_tap - regs.yprim_by_tap[:, k0:k0 + 1]
@@ -138,16 +141,15 @@ def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.de
     x_nl0 = np.concatenate([e.T @ v_nl0, u_mat @ v_nl0[p_nodes]])
     return Operators(
         nb=nb, np_=len(p_nodes), nx=nx,
-        a_x=t(state_matrix(a_b, a_p)), c_x=t(-state_matrix(c_b, c_p)),
-        x_nl0=t(np.concatenate([x_nl0.real, x_nl0.imag])),
+        a_x=t(state_matrix(a_b, a_p) / base_x2), c_x=t(-state_matrix(c_b, c_p) / base_x2),
+        x_nl0=t(np.concatenate([x_nl0.real, x_nl0.imag]) / base_x2),
         p_index=t(np.concatenate([np.arange(nb, nx), np.arange(nx + nb, 2 * nx)]), torch.long),
-        a_n=t(row_matrix(-z_e.T)), c_n=t(row_matrix(-z_pt.T)),
-        v_nl0=t(np.concatenate([v_nl0.real, v_nl0.imag])),
-        inv_vbase2_x=t(np.concatenate([1.0 / node_base_a**2, 1.0 / net.node_vbase_v[p_nodes] ** 2])),
-        inv_vbase_n=t(1.0 / net.node_vbase_v),
+        a_n=t(row_matrix(-z_e.T) / base_n2), c_n=t(row_matrix(-z_pt.T) / base_n2),
+        v_nl0=t(np.concatenate([v_nl0.real, v_nl0.imag]) / base_n2),
+        base_x=t(base_x, torch.float64), base_p=t(base_x[nb:], torch.complex128),
         wt_pp=t(w_pp @ t_mat, torch.complex128), t_mat=t(t_mat, torch.complex128),
         dyu_by_tap=t(dy @ np.linalg.inv(u_blk), torch.complex128),
-        layout=lay, branches=slot_model(b, lay, dtype, device), dy_by_tap=t(dy, torch.complex128),
+        layout=lay, branches=slot_model(b, lay, base_x[:nb], dtype, device), dy_by_tap=t(dy, torch.complex128),
         yprim_by_tap=t(regs.yprim_by_tap, torch.complex128), tap_min=-k0,
     )
 
@@ -170,7 +172,8 @@ def woodbury(ops: Operators, taps: torch.Tensor) -> torch.Tensor:
     lhs = lhs + ops.t_mat
     rhs = torch.zeros(bsz, nr, 2, nr, 2, dtype=du.dtype, device=du.device)
     rhs.diagonal(dim1=1, dim2=3).copy_(du.permute(0, 2, 3, 1))                      # block diagonal
-    return _column_real(torch.linalg.solve(lhs, rhs.reshape(bsz, 2 * nr, 2 * nr))).to(ops.a_x.dtype)
+    m = torch.linalg.solve(lhs, rhs.reshape(bsz, 2 * nr, 2 * nr)) * ops.base_p     # u in p.u.
+    return _column_real(m).to(ops.a_x.dtype)
 
 
 def tap_correction(ops: Operators, x_pre: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -197,23 +200,32 @@ def no_load_state(ops: Operators, m: torch.Tensor) -> torch.Tensor:
     return linear_part(ops, torch.zeros(m.shape[0], 2 * ops.nb, dtype=ops.a_x.dtype, device=m.device), m)
 
 
-def change_pu(inv_vbase2_x: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
-    """(B,) largest |dv| / vbase over the pair and regulator-node voltages of a state change."""
+def change_pu(dx: torch.Tensor) -> torch.Tensor:
+    """(B,) largest |dv| (p.u.) over the pair and regulator-node voltages of a state change."""
     nx = dx.shape[1] // 2
     re, im = dx[:, :nx], dx[:, nx:]
-    return torch.sqrt(((re * re + im * im) * inv_vbase2_x).amax(dim=1))
+    return torch.sqrt((re * re + im * im).amax(dim=1))
 
 
-def update(inv_vbase2_x: torch.Tensor, x: torch.Tensor, x_new: torch.Tensor, c: torch.Tensor,
-           c_new: torch.Tensor, live: torch.Tensor, tol_pu: float):
-    """Accept an iteration for the live rows: (x, c, live, change). Rows with live == 0 keep x
-    and c exactly; a row stays live while its change is above tol_pu."""
-    dx = x_new - x
-    err = change_pu(inv_vbase2_x, dx)
-    x = x + live * dx
-    c = c + live * (c_new - c)
-    live = live * (err > tol_pu).to(x.dtype).unsqueeze(1)
-    return x, c, live, err
+def _ratio(num: torch.Tensor, den: torch.Tensor) -> torch.Tensor:
+    """num / den where den > 0, else 0 (no inf or NaN in any dtype)."""
+    pos = den > 0
+    return torch.where(pos, num, torch.zeros_like(num)) / torch.where(pos, den, torch.ones_like(den))
+
+
+def anderson(r: torch.Tensor, dr: list[torch.Tensor], dg: list[torch.Tensor]) -> torch.Tensor:
+    """(B, 2nx) Anderson correction ``dG gamma``, gamma minimising |r - dR gamma| over the last
+    one or two iterate differences (closed-form 2x2 least squares per row; a singular system
+    falls back to the latest difference, a zero one to no correction)."""
+    if len(dr) == 1:
+        return _ratio((r * dr[0]).sum(1), (dr[0] * dr[0]).sum(1)).unsqueeze(1) * dg[0]
+    a11, a12, a22 = (dr[0] * dr[0]).sum(1), (dr[0] * dr[1]).sum(1), (dr[1] * dr[1]).sum(1)
+    b1, b2 = (r * dr[0]).sum(1), (r * dr[1]).sum(1)
+    det = a11 * a22 - a12 * a12
+    ok = det > 1e-6 * a11 * a22
+    g1 = torch.where(ok, _ratio(a22 * b1 - a12 * b2, det), torch.zeros_like(det))
+    g2 = torch.where(ok, _ratio(a11 * b2 - a12 * b1, det), _ratio(b2, a22))
+    return g1.unsqueeze(1) * dg[0] + g2.unsqueeze(1) * dg[1]
 
 
 @dataclass(frozen=True)
@@ -222,7 +234,6 @@ class Kernels:
     stay eager: inductor's versions of these small GEMMs are slower than MKL's)."""
 
     currents: Callable = pair_currents
-    update: Callable = update
 
 
 EAGER = Kernels()
@@ -230,52 +241,73 @@ EAGER = Kernels()
 
 def compiled_kernels() -> Kernels:
     """`Kernels` through ``torch.compile`` (dynamic batch size; compiled at first use)."""
-    return Kernels(currents=torch.compile(pair_currents, dynamic=True), update=torch.compile(update, dynamic=True))
+    return Kernels(currents=torch.compile(pair_currents, dynamic=True))
+
+
+ANDERSON_DEPTH = 2
 
 
 def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor, *,
           tol_pu: float = 1e-6, max_iter: int = 100, kernels: Kernels = EAGER) -> tuple[torch.Tensor, torch.Tensor, int]:
-    """Iterate from state x0 until the largest voltage change is ``<= tol_pu`` (per feeder).
+    """Iterate from state x0 until the fixed-point residual ``|F(x) - x|`` is ``<= tol_pu`` p.u.
+    on every pair and regulator-node voltage, with Anderson acceleration of depth
+    `ANDERSON_DEPTH` (the iteration map's dominant eigenvalues are real and negative here; this
+    saves a quarter of the iterations).
 
-    Returns (x, c, iterations): the state, the pair currents that produced it (so that
+    Returns (x, c, iterations): x = F(x_last), the pair currents c that produced it (so that
     `node_voltages(ops, c, m)` is consistent with x) and the iterations done (max over the
-    batch). Converged feeders keep their values; once half of the rows in work have converged,
-    the rest continue alone (fewer rows per op). Raises `PowerFlowError` naming the feeders
-    that did not converge."""
+    batch). All rows in work iterate until half of them have converged; the converged ones are
+    then written out and the rest continue alone (so a row may iterate past its own
+    convergence; its result then moves by less than the tolerance). Raises `PowerFlowError`
+    naming the feeders that did not converge."""
     bsz = x0.shape[0]
-    x_out, c_out = x0, torch.zeros(bsz, 2 * ops.nb, dtype=x0.dtype, device=x0.device)
+    x_out = torch.empty_like(x0)
+    c_out = torch.empty(bsz, 2 * ops.nb, dtype=x0.dtype, device=x0.device)
     rows = None                                         # indices of the rows in work (None: all)
-    x, y, mm, c = x0, y_nom, m, c_out
-    live = torch.ones(bsz, 1, dtype=x0.dtype, device=x0.device)                 # 0 = converged
-    it, err = 0, None
+    x, y, mm = x0, y_nom, m
+    r_prev = g_prev = None
+    dr: list[torch.Tensor] = []
+    dg: list[torch.Tensor] = []
+    it, err, live = 0, None, None
     for it in range(1, max_iter + 1):
-        c_new = kernels.currents(ops.branches, y, x, ops.nx)
-        x, c, live, err = kernels.update(ops.inv_vbase2_x, x, linear_part(ops, c_new, mm), c, c_new, live, tol_pu)
+        c = kernels.currents(ops.branches, y, x, ops.nx)
+        g = linear_part(ops, c, mm)
+        r = g - x
+        err = change_pu(r)
+        live = err > tol_pu
         n_live = int(live.sum())
-        if n_live == 0 or 2 * n_live <= x.shape[0]:     # write back; continue with the live rows
-            x_out = x if rows is None else x_out.index_copy(0, rows, x)
+        if ANDERSON_DEPTH and r_prev is not None:
+            dr, dg = (dr + [r - r_prev])[-ANDERSON_DEPTH:], (dg + [g - g_prev])[-ANDERSON_DEPTH:]
+            x = g - anderson(r, dr, dg)
+        else:
+            x = g
+        r_prev, g_prev = r, g
+        if n_live == 0 or 2 * n_live <= live.shape[0]:  # write the rows out; continue with the live
+            x_out = g if rows is None else x_out.index_copy(0, rows, g)
             c_out = c if rows is None else c_out.index_copy(0, rows, c)
             if n_live == 0:
                 return x_out, c_out, it
-            keep = torch.nonzero(live.squeeze(1)).squeeze(1)
+            keep = torch.nonzero(live).squeeze(1)
             rows = keep if rows is None else rows[keep]
-            x, c, y, mm, live = x[keep], c[keep], y[keep], mm[keep], live[keep]
+            x, y, mm, r_prev, g_prev = x[keep], y[keep], mm[keep], r_prev[keep], g_prev[keep]
+            dr, dg = [t[keep] for t in dr], [t[keep] for t in dg]
+            live = live[keep]
     bad = rows if rows is not None else torch.arange(bsz)
-    raise PowerFlowError(bad[live.squeeze(1) > 0].tolist(), it, float(err.max()))
+    raise PowerFlowError(bad[live].tolist(), it, float(err.max()))
 
 
 def node_voltages_real(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """(B, 2n) [Re V | Im V] of every node from the branch currents c."""
+    """(B, 2n) [Re V | Im V] p.u. of every node from the pair currents c."""
     x_pre = torch.addmm(ops.x_nl0, c, ops.a_x)
     return torch.addmm(torch.addmm(ops.v_nl0, c, ops.a_n), tap_correction(ops, x_pre, m), ops.c_n)
 
 
-def magnitude_pu(ops: Operators, v_real: torch.Tensor) -> torch.Tensor:
-    """(B, n) |V| / vbase from [Re V | Im V] (B, 2n)."""
+def magnitude_pu(v_real: torch.Tensor) -> torch.Tensor:
+    """(B, n) |V| p.u. from [Re V | Im V] p.u. (B, 2n)."""
     n = v_real.shape[1] // 2
-    return torch.sqrt(v_real[:, :n] ** 2 + v_real[:, n:] ** 2) * ops.inv_vbase_n
+    return torch.sqrt(v_real[:, :n] ** 2 + v_real[:, n:] ** 2)
 
 
 def node_voltages(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """(B, n) complex voltage of every node from the branch currents c."""
+    """(B, n) complex voltage (p.u.) of every node from the pair currents c."""
     return halves(node_voltages_real(ops, c, m))

@@ -134,7 +134,7 @@ def snapshot_errors(feeder: BatchedFeeder, cases: dict[str, np.ndarray], toleran
     ctx = _opendss_context(feeder, tolerance)
     with torch.no_grad():
         v = feeder.solve_voltages(cases["res"], cases["pv"], cases["minute"], cases["taps"])
-        v_pu = (v.abs() * feeder.ops.inv_vbase_n).double().cpu().numpy()
+        v_pu = v.abs().double().cpu().numpy()
     ref = np.stack([opendss_snapshot(ctx, feeder, cases["res"][k], cases["pv"][k], cases["minute"][k],
                                      cases["taps"][k]) for k in range(len(cases["minute"]))])
     return np.abs(v_pu - ref).max(axis=1)
@@ -144,7 +144,7 @@ def day_same_taps_error(feeder: BatchedFeeder, day: RecordedDay) -> np.ndarray:
     """(T,) max |dV| p.u. over nodes, every minute solved with OpenDSS's taps of that minute."""
     with torch.no_grad():
         v = feeder.solve_voltages(day.residential_kw, day.pv_kw, day.minutes, day.taps)
-        v_pu = (v.abs() * feeder.ops.inv_vbase_n).double().cpu().numpy()
+        v_pu = v.abs().double().cpu().numpy()
     return np.abs(v_pu - day.v_pu).max(axis=1)
 
 
