@@ -13,6 +13,8 @@ minutes and taps (each row an independent power flow), with autograd to the kW i
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +29,20 @@ from gridhvac_env.torchfeeder.network import MINUTES_PER_DAY, Network, extract_n
 
 DEFAULT_TOL_PU = 1e-6
 DEFAULT_MAX_ITERATIONS = 100
+
+
+def with_regulator_delays(net: Network, delay_s: Mapping[str, float]) -> Network:
+    """`net` with the RegControl time delay of every regulator of the given banks replaced
+    (keys: bank names such as "RG10"; ValueError on an unknown bank or a delay <= 0)."""
+    banks = [name.split(".")[0] for name in net.regulator_names]
+    unknown = sorted(set(delay_s) - set(banks))
+    if unknown:
+        raise ValueError(f"unknown regulator banks {unknown}; valid: {sorted(set(banks))}")
+    bad = {k: v for k, v in delay_s.items() if not (np.isfinite(float(v)) and float(v) > 0)}
+    if bad:
+        raise ValueError(f"regulator delays must be finite and > 0 s, got {bad}")
+    delays = np.array([float(delay_s.get(b, d)) for b, d in zip(banks, net.regulators.delay_s)])
+    return dataclasses.replace(net, regulators=dataclasses.replace(net.regulators, delay_s=delays))
 
 
 class TorchFeederError(RuntimeError):
@@ -53,13 +69,16 @@ class BatchedFeeder:
     `max_iterations` per solution; `max_control_iter` per step (OpenDSS's MaxControlIterations);
     `network` a prebuilt `extract_network` result (else read from a `Feeder(name)`); `compile`
     runs the power-flow iteration through ``torch.compile`` (faster steps after a one-off
-    compilation; the results agree with the eager ones to rounding).
+    compilation; the results agree with the eager ones to rounding); `regulator_delay_s` maps
+    regulator bank names (``"RG10"``) to the RegControl time delay (s), as the OpenDSS `Feeder`'s
+    option of that name (None: the tables' delays).
     """
 
     def __init__(self, name: str = "ieee34", batch_size: int = 1, *, dtype: torch.dtype = torch.float64,
                  device: torch.device | str = "cpu", tol_pu: float = DEFAULT_TOL_PU,
                  max_iterations: int = DEFAULT_MAX_ITERATIONS, max_control_iter: int = DEFAULT_MAX_CONTROL_ITER,
-                 network: Network | None = None, compile: bool = False):
+                 network: Network | None = None, compile: bool = False,
+                 regulator_delay_s: Mapping[str, float] | None = None):
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if dtype not in (torch.float64, torch.float32):
@@ -67,6 +86,8 @@ class BatchedFeeder:
         if not tol_pu > 0 or max_iterations < 1 or max_control_iter < 1:
             raise ValueError("tol_pu must be > 0, max_iterations and max_control_iter >= 1")
         net = network if network is not None else extract_network(name)
+        if regulator_delay_s is not None:
+            net = with_regulator_delays(net, regulator_delay_s)
         self.network = net
         self.name, self.batch_size = net.name, int(batch_size)
         self.dtype, self.device = dtype, torch.device(device)

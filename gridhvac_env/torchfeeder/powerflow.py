@@ -46,8 +46,9 @@ class PowerFlowError(RuntimeError):
     def __init__(self, feeders: list[int], iterations: int, err_pu: float):
         self.feeders, self.iterations = feeders, iterations
         shown = feeders[:10]
+        why = "diverged (non-finite voltages)" if err_pu != err_pu else f"max |dV| {err_pu:.3g} pu"
         super().__init__(f"torch power flow did not converge in {iterations} iterations for "
-                         f"feeders {shown}{' ...' if len(feeders) > 10 else ''} (max |dV| {err_pu:.3g} pu)")
+                         f"feeders {shown}{' ...' if len(feeders) > 10 else ''} ({why})")
 
 
 def row_matrix(a: np.ndarray) -> np.ndarray:
@@ -274,8 +275,11 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
         g = linear_part(ops, c, mm)
         r = g - x
         err = change_pu(r)
-        live = err > tol_pu
+        live = ~(err <= tol_pu)                         # NaN (a diverged row) counts as live
         n_live = int(live.sum())
+        if n_live and not bool(torch.isfinite(err[live]).all()):
+            bad = (rows if rows is not None else torch.arange(bsz, device=x0.device))[~torch.isfinite(err)]
+            raise PowerFlowError(bad.tolist(), it, float("nan"))
         if ANDERSON_DEPTH and r_prev is not None:
             dr, dg = (dr + [r - r_prev])[-ANDERSON_DEPTH:], (dg + [g - g_prev])[-ANDERSON_DEPTH:]
             x = g - anderson(r, dr, dg)
