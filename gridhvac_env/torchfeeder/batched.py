@@ -31,6 +31,13 @@ DEFAULT_TOL_PU = 1e-6
 DEFAULT_MAX_ITERATIONS = 100
 
 
+def _tensor(values, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """`values` as a tensor (kept if already one, so that autograd flows; arrays are copied)."""
+    if isinstance(values, torch.Tensor):
+        return values.to(dtype=dtype, device=device)
+    return torch.tensor(np.asarray(values), dtype=dtype, device=device)
+
+
 def with_regulator_delays(net: Network, delay_s: Mapping[str, float]) -> Network:
     """`net` with the RegControl time delay of every regulator of the given banks replaced
     (keys: bank names such as "RG10"; ValueError on an unknown bank or a delay <= 0)."""
@@ -300,8 +307,7 @@ class BatchedFeeder:
         """(N, n_nodes) complex node voltages (p.u.) of N independent power flows: kW (N, n_res),
         (N, n_pv), `minute` int or (N,), `taps` (N, R) or (R,). Differentiable in the kW inputs
         (autograd through the unrolled iteration). N need not equal `batch_size`."""
-        res = torch.as_tensor(residential_kw, dtype=self.dtype, device=self.device)
-        pv = torch.as_tensor(pv_kw, dtype=self.dtype, device=self.device)
+        res, pv = _tensor(residential_kw, self.dtype, self.device), _tensor(pv_kw, self.dtype, self.device)
         n = res.shape[0]
         minute = torch.as_tensor(minute, dtype=torch.long, device=self.device).expand(n)
         t = torch.as_tensor(taps, dtype=torch.long, device=self.device)
