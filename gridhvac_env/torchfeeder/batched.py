@@ -162,30 +162,30 @@ class BatchedFeeder:
         return rc.control_voltage(self.params, vp[:, 0::2], vp[:, 1::2], y_reg)
 
     def _solve_rows(self, rows: torch.Tensor | None, v: torch.Tensor, j: torch.Tensor, m: torch.Tensor,
-                    y_nom: torch.Tensor) -> None:
-        """Solve the feeders `rows` (None = all) in place in v, j (warm start from v)."""
-        if rows is None:
-            v_new, j_new, _ = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu, max_iter=self.max_iterations,
-                                       kernels=self._kernels)
-            v.copy_(v_new)
-            j.copy_(j_new)
-            return
-        v_new, j_new, _ = pf.solve(self.ops, y_nom[rows], m[rows], v[rows], tol_pu=self.tol_pu,
-                                   max_iter=self.max_iterations, kernels=self._kernels)
-        v[rows] = v_new
-        j[rows] = j_new
+                    y_nom: torch.Tensor, step: int | None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(v, j) with the feeders `rows` (None = all) solved (warm start from v); new tensors."""
+        try:
+            if rows is None:
+                v, j, _ = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu, max_iter=self.max_iterations,
+                                   kernels=self._kernels)
+                return v, j
+            v_new, j_new, _ = pf.solve(self.ops, y_nom[rows], m[rows], v[rows], tol_pu=self.tol_pu,
+                                       max_iter=self.max_iterations, kernels=self._kernels)
+        except pf.PowerFlowError as exc:
+            raise TorchFeederError(str(exc), step) from exc
+        return v.index_copy(0, rows, v_new), j.index_copy(0, rows, j_new)
 
     def _control_loop(self, minute: torch.Tensor, y_nom: torch.Tensor, s: rc.RegState, v, j, m, taps,
                       static: bool, max_iter: int, step: int | None):
-        """OpenDSS's SolveSnap: solve / sample / act until no feeder ran an action."""
+        """OpenDSS's SolveSnap: solve / sample / act until no feeder ran an action. Returns new
+        (v, j, m, taps); `s` is updated. A feeder whose actions moved no tap is not solved again
+        (its voltages are those OpenDSS's repeated solve converges to); it is sampled again."""
         now_s = minute.to(torch.float64) * 60.0
         rows: torch.Tensor | None = None
         active = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
         for _ in range(max_iter):
-            try:
-                self._solve_rows(rows, v, j, m, y_nom)
-            except pf.PowerFlowError as exc:
-                raise TorchFeederError(str(exc), step) from exc
+            if rows is None or rows.numel():
+                v, j = self._solve_rows(rows, v, j, m, y_nom, step)
             rc.sample(s, self.params, self._v_ctrl(v, taps), now_s, active)
             ran = (rc.do_nearest_actions(s, self.params, active) if static
                    else rc.do_actions(s, self.params, now_s, active))
@@ -193,12 +193,12 @@ class BatchedFeeder:
             moved = (new_taps != taps).any(dim=1)
             if bool(moved.any()):
                 idx = torch.nonzero(moved).flatten()
-                m[idx] = pf.woodbury(self.ops, new_taps[idx])
-                taps.copy_(new_taps)
+                m = m.index_copy(0, idx, pf.woodbury(self.ops, new_taps[idx]))
+                taps = new_taps
+            if not bool(ran.any()):
+                return v, j, m, taps
             active = ran
-            if not bool(active.any()):
-                return
-            rows = None if bool(active.all()) else torch.nonzero(active).flatten()
+            rows = torch.nonzero(ran & moved).flatten()
         raise TorchFeederError(f"max control iterations ({max_iter}) exceeded", step)
 
     # --- public API ---------------------------------------------------------------------------------
@@ -222,8 +222,8 @@ class BatchedFeeder:
         j = torch.zeros(self.batch_size, 2 * self.ops.nb, dtype=self.dtype, device=self.device)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
-            self._control_loop(minute, y_nom, s, v, j, m, taps, static=True,
-                               max_iter=RESET_MAX_CONTROL_ITER, step=None)
+            v, j, m, taps = self._control_loop(minute, y_nom, s, v, j, m, taps, static=True,
+                                               max_iter=RESET_MAX_CONTROL_ITER, step=None)
         s.clear_queue()                                   # TIME mode from here on
         self._reg, self._v, self._j, self._m, self._taps = s, v, j, m, taps
         self._y_nom = y_nom
@@ -238,12 +238,11 @@ class BatchedFeeder:
         pv = self._kw(pv_kw, self.network.n_pv, "pv_kw")
         minute = torch.full((self.batch_size,), self.step_count * STEP_MINUTES, dtype=torch.long,
                             device=self.device)
-        s = self._reg.clone()
-        v, j, m, taps = self._v.clone(), self._j.clone(), self._m.clone(), self._taps.clone()
+        s = self._reg.clone()                        # the rest is replaced, never written in place
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
-            self._control_loop(minute, y_nom, s, v, j, m, taps, static=False,
-                               max_iter=self.max_control_iter, step=self.step_count)
+            v, j, m, taps = self._control_loop(minute, y_nom, s, self._v, self._j, self._m, self._taps,
+                                               static=False, max_iter=self.max_control_iter, step=self.step_count)
         self._reg, self._v, self._j, self._m, self._taps, self._y_nom = s, v, j, m, taps, y_nom
         self.step_count += 1
         self._read = _Readings()

@@ -9,7 +9,7 @@ block-diagonal ``D(t)`` on P; by the Woodbury identity
 
     Z(t) = Z0 - Z0_P M(t) Z0_P^T,   M(t) = (I + D(t) W)^-1 D(t),   W = Z0_PP   (2R x 2R),
 
-so B feeders with different taps share one factorisation and differ only by M (B, 2R, 2R).
+so B feeders with different taps share one factorisation and differ only by M (B, 2R, 2R complex).
 One iteration (row form, batch first)::
 
     c            = currents(vb)                          # elementwise
@@ -155,15 +155,11 @@ def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.de
     )
 
 
-def _column_real(a: torch.Tensor) -> torch.Tensor:
-    """Real (..., 2n, 2n) form [[Re, -Im], [Im, Re]] of complex (..., n, n) acting on columns."""
-    return torch.cat([torch.cat([a.real, -a.imag], dim=-1), torch.cat([a.imag, a.real], dim=-1)], dim=-2)
-
-
 def woodbury(ops: Operators, taps: torch.Tensor) -> torch.Tensor:
-    """(B, 2nP, 2nP) real form of T^-1 M(t) U^-1, M(t) = (I + D W)^-1 D, for integer taps (B, R):
-    it maps the state's u to the correction currents d'. Computed in complex128 as
-    ``solve((I + D W) T, D U^-1)`` with D block diagonal (one 2x2 block per regulator)."""
+    """(B, 2nP, nP) ``[Re; Im]`` of T^-1 M(t) U^-1, M(t) = (I + D W)^-1 D, for integer taps
+    (B, R): it maps the state's u to the correction currents d'. Computed in complex128 as
+    ``solve((I + D W) T, D U^-1)`` with D block diagonal (one 2x2 block per regulator); the
+    stacked real and imaginary parts halve the memory a batch reads per iteration."""
     bsz, nr = taps.shape
     k = taps - ops.tap_min
     r = torch.arange(nr, device=taps.device)
@@ -174,13 +170,15 @@ def woodbury(ops: Operators, taps: torch.Tensor) -> torch.Tensor:
     rhs = torch.zeros(bsz, nr, 2, nr, 2, dtype=du.dtype, device=du.device)
     rhs.diagonal(dim1=1, dim2=3).copy_(du.permute(0, 2, 3, 1))                      # block diagonal
     m = torch.linalg.solve(lhs, rhs.reshape(bsz, 2 * nr, 2 * nr)) * ops.base_p     # u in p.u.
-    return _column_real(m).to(ops.a_x.dtype)
+    return torch.cat([m.real, m.imag], dim=1).to(ops.a_x.dtype)
 
 
 def tap_correction(ops: Operators, x_pre: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-    """(B, 2nP) correction currents d' = (T^-1 M U^-1) u_pre (real [re | im])."""
-    vp = x_pre.index_select(1, ops.p_index)
-    return torch.bmm(m, vp.unsqueeze(2)).squeeze(2)
+    """(B, 2nP) correction currents d' = (T^-1 M U^-1) u_pre (real [re | im]), m as `woodbury`."""
+    npp = ops.np_
+    u = x_pre.index_select(1, ops.p_index).view(-1, 2, npp).transpose(1, 2)        # (B, nP, 2)
+    out = torch.bmm(m, u)                                                          # (B, 2nP, 2)
+    return torch.cat([out[:, :npp, 0] - out[:, npp:, 1], out[:, npp:, 0] + out[:, :npp, 1]], dim=1)
 
 
 def linear_part(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
