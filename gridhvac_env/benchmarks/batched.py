@@ -3,7 +3,8 @@
 One feeder-step = one minute of one IEEE 34 feeder: the power flow, OpenDSS's RegControl loop
 (re-solves after tap moves) and all node voltages and taps read. The torch `BatchedFeeder`
 steps B feeders at once; the reference is the OpenDSS `Feeder.step` (the env's per-step feeder
-call) on the same inputs, timed in the same run, before and after the torch runs (median).
+call) on the same inputs, timed right before every torch timing (each ratio uses its own
+neighbour, so that a shared machine's changing load affects both alike).
 Inputs: the smooth day of `feeder_day` (residential shape, clear-sky PV) with a seeded
 per-feeder, per-load scale and 5 % minute-to-minute noise (the diversity of real homes, which
 is what moves the regulators), over `--steps` consecutive minutes from `--start-minute`.
@@ -96,7 +97,7 @@ def run(args: argparse.Namespace) -> dict:
     feeder = Feeder()
     network = extract_network(feeder)
     res_all, pv_all = batched_inputs(feeder, max(sizes), steps, start, seed)
-    dss = [_time_opendss(feeder, res_all[:, 0], pv_all[:, 0], start)]
+    dss: list[tuple[float, float]] = []
     threads_before = torch.get_num_threads()
     variants = [(d, False) for d in dtypes] + ([(dtypes[0], True)] if compile_too else [])
     results: dict[str, dict] = {}
@@ -105,19 +106,21 @@ def run(args: argparse.Namespace) -> dict:
             torch.set_num_threads(n_threads)
             for dname, compiled in variants:
                 key = f"{dname}{'+compile' if compiled else ''}/threads={n_threads}"
-                row: dict[str, dict] = {"wall_s": {}, "cpu_s": {}}
+                row: dict[str, dict] = {"wall_s": {}, "cpu_s": {}, "dss_wall_s": {}, "dss_cpu_s": {}}
                 for b in sizes:
                     bf = BatchedFeeder(network=network, batch_size=b, dtype=_DTYPES[dname], compile=compiled)
                     res = torch.as_tensor(res_all[:, :b], dtype=bf.dtype)
                     pv = torch.as_tensor(pv_all[:, :b], dtype=bf.dtype)
                     if compiled:                                   # compile and warm up, untimed
                         _time_torch(bf, res, pv, start)
+                    d_wall, d_cpu = _time_opendss(feeder, res_all[:, 0], pv_all[:, 0], start)
                     wall, cpu = _time_torch(bf, res, pv, start)
                     row["wall_s"][str(b)], row["cpu_s"][str(b)] = wall, cpu
+                    row["dss_wall_s"][str(b)], row["dss_cpu_s"][str(b)] = d_wall, d_cpu
+                    dss.append((d_wall, d_cpu))
                 results[key] = row
     finally:
         torch.set_num_threads(threads_before)
-    dss.append(_time_opendss(feeder, res_all[:, 0], pv_all[:, 0], start))
     dss_wall = float(np.median([w for w, _ in dss]))
     dss_cpu = float(np.median([c for _, c in dss]))
     dss_rate, dss_cpu_rate = steps / dss_wall, steps / dss_cpu
@@ -125,14 +128,17 @@ def run(args: argparse.Namespace) -> dict:
     def rates(row: dict, which: str) -> dict[str, float]:
         return {b: round(int(b) * steps / s, 1) for b, s in row[which].items()}
 
+    def ratios(row: dict, which: str, ref: str) -> dict[str, float]:   # torch rate / adjacent OpenDSS rate
+        return {b: round(int(b) * row[ref][b] / row[which][b], 2) for b in row[which]}
+
     table = {}
     for key, row in results.items():
-        sps, cps = rates(row, "wall_s"), rates(row, "cpu_s")
-        table[key] = {"steps_per_s": sps, "ratio_vs_opendss": {b: round(v / dss_rate, 2) for b, v in sps.items()},
-                      "cpu_steps_per_s": cps,
-                      "cpu_ratio_vs_opendss": {b: round(v / dss_cpu_rate, 2) for b, v in cps.items()}}
+        table[key] = {"steps_per_s": rates(row, "wall_s"), "ratio_vs_opendss": ratios(row, "wall_s", "dss_wall_s"),
+                      "opendss_steps_per_s": {b: round(steps / s, 1) for b, s in row["dss_wall_s"].items()},
+                      "cpu_steps_per_s": rates(row, "cpu_s"), "cpu_ratio_vs_opendss": ratios(row, "cpu_s", "dss_cpu_s")}
     head = table[f"{dtypes[0]}/threads={threads[0]}"]
     big = str(max(sizes))
+    best = max(table, key=lambda k: table[k]["ratio_vs_opendss"][big])
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     return {
         "what": "feeder-steps/s (one minute of one IEEE 34 feeder: power flow, RegControl loop, all node "
@@ -140,13 +146,15 @@ def run(args: argparse.Namespace) -> dict:
         "dtype": dtypes[0],
         "threads": threads[0],
         "steps_per_s": head["steps_per_s"],
-        "opendss_feeder_steps_per_s": round(dss_rate, 1),
+        "opendss_feeder_steps_per_s": round(dss_rate, 1),          # median of the adjacent timings
         "ratio_vs_opendss": head["ratio_vs_opendss"],
         "cpu_steps_per_s": head["cpu_steps_per_s"],
         "opendss_cpu_steps_per_s": round(dss_cpu_rate, 1),
         "cpu_ratio_vs_opendss": head["cpu_ratio_vs_opendss"],
         "target_ratio": {big: TARGET_RATIO_1024} if big == "1024" else {},
         "meets_target": bool(big == "1024" and head["ratio_vs_opendss"][big] >= TARGET_RATIO_1024),
+        "best": {"variant": best, "batch": int(big), "ratio_vs_opendss": table[best]["ratio_vs_opendss"][big],
+                 "cpu_ratio_vs_opendss": table[best]["cpu_ratio_vs_opendss"][big]},
         "by_variant": table,
         "steps": steps,
         "start_minute": start,
