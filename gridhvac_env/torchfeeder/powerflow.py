@@ -187,13 +187,6 @@ def linear_part(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tenso
     return torch.addmm(x_pre, tap_correction(ops, x_pre, m), ops.c_x)
 
 
-def iterate(ops: Operators, y_nom: torch.Tensor, x: torch.Tensor, m: torch.Tensor
-            ) -> tuple[torch.Tensor, torch.Tensor]:
-    """One fixed-point step from state x (B, 2nx): (new state, pair currents used)."""
-    c = pair_currents(ops.branches, y_nom, x, ops.nx)
-    return linear_part(ops, c, m), c
-
-
 def no_load_state(ops: Operators, m: torch.Tensor) -> torch.Tensor:
     """(B, 2nx) state of the no-load feeders at the taps of m (the cold start)."""
     return linear_part(ops, torch.zeros(m.shape[0], 2 * ops.nb, dtype=ops.a_x.dtype, device=m.device), m)
