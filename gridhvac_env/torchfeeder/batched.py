@@ -262,6 +262,10 @@ class BatchedFeeder:
         """(B, R) regulator tap positions (int64), `regulator_names` order."""
         return self._taps.clone()
 
+    def capacitor_states(self) -> torch.Tensor:
+        """(B, n_caps) 1 = bank in service: the banks are fixed (no CapControl is modelled)."""
+        return torch.ones(self.batch_size, len(self.capacitor_names), dtype=torch.long, device=self.device)
+
     def substation_power(self) -> torch.Tensor:
         """(B, 2) kW, kvar delivered by the source into the feeder at the last step."""
         if self._read.power is None:

@@ -36,8 +36,10 @@ GROUND = -1
 # Branch kinds (how a branch's current depends on its voltage; see torchfeeder.loads).
 LOAD_PQ, LOAD_Z, LOAD_I, GEN_PQ = 0, 1, 2, 3
 _LOAD_MODEL_KIND = {1: LOAD_PQ, 2: LOAD_Z, 5: LOAD_I}
-_UNSUPPORTED_PC = ("PVSystem", "Storage", "Isource", "WindGen", "IndMach012", "UPFC", "VCCS",
-                   "Generic5", "GICsource", "VSConverter", "Equivalent")
+_UNSUPPORTED = ("PVSystem", "Storage", "Isource", "WindGen", "IndMach012", "UPFC", "VCCS", "Generic5",
+                "GICsource", "VSConverter", "Equivalent",                       # PC elements
+                "CapControl", "InvControl", "ExpControl", "StorageController", "GenDispatcher",
+                "UPFCControl", "VVControl", "SwtControl")                       # controls other than RegControl
 MINUTES_PER_DAY = 1440
 
 
@@ -304,7 +306,7 @@ def extract_network(feeder: Feeder | str = "ieee34") -> Network:
         feeder = Feeder(feeder)
     r = _Reader(feeder)
     c = r.c
-    for cls in _UNSUPPORTED_PC:
+    for cls in _UNSUPPORTED:
         if _all_names(r, cls):
             raise NotImplementedError(f"{cls} elements are not modelled by the torch feeder")
     regs, reg_xf = _regulators(r, tuple(feeder.regulator_elements))
