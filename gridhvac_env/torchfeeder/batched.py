@@ -40,7 +40,7 @@ def _tensor(values, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
 
 def with_regulator_delays(net: Network, delay_s: Mapping[str, float]) -> Network:
     """`net` with the RegControl time delay of every regulator of the given banks replaced
-    (keys: bank names such as "RG10"; ValueError on an unknown bank or a delay <= 0)."""
+    (keys: the bank names of regulators.csv; ValueError on an unknown bank or a delay <= 0)."""
     banks = [name.split(".")[0] for name in net.regulator_names]
     unknown = sorted(set(delay_s) - set(banks))
     if unknown:
@@ -77,7 +77,7 @@ class BatchedFeeder:
     `network` a prebuilt `extract_network` result (else read from a `Feeder(name)`); `compile`
     runs the power-flow iteration through ``torch.compile`` (faster steps after a one-off
     compilation; the results agree with the eager ones to rounding); `regulator_delay_s` maps
-    regulator bank names (``"RG10"``) to the RegControl time delay (s), as the OpenDSS `Feeder`'s
+    regulator bank names (regulators.csv `bank`) to the RegControl time delay (s), as the OpenDSS `Feeder`'s
     option of that name (None: the tables' delays).
     """
 

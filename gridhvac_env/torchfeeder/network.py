@@ -114,7 +114,7 @@ class Network:
     pv_tan_phi: np.ndarray       # (n_pv,) kvar per kW of each PV generator (0 at unity PF)
     # The Feeder's public facts, so that a torch feeder needs no OpenDSS context of its own:
     tables: FeederTables
-    regulator_names: tuple[str, ...]   # (R,) e.g. "RG10.A", regulators order
+    regulator_names: tuple[str, ...]   # (R,) "<bank>.<phase>", regulators order
     capacitor_names: tuple[str, ...]
     customer_node_mask: np.ndarray     # (n,) bool
     source_held_buses: tuple[str, ...]

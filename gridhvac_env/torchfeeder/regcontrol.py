@@ -15,7 +15,7 @@ What OpenDSS does (RegControl.pas, ControlQueue.pas, Solution.pas), reproduced h
   the next at ``now + tapdelay`` (that action is *not* the one a later in-band sample deletes,
   as in OpenDSS); without, it disarms. A feeder whose queue ran something solves again.
 * **STATIC mode** (``do_nearest_actions``, the reset settling): only the queued actions with the
-  earliest time run (RG10's 15 s before RG11's 30 s), each moving ``max(1, trunc(0.7 * |pending|))``
+  earliest time run (IEEE 34: the 15 s bank before the 30 s one), each moving ``max(1, trunc(0.7 * |pending|))``
   taps (at most ``maxtapchange``), then disarming; the loop ends when the queue is empty.
 
 The queue holds, per regulator, up to ``QUEUE_SLOTS`` actions (time in s, inf = empty) and which
