@@ -16,21 +16,13 @@ Subclasses implement only :meth:`BatchAgent.act_array`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from gridhvac_env.types import HomeInfo  # re-exported: the env and the agents share the nameplate
 
-@dataclass(frozen=True)
-class HomeInfo:
-    """Public nameplate of one simulated home (what a real controller would be told)."""
-
-    agent: str          # agent id, e.g. "s890_07"
-    load: str           # feeder load the home feeds, e.g. "S890"
-    bus: str            # feeder bus of that load, e.g. "890"
-    archetype: int      # building-model archetype index, 0..17
-    weight: float       # number of real homes this instance represents
+__all__ = ["Agent", "BatchAgent", "HomeInfo"]
 
 
 @runtime_checkable

@@ -28,10 +28,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from gridhvac_env.agents.base import BatchAgent, HomeInfo
+from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.agents.mpc_milp import MPCWeights
 from gridhvac_env.constants import HORIZON_STEPS
+from gridhvac_env.metrics import comfort_distance_c
 from gridhvac_env.rewards import dpc_objective
+from gridhvac_env.types import AffineHomes, HomeInfo
 
 @dataclass(frozen=True)
 class PlanTree:
@@ -123,7 +125,7 @@ def solve_horizon_exact(
             pa, pm = x_air[:, par], x_mass[:, par]
             x_air = a00 * pa + a01 * pm + (c_off[h, k, 0, None] + delta[h, k, 0, None] * u)
             x_mass = a10 * pa + a11 * pm + (c_off[h, k, 1, None] + delta[h, k, 1, None] * u)
-            v = np.maximum(x_air - high_c[h, k, None], 0.0) + np.maximum(low_c[h, k, None] - x_air, 0.0)
+            v = comfort_distance_c(x_air, low_c[h, k, None], high_c[h, k, None])
             if w.comfort_scale_per_c != 1.0:
                 v = w.comfort_scale_per_c * v
             # the minute's objective; its tracking error (Δpv − Δu) with Δu = tree.du (u − du is
@@ -205,9 +207,12 @@ class MPCAgent(BatchAgent):
         T = self.horizon
         minutes = view.minute + np.arange(T)
         model = view.thermal_model
+        if not isinstance(model, AffineHomes):
+            raise ValueError("MPCAgent plans on an affine home model (x' = A x + c(u), the ETP homes); "
+                             "this env's home model has no affine_step")
         c_off = np.empty((n, T, 2))
         c_on = np.empty((n, T, 2))
-        a = model.a
+        a = np.empty((n, 2, 2))
         ghi = view.ghi_w_m2
         for k, m in enumerate(minutes):  # affine_step is vectorized over all homes
             a, c_off[:, k] = model.affine_step(0.0, view.t_out_c[m], ghi[m], view.internal_w[m])

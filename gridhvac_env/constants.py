@@ -13,6 +13,19 @@ STEPS_PER_DAY: int = 24 * 60 // STEP_MINUTES
 HORIZON_STEPS: int = 30
 """Forecast / control horizon of DPC and MPC (steps = minutes)."""
 
+# --- homes ----------------------------------------------------------------------------
+LAYOUTS: tuple[str, ...] = ("paper", "individual")
+"""How homes are instantiated on the feeder's residential loads: ``paper`` (the feeder table's
+building-model instances, each representing ``scaling`` homes) or ``individual`` (every
+represented home simulated, weight 1)."""
+
+PV_RESOLUTIONS: dict[str, tuple[int, str] | None] = {
+    "1min": None,                  # the calibrated 1-minute clouds (default)
+    "5min-hold": (5, "hold"),      # 5-minute block means of the clear-sky index, held
+    "5min-linear": (5, "linear"),  # ... linearly interpolated between block centres
+}
+"""``pv_resolution`` values -> (block minutes, mode) of ``weather.block_mean_weather``."""
+
 # --- grid limits (ANSI C84.1 range A) ---------------------------------------------------
 ANSI_LOW_PU: float = 0.95
 ANSI_HIGH_PU: float = 1.05

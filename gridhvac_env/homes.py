@@ -6,6 +6,9 @@ Owns:
 * the 18 manufactured-home archetypes (``data/manufactured_home_archetypes.csv``, sources in
   its header and docs/homes.md) and :func:`make_population` for the ``paper`` and
   ``individual`` layouts;
+* :class:`EtpHomes` — the ETP homes as the co-simulation's
+  :class:`~gridhvac_env.types.HomeModel` (through :class:`ThermalDay`, the day's precomputed
+  step), with the optional :class:`~gridhvac_env.types.AffineHomes` capability;
 * :class:`HomeThermalModel` — the GridLAB-D ``house_e`` equivalent-thermal-parameter model,
   two nodes (indoor air, building mass)::
 
@@ -29,11 +32,12 @@ from functools import lru_cache
 import numpy as np
 import pandas as pd
 
+from gridhvac_env.constants import LAYOUTS, STEP_MINUTES
 from gridhvac_env.paths import package_data_dir
+from gridhvac_env.types import DayData, HomeState
 
 ARCHETYPES_FILE = "manufactured_home_archetypes.csv"
 N_ARCHETYPES = 18
-LAYOUTS = ("paper", "individual")
 
 # GridLAB-D house_e structure constants (residential/house_e.cpp defaults), in SI.
 AIR_VOLUMETRIC_HEAT_J_M3K = 1.0 * 1006.0
@@ -112,6 +116,11 @@ def load_archetypes() -> pd.DataFrame:
     if len(table) != N_ARCHETYPES or list(table["archetype"]) != list(range(N_ARCHETYPES)):
         raise ValueError(f"{ARCHETYPES_FILE}: expected archetypes 0..{N_ARCHETYPES - 1}")
     return table
+
+
+def is_double_wide(archetype: np.ndarray) -> np.ndarray:
+    """(n,) bool: the archetype is a double-wide home (the one definition, from the table)."""
+    return load_archetypes()["width"].to_numpy()[np.asarray(archetype, dtype=int)] == "double"
 
 
 def archetype_params(archetype: np.ndarray) -> HomeParams:
@@ -394,3 +403,105 @@ def initial_state(population: HomePopulation, seed: int = 0) -> tuple[np.ndarray
     rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
     t_air = rng.uniform(population.comfort_low_c, population.comfort_high_c)
     return t_air, t_air.copy(), np.zeros(population.n, dtype=bool)
+
+
+# --- the ETP homes as the co-simulation's HomeModel ------------------------------------------
+
+NO_LOCKOUT_MIN = 10**6
+"""minutes_in_state given at reset: long since the last switch, so no lockout is pending."""
+
+
+@dataclass(frozen=True)
+class ThermalDay:
+    """The thermal step of every home for every minute of a day, precomputed from
+    :meth:`HomeThermalModel.step` (affine in the state, ``x' = A x + c(u)``): per minute and
+    home the offsets ``c`` for AC off and on and the HVAC power when on. Selecting with the
+    applied AC state reproduces ``HomeThermalModel.step`` bit for bit (tested).
+
+    ``sel_off`` / ``sel_on`` stack, per minute, the rows the step selects with the applied
+    AC state in one ``np.where``: air offset, mass offset, the home's weighted load
+    ``(hvac + base load) * weight`` (kW sent to the feeder) and its HVAC kW. The load row is
+    the same arithmetic as computing it after the selection (``hvac * on`` is exactly
+    ``hvac`` or ``0.0``), so the feeder sees the same kW bit for bit."""
+
+    c_off: np.ndarray         # (T + H, 2, n) °C, rows (air, mass), AC off
+    c_on: np.ndarray          # (T + H, 2, n) °C, AC on
+    hvac_on_kw: np.ndarray    # (T + H, n) kW electrical while on
+    sel_off: np.ndarray       # (T + H, 4, n) rows (air offset, mass offset, weighted kW, hvac kW)
+    sel_on: np.ndarray        # (T + H, 4, n) the same with the AC on
+
+    @classmethod
+    def build(cls, thermal: HomeThermalModel, data: DayData,
+              weight: np.ndarray | None = None) -> ThermalDay:
+        n = thermal.n
+        zero = np.zeros(n)
+        w = np.ones(n) if weight is None else np.asarray(weight, dtype=np.float64)
+        t_out, ghi = data.t_out_c[:, None], data.ghi_w_m2[:, None]
+        air_off, mass_off, hvac_off = thermal.step(zero, zero, np.zeros(n), t_out, ghi,
+                                                   data.internal_w)
+        air_on, mass_on, hvac_on = thermal.step(zero, zero, np.ones(n), t_out, ghi, data.internal_w)
+        hvac_off = hvac_on * np.zeros(n, dtype=bool)             # as the step: hvac_on * applied
+        sel_off = np.stack([air_off, mass_off, (hvac_off + data.baseload_kw) * w, hvac_off], axis=1)
+        sel_on = np.stack([air_on, mass_on, (hvac_on + data.baseload_kw) * w, hvac_on], axis=1)
+        # What the step sends to the feeder unchecked (Feeder.step(validate=False)) is
+        # validated here once for the day: sums of finite kW >= 0, and the PV kW.
+        for what, kw in (("home load", sel_off[:, 2]), ("home load", sel_on[:, 2]),
+                         ("PV", data.pv_kw)):
+            if kw.size and not (kw.min() >= 0.0 and np.isfinite(kw).all()):
+                raise ValueError(f"{what} of day {data.day} must be finite and >= 0 kW")
+        return cls(np.stack([air_off, mass_off], axis=1), np.stack([air_on, mass_on], axis=1),
+                   hvac_on, sel_off, sel_on)
+
+
+class EtpHomes:
+    """The population's homes as two-node ETP models (:class:`HomeThermalModel`), the
+    co-simulation's default :class:`~gridhvac_env.types.HomeModel`.
+
+    State ``(t_air_c, t_mass_c)``, (n,) each. :meth:`precompute_day` builds the day's
+    :class:`ThermalDay`; :meth:`step` is one ``np.where`` selection and the affine update
+    ``x' = A x + c(u)`` (the same products and sums in the same order as
+    :meth:`HomeThermalModel.step`, bit for bit; tested). ``step`` never changes the model, so
+    a failed feeder step can be retried (``retry_safe``). Also :meth:`affine_step` (the
+    :class:`~gridhvac_env.types.AffineHomes` capability the MPC oracle plans on).
+    """
+
+    retry_safe = True
+    state_names = ("t_air_c", "t_mass_c")
+
+    def __init__(self, population: HomePopulation, step_minutes: float = STEP_MINUTES):
+        self.population = population
+        self.thermal = HomeThermalModel(population.params, step_minutes)
+        self.n_homes = population.n
+        a = self.thermal.a
+        self._a_col0 = np.ascontiguousarray(a[:, :, 0].T)              # (2, n): a00, a10
+        self._a_col1 = np.ascontiguousarray(a[:, :, 1].T)              # (2, n): a01, a11
+
+    @property
+    def n(self) -> int:
+        """Number of homes."""
+        return self.n_homes
+
+    def precompute_day(self, data: DayData, weight: np.ndarray) -> ThermalDay:
+        """The day's :class:`ThermalDay` (ValueError for non-finite or negative kW)."""
+        return ThermalDay.build(self.thermal, data, weight)
+
+    def initial_state(self, day: ThermalDay, seed: int) -> tuple[HomeState, np.ndarray]:
+        """:func:`initial_state` of the population: ((t_air_c, t_mass_c), ac_on)."""
+        t_air, t_mass, ac_on = initial_state(self.population, seed=seed)
+        return (t_air, t_mass), np.ascontiguousarray(ac_on, dtype=bool)
+
+    def step(self, day: ThermalDay, state: HomeState, applied_on: np.ndarray,
+             minute: int) -> tuple[HomeState, np.ndarray, np.ndarray]:
+        """(proposed (t_air_c, t_mass_c), hvac_kw (n,), feeder kW (n,)) of minute `minute`."""
+        # == HomeThermalModel.step(t_air, t_mass, applied, t_out[m], ghi[m], internal[m]):
+        # (air, mass) = A (air, mass) + c(applied); one selection gives c, the weighted
+        # feeder load and the HVAC kW
+        sel = np.where(applied_on, day.sel_on[minute], day.sel_off[minute])       # (4, n)
+        new = self._a_col0 * state[0]
+        new += self._a_col1 * state[1]
+        new += sel[:2]
+        return (new[0], new[1]), sel[3], sel[2]
+
+    def affine_step(self, ac_on, t_out_c, ghi_w_m2, internal_w) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`HomeThermalModel.affine_step`: (A (n, 2, 2), c (n, 2))."""
+        return self.thermal.affine_step(ac_on, t_out_c, ghi_w_m2, internal_w)

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from gridhvac_env.baseload import BaseloadDay, daily_baseload
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.homes import HomePopulation, HomeThermalModel, initial_state, load_archetypes
+from gridhvac_env.homes import HomePopulation, HomeThermalModel, initial_state, is_double_wide
 from gridhvac_env.thermostat import CompressorLockout, deadband_request
 from gridhvac_env.weather import DayWeather
 
@@ -62,8 +62,7 @@ def simulate_homes_day(
     avail = np.ones(n, bool) if ac_available is None else np.asarray(ac_available, bool)
     if avail.shape != (n,):
         raise ValueError(f"ac_available must have shape ({n},)")
-    double_wide = load_archetypes()["width"].to_numpy()[population.archetype] == "double"
-    base = baseload or daily_baseload(population.params.floor_area_m2, double_wide, seed=seed,
+    base = baseload or daily_baseload(population.params.floor_area_m2, is_double_wide(population.archetype), seed=seed,
                                       n_minutes=n_steps)
     model = HomeThermalModel(population.params)
     lock = lockout or CompressorLockout()

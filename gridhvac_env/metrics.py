@@ -59,7 +59,7 @@ from gridhvac_env.constants import ANSI_HIGH_PU, ANSI_LOW_PU, STEP_MINUTES
 __all__ = [
     "violation_state", "violation_events", "voltage_violations", "bus_violations", "run_count",
     "vfi_by_node", "vfi_by_bus", "vfi_tap_minutes_share", "tap_changes", "pv_by_load",
-    "net_energy_kwh", "pv_exported_kwh", "self_consumption", "comfort_hot_cold_deg_h",
+    "net_energy_kwh", "pv_exported_kwh", "self_consumption", "comfort_distance_c", "comfort_hot_cold_deg_h",
     "comfort_violation_deg_h", "hvac_energy_kwh", "switches", "switching_homes_by_load",
     "synchrony", "episode_metrics", "SWITCHING_SHARE_THRESHOLD",
 ]
@@ -249,10 +249,11 @@ def tap_changes(taps: np.ndarray, initial_taps: np.ndarray | None = None) -> np.
 
 
 def pv_by_load(pv_kw: np.ndarray, pv_load_index: np.ndarray, n_loads: int) -> np.ndarray:
-    """(T, n_loads) PV power summed onto the residential load each PV system sits on (kW)."""
-    pv = _as_2d(pv_kw, "pv_kw")
-    onehot = np.zeros((pv.shape[1], n_loads))
-    onehot[np.arange(pv.shape[1]), np.asarray(pv_load_index, dtype=np.int64)] = 1.0
+    """(..., n_loads) PV power summed onto the residential load each PV system sits on (kW),
+    from (..., n_pv): the one definition (the env's PV fractions and every metric use it)."""
+    pv = _as_2d(pv_kw, "pv_kw") if np.ndim(pv_kw) == 2 else np.ascontiguousarray(pv_kw, dtype=np.float64)
+    onehot = np.zeros((pv.shape[-1], n_loads))
+    onehot[np.arange(pv.shape[-1]), np.asarray(pv_load_index, dtype=np.int64)] = 1.0
     return pv @ onehot
 
 
@@ -283,6 +284,17 @@ def self_consumption(load_kw: np.ndarray, pv_kw: np.ndarray, axis: int | None = 
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where(produced > 0, used / np.where(produced > 0, produced, 1.0), np.nan)
     return float(out) if axis is None else out
+
+
+def comfort_distance_c(t_air_c: np.ndarray, low_c: np.ndarray, high_c: np.ndarray,
+                       out: np.ndarray | None = None) -> np.ndarray:
+    """Distance of the indoor air outside [low, high] (°C, >= 0; the one definition): with
+    low <= high at most one side is positive, so max(low − T, T − high, 0) equals
+    max(low − T, 0) + max(T − high, 0) exactly. Elementwise; written into `out` if given."""
+    viol = np.subtract(low_c, t_air_c, out=out)
+    np.maximum(viol, t_air_c - high_c, out=viol)
+    np.maximum(viol, 0.0, out=viol)
+    return viol
 
 
 def comfort_hot_cold_deg_h(t_air_c: np.ndarray, low_c: np.ndarray, high_c: np.ndarray,

@@ -10,8 +10,8 @@ that load (the feeder tables pass them in). Timing (the scenario decides, see
 :mod:`gridhvac_env.scenarios`):
 
 * :func:`pv_systems_kw` — each feeder PV system sees the irradiance delayed by its own
-  offset (``nosync``: 0 / 3 / 6 minutes for the three systems on S844 and on S890; ``sync``:
-  none);
+  offset (``nosync``: 0 / 3 / 6 minutes for the three PV models of a load that carries
+  three; ``sync``: none);
 * :func:`spread_rooftops` — each home's rooftop sees its load's irradiance delayed by the
   home's own offset; the load's PV is the sum of its rooftops.
 """
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pvlib
 
-from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
+from gridhvac_env.constants import HORIZON_STEPS, PV_THRESHOLD_FRACTION, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY
 from gridhvac_env.weather import DayWeather, day_weather
 
@@ -36,6 +36,15 @@ GAMMA_PDC_PER_C = -0.0037
 INVERTER_NOMINAL_EFFICIENCY = 0.96
 """PVWatts nominal inverter efficiency."""
 ALBEDO = 0.2
+
+
+def pv_signal(pv_fraction: np.ndarray, peak: np.ndarray | None = None) -> np.ndarray:
+    """The paper's binary PV signal (the one rule): 1 where PV >= 80 % of the day's peak
+    (and the peak > 0). `pv_fraction` (T + H, n) per load or rooftop group; `peak` defaults
+    to its maximum over the day's minutes 0 .. T - 1 (pass it, broadcastable, for windows)."""
+    if peak is None:
+        peak = pv_fraction[:STEPS_PER_DAY].max(axis=0)
+    return ((pv_fraction >= PV_THRESHOLD_FRACTION * peak) & (peak > 0)).astype(np.float64)
 
 
 def system_losses_fraction() -> float:

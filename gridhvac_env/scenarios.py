@@ -1,16 +1,20 @@
 """The scenario table, the environments' keyword arguments and the registered ids, as data.
 
-A *scenario* (a row of :data:`SCENARIOS`) names the feeder, how the rooftop PV sees the sun
-and the seeds: ``nosync`` (the paper's IV-C.2: the three PV models of S844 and of S890 see the
+A *scenario* (a row of :data:`SCENARIOS`) names the parts of the co-simulation (the feeder,
+the home model, the day source: :func:`gridhvac_env.compose.compose` builds them), how the
+rooftop PV sees the sun and the seeds: ``nosync`` (the paper's IV-C.2: the PV models of a
+load that carries several, on IEEE 34 the three of each of its two largest PV loads, see the
 irradiance shifted by 0, 3 and 6 minutes), ``sync`` (IV-C.3: no shift anywhere, the worst
 case) and ``spread`` (every home's rooftop sees its load's irradiance shifted by its own
 offset, drawn once from 0..``pv_spread_max_min`` minutes: a cloud front crossing a
-neighbourhood). A *layout* says how homes are instantiated (``paper``: Table IV
+neighbourhood); ``ieee123_nosync`` / ``ieee123_sync`` are the first two on the IEEE 123
+feeder. A *layout* says how homes are instantiated (``paper``: the feeder table's
 building-model instances, each representing ``scaling`` homes; ``individual``: every
 represented home simulated).
 
 The Gymnasium ids are generated from the table (every scenario × layout, version
-:data:`ENV_VERSION`) into :data:`ENV_VARIANTS`: keyword arguments on one class. Every keyword
+:data:`ENV_VERSION`) into :data:`ENV_VARIANTS`: keyword arguments on one class; the parts'
+names (:data:`HOME_MODELS`, :data:`DAY_SOURCES`) and the CLI choices come from here too. Every keyword
 argument of both environment forms is a field of :class:`EnvConfig`, validated once there,
 including the paper's data options (``pv_resolution``, ``load_sizing``,
 ``regulator_delay_s``, ``pv_timing``, ``pv_spread_max_min``; docs/env.md).
@@ -29,23 +33,27 @@ from typing import Any
 
 import numpy as np
 
-from gridhvac_env.constants import STEPS_PER_DAY
+from gridhvac_env.constants import LAYOUTS, PV_RESOLUTIONS, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, parse_day
 from gridhvac_env.rewards import DEFAULT_REWARD
 
-LAYOUTS: tuple[str, ...] = ("paper", "individual")
-"""Valid home layouts (see module docstring)."""
+__all__ = ["LAYOUTS", "PV_RESOLUTIONS"]  # re-exported (defined in constants); the rest below
 
 ENV_VERSION: int = 1
 """Version of every registered id (v1: issue 10's metrics and data options; v0 removed)."""
 
-# --- data options (the paper's choices the benchmark can reproduce) ----------------------
-PV_RESOLUTIONS: dict[str, tuple[int, str] | None] = {
-    "1min": None,                  # the calibrated 1-minute clouds (default)
-    "5min-hold": (5, "hold"),      # 5-minute block means of the clear-sky index, held
-    "5min-linear": (5, "linear"),  # ... linearly interpolated between block centres
+# --- the parts a scenario row names (compose.py builds them; "module:Class") ---------------
+HOME_MODELS: dict[str, str] = {
+    "etp": "gridhvac_env.homes:EtpHomes",                  # two-node ETP homes (default)
+    "ochre": "gridhvac_env.ochre.model:OchreHomeModel",    # OCHRE dwellings (extra 'ochre'; slow)
 }
-"""``pv_resolution`` values -> (block minutes, mode) of :func:`weather.block_mean_weather`."""
+"""Home model backends by name: a class ``(population) -> HomeModel`` (gridhvac_env.types)."""
+DAY_SOURCES: dict[str, str] = {
+    "table": "gridhvac_env.daysource:TableDaySource",       # TMY3 + clouds, pvlib, base load
+}
+"""Day sources by name: a class building DayData for a feeder and population (see compose.py)."""
+
+# --- data options (the paper's choices the benchmark can reproduce) ----------------------
 LOAD_SIZINGS: tuple[str, ...] = ("instances", "table_iv")
 """``load_sizing``: instances × Table IV scaling (default), or re-weighted to Table IV's peaks."""
 PV_TIMINGS: tuple[str, ...] = ("paper", "spread")
@@ -53,8 +61,6 @@ PV_TIMINGS: tuple[str, ...] = ("paper", "spread")
 DEFAULT_PV_SPREAD_MAX_MIN: int = 6
 """Largest rooftop offset under ``pv_timing="spread"`` unless ``pv_spread_max_min`` says."""
 MAX_PV_SPREAD_MIN: int = 60
-PV_SPREAD_SEED_KEY: int = 0x5EED5
-"""Second entropy word (after the home seed) of the per-home rooftop offsets."""
 LOAD_SIZING_FILE = "load_sizing_table_iv.csv"
 """Per feeder: factors of ``load_sizing="table_iv"`` (scripts/derive_load_sizing.py)."""
 
@@ -75,51 +81,58 @@ with ``options={"options": 1}``, and the official conformance test must pass."""
 
 @dataclass(frozen=True)
 class Scenario:
-    """One named configuration of feeder, PV timing and seeds (a row of :data:`SCENARIOS`)."""
+    """One named configuration: the parts, the PV timing and the seeds (a row of :data:`SCENARIOS`)."""
 
     name: str
     id_name: str
     """The scenario's part of the Gymnasium id (``GridHVAC-<id_name>[-Individual]-v1``)."""
     description: str
     feeder: str = "ieee34"
+    """Feeder package (``gridhvac_env.feeders.<feeder>``)."""
+    home_model: str = "etp"
+    """Default of the ``home_model`` kwarg (:data:`HOME_MODELS`)."""
+    day_source: str = "table"
+    """:data:`DAY_SOURCES` name."""
     pv_timing: str = "paper"
     """Default of the ``pv_timing`` kwarg (:data:`PV_TIMINGS`)."""
-    pv_offsets_min: tuple[tuple[str, int], ...] = ()
-    """(PV system, minutes): irradiance delay of those feeder PV systems under
-    ``pv_timing="paper"``; every other system 0."""
+    pv_stagger_min: int = 0
+    """Under ``pv_timing="paper"``: the k-th PV system (k = 0, 1, ... in the feeder's table
+    order) of a load that carries several sees the irradiance k × this many minutes late
+    (``nosync``: 3, so 0 / 3 / 6 minutes); 0: every system the same minute."""
     home_seed: int = 0
     """Seed of the home population (archetypes, setpoints, parameters)."""
     weather_seed: int = 0
     """Seed of the generated 1-minute cloud irradiance (same for every controller)."""
 
-    def pv_offsets(self, pv_names: Sequence[str]) -> np.ndarray:
-        """(n_pv,) int minutes of delay of each PV system of `pv_names` (feeder order)."""
-        given = dict(self.pv_offsets_min)
-        unknown = sorted(set(given) - set(pv_names))
-        if unknown:
-            raise ValueError(f"scenario {self.name!r} offsets PV systems not on feeder "
-                             f"{self.feeder!r}: {unknown}")
-        return np.array([given.get(name, 0) for name in pv_names], dtype=np.int64)
+    def pv_offsets(self, pv_loads: Sequence[str]) -> np.ndarray:
+        """(n_pv,) int minutes of delay of each PV system, from the load each sits on
+        (`pv_loads`, feeder table order): k × ``pv_stagger_min`` for a load's k-th system."""
+        seen: dict[str, int] = {}
+        out = np.zeros(len(pv_loads), dtype=np.int64)
+        for j, load in enumerate(pv_loads):
+            k = seen.get(load, 0)
+            seen[load] = k + 1
+            out[j] = k * self.pv_stagger_min
+        return out
 
 
+_NOSYNC = "the PV models of each load carrying several see the sun 0/3/6 minutes late (paper IV-C.2)"
+_SYNC = "all PV systems see the same irradiance at the same minute (paper IV-C.3)"
 SCENARIOS: dict[str, Scenario] = {
-    "nosync": Scenario(
-        name="nosync", id_name="NoSync",
-        description="PV models of S844/S890 offset by 3 minutes from each other (paper IV-C.2)",
-        pv_offsets_min=(("PV_S844_2", 3), ("PV_S844_3", 6), ("PV_S890_2", 3), ("PV_S890_3", 6)),
-    ),
-    "sync": Scenario(
-        name="sync", id_name="Sync",
-        description="all PV systems see the same irradiance at the same minute (paper IV-C.3)",
-    ),
+    "nosync": Scenario(name="nosync", id_name="NoSync", description=_NOSYNC, pv_stagger_min=3),
+    "sync": Scenario(name="sync", id_name="Sync", description=_SYNC),
     "spread": Scenario(
         name="spread", id_name="Spread",
         description="each home's rooftop sees its load's irradiance shifted by its own "
                     "offset of 0..pv_spread_max_min minutes (a cloud front crossing)",
         pv_timing="spread",
     ),
+    "ieee123_nosync": Scenario(name="ieee123_nosync", id_name="IEEE123-NoSync", feeder="ieee123",
+                               description=f"IEEE 123: {_NOSYNC}", pv_stagger_min=3),
+    "ieee123_sync": Scenario(name="ieee123_sync", id_name="IEEE123-Sync", feeder="ieee123",
+                             description=f"IEEE 123: {_SYNC}"),
 }
-"""Every named scenario, by name."""
+"""Every named scenario, by name (a new scenario is one row; its ids follow)."""
 
 PAPER_SCENARIOS: tuple[str, ...] = ("nosync", "sync")
 """The two scenarios of the paper's Section IV-C (compare and the leaderboard run these)."""
@@ -193,9 +206,16 @@ def get_variant(env_id: str) -> EnvVariant:
     raise ValueError(f"unknown environment id {env_id!r}; valid ids: {', '.join(ENV_IDS)}")
 
 
-def pv_offsets_min(scenario: Scenario, pv_names: Sequence[str]) -> np.ndarray:
-    """Irradiance delay of each PV system under ``pv_timing="paper"`` (minutes, (n_pv,) int)."""
-    return scenario.pv_offsets(pv_names)
+def pv_offsets_min(scenario: Scenario, pv_loads: Sequence[str]) -> np.ndarray:
+    """Irradiance delay of each PV system under ``pv_timing="paper"`` (minutes, (n_pv,) int),
+    from the load of each PV system (feeder table order)."""
+    return scenario.pv_offsets(pv_loads)
+
+
+def scenario_names(feeder: str | None = None, pv_timing: str | None = None) -> tuple[str, ...]:
+    """Names of the scenarios (on `feeder`, of default `pv_timing`, when given): CLI choices."""
+    return tuple(s.name for s in SCENARIOS.values()
+                 if (feeder is None or s.feeder == feeder) and (pv_timing is None or s.pv_timing == pv_timing))
 
 
 # --- checks of single kwargs (one rule each) ---------------------------------------------
@@ -344,6 +364,8 @@ class EnvConfig:
     episode_minutes: int | None = None
     render_mode: str | None = None
     forecast: str | Mapping = "perfect"
+    home_model: str | None = None
+    """None: the scenario's (``etp``); ``"ochre"`` needs the ``ochre`` extra (slow)."""
     pv_resolution: str = "1min"
     load_sizing: str = "instances"
     regulator_delay_s: Mapping[str, float] | None = None
@@ -370,6 +392,8 @@ class EnvConfig:
         check_forecast(self.forecast)
         if isinstance(self.forecast, Mapping):
             set_(self, "forecast", dict(self.forecast))
+        if self.home_model is not None:
+            _choice(self.home_model, tuple(HOME_MODELS), "home_model")
         _choice(self.pv_resolution, tuple(PV_RESOLUTIONS), "pv_resolution")
         _choice(self.load_sizing, LOAD_SIZINGS, "load_sizing")
         set_(self, "regulator_delay_s", check_regulator_delays(self.regulator_delay_s))
@@ -407,6 +431,11 @@ class EnvConfig:
     @property
     def scenario_row(self) -> Scenario:
         return SCENARIOS[self.scenario]
+
+    @property
+    def home_model_name(self) -> str:
+        """The home model of this configuration (the kwarg, else the scenario's)."""
+        return self.home_model or self.scenario_row.home_model
 
     def data_options(self) -> DataOptions:
         """The data options with the scenario's defaults filled in."""

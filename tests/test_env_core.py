@@ -13,6 +13,7 @@ from gridhvac_env.agents.base import HomeInfo
 from gridhvac_env.envs.episode import columns
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.feeder import FeederError
+from gridhvac_env.homes import HomeThermalModel
 from gridhvac_env.rewards import RewardInputs, linear_comfort_reward
 from gridhvac_env.scenarios import ENV_IDS, env_id
 
@@ -77,7 +78,7 @@ def test_step_reproduces_the_home_thermal_model_and_lockout_bit_for_bit(env):
         o = env.oracle()
         applied, overridden, minutes = o.lockout.apply(a.astype(bool), o.ac_on, o.minutes_in_state)
         m = o.minute
-        want_air, want_mass, want_kw = o.thermal_model.step(
+        want_air, want_mass, want_kw = HomeThermalModel(o.population.params).step(
             o.t_air_c, o.t_mass_c, applied, o.t_out_c[m], o.ghi_w_m2[m], o.internal_w[m])
         env.step(a)
         k = core.steps_done - 1

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import gridhvac_env
-from gridhvac_env.core import CoSimulation
+from gridhvac_env.compose import compose
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.feeder import Feeder, FeederError
 from gridhvac_env.scenarios import DEFAULT_ENV_ID
@@ -63,7 +63,7 @@ def test_step_before_reset_raises_reset_needed_in_both_forms_and_the_core():
     penv = gridhvac_env.parallel_env(**KW)
     with pytest.raises(gym.error.ResetNeeded):
         penv.step({a: 0 for a in penv.possible_agents})
-    core = CoSimulation(**KW)
+    core = compose(**KW)
     with pytest.raises(gym.error.ResetNeeded, match="reset"):
         core.step(np.zeros(core.n_homes, dtype=bool))
 

@@ -21,7 +21,7 @@ def systems():
     loads = pd.read_csv(feeder_dir("ieee34") / "residential_loads.csv", comment="#").set_index("load")
     per_load = t.groupby("load")["pv"].transform("count")
     ratings = loads.loc[t["load"], "pv_kw"].to_numpy(float) / per_load.to_numpy()
-    return ratings, get_scenario("nosync").pv_offsets(tuple(t["pv"])), t
+    return ratings, get_scenario("nosync").pv_offsets(tuple(t["load"])), t
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +33,7 @@ def test_nosync_offsets_shift_the_three_systems_on_s844_and_s890(systems, wx):
     ratings, offsets, t = systems
     assert sorted(set(offsets.tolist())) == [0, 3, 6] and np.count_nonzero(offsets) == 4
     nosync = pv.pv_systems_kw(ratings, offsets, weather=wx)
-    sync = pv.pv_systems_kw(ratings, get_scenario("sync").pv_offsets(tuple(t["pv"])), weather=wx)
+    sync = pv.pv_systems_kw(ratings, get_scenario("sync").pv_offsets(tuple(t["load"])), weather=wx)
     assert nosync.shape == sync.shape == (1470, 18)
     j1, j2, j3 = (t.index[t["pv"] == f"PV_S890_{k}"][0] for k in (1, 2, 3))
     np.testing.assert_array_equal(nosync[3:, j2], nosync[:-3, j1])
@@ -65,8 +65,6 @@ def test_bad_pv_inputs_raise_value_error(systems, wx):
         pv.pv_systems_kw(-ratings, offsets, weather=wx)
     with pytest.raises(ValueError, match="offset_min"):
         pv.pv_systems_kw(ratings, offsets - 7, weather=wx)
-    with pytest.raises(ValueError, match="not on feeder"):
-        get_scenario("nosync").pv_offsets(("PV_X",))
 
 
 def test_forecasts_perfect_and_seeded_noisy():

@@ -10,7 +10,7 @@ import gridhvac_env  # noqa: F401 - registers the ids
 from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.agents.deadband import DeadbandAgent
 from gridhvac_env.agents.registry import BUILTIN_AGENTS, make_agent
-from gridhvac_env.core import load_day_data
+from gridhvac_env.daysource import TableDaySource
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.feeder import load_feeder_tables
 from gridhvac_env.homes import make_population
@@ -33,8 +33,11 @@ def test_every_scenario_times_every_layout_is_registered():
 
 def test_ids_are_generated_from_the_table_and_found_by_helpers():
     assert ENV_IDS == ("GridHVAC-NoSync-v1", "GridHVAC-Sync-v1", "GridHVAC-Spread-v1",
+                       "GridHVAC-IEEE123-NoSync-v1", "GridHVAC-IEEE123-Sync-v1",
                        "GridHVAC-NoSync-Individual-v1", "GridHVAC-Sync-Individual-v1",
-                       "GridHVAC-Spread-Individual-v1")
+                       "GridHVAC-Spread-Individual-v1", "GridHVAC-IEEE123-NoSync-Individual-v1",
+                       "GridHVAC-IEEE123-Sync-Individual-v1")
+    assert env_id("ieee123_nosync") == "GridHVAC-IEEE123-NoSync-v1"
     assert DEFAULT_ENV_ID == env_id() == "GridHVAC-NoSync-v1"
     assert env_id("spread", "individual") == "GridHVAC-Spread-Individual-v1"
     assert env_ids("paper") == ("GridHVAC-NoSync-v1", "GridHVAC-Sync-v1")
@@ -53,15 +56,29 @@ def test_unknown_names_raise_value_error_listing_valid_ones(call, arg, needle):
         call(arg)
 
 
+def _pv_loads(tables):
+    return [tables.load_names[i] for i in tables.pv_load_index]
+
+
 def test_pv_offsets_are_scenario_rows_nosync_0_3_6_on_s844_and_s890_sync_none():
-    names = load_feeder_tables().pv_names
-    nosync = dict(zip(names, pv_offsets_min(get_scenario("nosync"), names).tolist()))
+    """The nosync rule (a load's k-th PV model k x 3 min late) gives the paper's offsets on
+    IEEE 34 exactly, and on IEEE 123 those of the brief (S48/S47: _2/_3 by 3/6 min)."""
+    tables = load_feeder_tables()
+    names = tables.pv_names
+    nosync = dict(zip(names, pv_offsets_min(get_scenario("nosync"), _pv_loads(tables)).tolist()))
     assert {k: v for k, v in nosync.items() if v} == {
         "PV_S844_2": 3, "PV_S844_3": 6, "PV_S890_2": 3, "PV_S890_3": 6}
     assert nosync["PV_S844_1"] == nosync["PV_S890_1"] == 0
     for name in ("sync", "spread"):
-        assert not pv_offsets_min(get_scenario(name), names).any()
+        assert not pv_offsets_min(get_scenario(name), _pv_loads(tables)).any()
     assert get_scenario("spread").pv_timing == "spread"
+    t123 = load_feeder_tables("ieee123")
+    row = get_scenario("ieee123_nosync")
+    got = dict(zip(t123.pv_names, row.pv_offsets(_pv_loads(t123)).tolist()))
+    assert {k: v for k, v in got.items() if v} == {
+        "PV_S48_2": 3, "PV_S48_3": 6, "PV_S47_2": 3, "PV_S47_3": 6}
+    assert not get_scenario("ieee123_sync").pv_offsets(_pv_loads(t123)).any()
+    assert row.feeder == get_scenario("ieee123_sync").feeder == "ieee123"
 
 
 def test_nosync_pv_systems_of_s890_lag_each_other_by_three_minutes_sync_do_not():
@@ -69,8 +86,11 @@ def test_nosync_pv_systems_of_s890_lag_each_other_by_three_minutes_sync_do_not()
     pop = make_population("paper", tables.load_names, tables.n_models, tables.scaling, 0)
     names = list(tables.pv_names)
     j1, j2, j3 = (names.index(f"PV_S890_{i}") for i in (1, 2, 3))
-    nosync = load_day_data(get_scenario("nosync"), pop, tables, 0, "07-15").pv_kw
-    sync = load_day_data(get_scenario("sync"), pop, tables, 0, "07-15").pv_kw
+    def pv_kw(name):
+        offsets = get_scenario(name).pv_offsets(_pv_loads(tables))
+        return TableDaySource(tables, pop, weather_seed=0, home_seed=0,
+                              pv_offsets_min=offsets).day_data("07-15").pv_kw
+    nosync, sync = pv_kw("nosync"), pv_kw("sync")
     assert np.array_equal(sync[:, j1], sync[:, j2]) and np.array_equal(sync[:, j1], sync[:, j3])
     assert np.array_equal(nosync[3:, j2], nosync[:-3, j1])
     assert np.array_equal(nosync[6:, j3], nosync[:-6, j1])

@@ -26,9 +26,9 @@ from gridhvac_env import observation as ob
 from gridhvac_env.baseload import daily_baseload
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
 from gridhvac_env.days import TRAINING_DAYS
-from gridhvac_env.core import pv_signal
-from gridhvac_env.homes import HomeThermalModel, archetype_params, load_archetypes
-from gridhvac_env.pv import pv_ac_per_kw
+from gridhvac_env.homes import HomeThermalModel, archetype_params, is_double_wide
+from gridhvac_env.metrics import comfort_distance_c
+from gridhvac_env.pv import pv_ac_per_kw, pv_signal
 from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 from gridhvac_env.thermostat import CompressorLockout, deadband_request
 
@@ -62,8 +62,7 @@ def run_day(controller: Callable[[np.ndarray, np.ndarray], np.ndarray], archetyp
     signal = pv_signal(pv_frac[:, None])[:, 0]
     params = archetype_params(archetypes)
     model = HomeThermalModel(params)
-    double = load_archetypes()["width"].to_numpy()[archetypes] == "double"
-    gains = daily_baseload(params.floor_area_m2, double, seed=_seed(seed, 3000 + TRAINING_DAYS.index(day)),
+    gains = daily_baseload(params.floor_area_m2, is_double_wide(archetypes), seed=_seed(seed, 3000 + TRAINING_DAYS.index(day)),
                            n_minutes=T).internal_gain_w
     low, high = _pad(low_c, H), _pad(high_c, H)
     lock = CompressorLockout()
@@ -86,7 +85,7 @@ def run_day(controller: Callable[[np.ndarray, np.ndarray], np.ndarray], archetyp
     # violation of the state reached after each minute, against that minute's next bounds
     after = np.vstack([air[1:], t_air[None, :]])                        # (T, n) T_in at t+1
     above = np.maximum(after - high[:, 1:T + 1].T, 0.0)
-    v = above + np.maximum(low[:, 1:T + 1].T - after, 0.0)
+    v = comfort_distance_c(after, low[:, 1:T + 1].T, high[:, 1:T + 1].T)
     u = on.astype(np.float64)
     pv = signal[:T, None]
     d = pv_tracking_error(u[1:], u[:-1], pv[1:], pv[:-1])

@@ -12,7 +12,7 @@ parameters) is simulated per day, all archetypes of a day in one vectorized call
   (:func:`.schedule.availability_days`);
 * weather: :func:`gridhvac_env.weather.day_weather` (TMY3 Golden temperature, generated 1-min
   clouds, seeded), PV per kW from :func:`gridhvac_env.pv.pv_ac_per_kw` and the binary signal
-  of :func:`gridhvac_env.core.pv_signal` (PV >= 80 % of the day's peak);
+  of :func:`gridhvac_env.pv.pv_signal` (PV >= 80 % of the day's peak);
 * split 70 / 20 / 10 by day, stratified by availability (:func:`.schedule.split_days`).
 
 Everything is seeded from one integer; the same seed gives the same arrays bit for bit.
@@ -24,11 +24,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.core import pv_signal
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
 from gridhvac_env.homes import N_ARCHETYPES, HomePopulation, archetype_params
 from gridhvac_env.homes_day import simulate_homes_day
-from gridhvac_env.pv import pv_ac_per_kw
+from gridhvac_env.pv import pv_ac_per_kw, pv_signal
 from gridhvac_env.thermostat import random_setpoint_schedule
 from gridhvac_env.weather import day_weather
 

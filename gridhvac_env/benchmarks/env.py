@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from gridhvac_env.benchmarks.feeder import BareOpenDSSLoop
-from gridhvac_env.scenarios import LAYOUTS
+from gridhvac_env.constants import LAYOUTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -17,7 +17,8 @@ import numpy as np
 
 from gridhvac_env.cli._common import ensure_dir, print_json
 from gridhvac_env.days import ALL_DAYS, DEFAULT_DAY
-from gridhvac_env.homes import LAYOUTS
+from gridhvac_env.constants import LAYOUTS
+from gridhvac_env.scenarios import scenario_names
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,13 +34,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                      "ranges, and writes a PNG of one home."),
     )
     q.add_argument("--layout", choices=LAYOUTS, default="individual",
-                   help="paper: 66 scaled building models (Table IV); individual: all 477 homes (default)")
+                   help="paper: the feeder table's scaled building models (IEEE 34: 66); individual: every "
+                        "represented home (IEEE 34: 477; default)")
     q.add_argument("--day", default=DEFAULT_DAY, choices=ALL_DAYS, metavar="MM-DD",
                    help=f"TMY3 day, 07-01..08-31 (default {DEFAULT_DAY})")
-    q.add_argument("--scenario", choices=("nosync", "sync"), default="nosync",
-                   help="PV offsets on S844/S890 (default nosync)")
+    q.add_argument("--scenario", choices=scenario_names(pv_timing="paper"), default="nosync",
+                   help="scenario row: its feeder and PV offsets (default nosync: IEEE 34, the PV models "
+                        "of a load carrying several 0/3/6 min apart)")
     q.add_argument("--seed", type=int, default=0, help="seed of homes, clouds and base load (default 0)")
-    q.add_argument("--home", default=None, help="agent id to plot (default: the first home on S890)")
+    q.add_argument("--home", default=None,
+                   help="agent id to plot (default: the first home on the feeder's panel load)")
     q.add_argument("--out", default="out/homes", help="folder for the PNG (default out/homes)")
     q.add_argument("--json", action="store_true", help="print only the JSON summary")
     q.set_defaults(func=run_day)
@@ -172,31 +176,35 @@ def run_node(args: argparse.Namespace) -> int:
 def run_day(args: argparse.Namespace) -> int:
     """Simulate the day, print the summary, write the plot; returns 0."""
     from gridhvac_env.feeder import load_feeder_tables
+    from gridhvac_env.feeders import feeder_spec
     from gridhvac_env.homes import make_population
     from gridhvac_env.homes_day import simulate_homes_day
+    from gridhvac_env.metrics import pv_by_load
     from gridhvac_env.pv import pv_systems_kw
     from gridhvac_env.scenarios import get_scenario
     from gridhvac_env.weather import day_weather
 
-    tables = load_feeder_tables()
+    row = get_scenario(args.scenario)
+    spec = feeder_spec(row.feeder)
+    tables = load_feeder_tables(spec)
     pop = make_population(args.layout, tables.load_names, tables.n_models, tables.scaling, args.seed)
     wx = day_weather(args.day, seed=args.seed)
     trace = simulate_homes_day(pop, wx, seed=args.seed, progress=not args.json)
-    pv_kw = pv_systems_kw(tables.pv_kw_rated, get_scenario(args.scenario).pv_offsets(tables.pv_names),
-                          weather=wx)[: trace.hvac_kw.shape[0]]
-    n_loads = len(tables.load_names)
+    names = tables.load_names
+    offsets = row.pv_offsets([names[i] for i in tables.pv_load_index])
+    pv_kw = pv_systems_kw(tables.pv_kw_rated, offsets, weather=wx)[: trace.hvac_kw.shape[0]]
+    n_loads = len(names)
     onehot = np.zeros((pop.n, n_loads))
     onehot[np.arange(pop.n), pop.load_index] = pop.weight
     load_kw = (trace.hvac_kw + trace.baseload_kw) @ onehot                 # (T, n_loads)
-    pv_load_kw = pv_kw @ np.eye(n_loads)[tables.pv_load_index]             # (T, n_loads)
-    names = tables.load_names
-    home = args.home or next(n for n, i in zip(pop.names, pop.load_index) if names[i] == "S890")
+    pv_load_kw = pv_by_load(pv_kw, tables.pv_load_index, n_loads)         # (T, n_loads)
+    home = args.home or next(n for n, i in zip(pop.names, pop.load_index) if names[i] == spec.panel_load)
     if home not in pop.names:
         raise ValueError(f"unknown home {home!r}; e.g. {pop.names[0]!r}")
     plot = _plot_home(Path(ensure_dir(args.out)) / f"homes_day_{args.layout}_{args.day}.png",
                       trace, pop.names.index(home), home, pv_load_kw[:, pop.load_index[pop.names.index(home)]])
     summary = {
-        "layout": args.layout, "day": args.day, "scenario": args.scenario, "seed": args.seed,
+        "layout": args.layout, "day": args.day, "scenario": args.scenario, "feeder": row.feeder, "seed": args.seed,
         "n_homes": pop.n,
         "homes_represented": float(pop.weight.sum()),
         "bus_peak_kw": dict(zip(names, load_kw.max(axis=0).round(2))),

@@ -12,12 +12,13 @@ import gymnasium
 import numpy as np
 import pandas as pd
 
-from gridhvac_env.agents.base import HomeInfo
+from gridhvac_env.compose import compose
 from gridhvac_env.core import CoSimulation
 from gridhvac_env.envs import episode
 from gridhvac_env.envs.oracle import OracleView, make_oracle_view
 from gridhvac_env.envs.render import render_frame
 from gridhvac_env.scenarios import EnvConfig
+from gridhvac_env.types import HomeInfo
 from gridhvac_env.scenarios import DAY_SETS, RENDER_MODES, resolve_days  # noqa: F401 - re-exported
 
 
@@ -62,7 +63,7 @@ class GridHVACBase:
         """Validate every kwarg once (:class:`EnvConfig`) and build the core."""
         self.config = EnvConfig.from_kwargs(kwargs)
         self._days = self.config.days
-        self.core = CoSimulation(self.config)
+        self.core = compose(self.config)
         self.render_mode = self.config.render_mode
         self.scenario_name = self.core.scenario.name
         self.layout = self.core.layout

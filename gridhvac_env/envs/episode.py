@@ -163,6 +163,5 @@ def _block(prefix: str, names, values: np.ndarray) -> pd.DataFrame:
 
 
 def _weighted_violation(core: CoSimulation, t_air_c: np.ndarray) -> np.ndarray:
-    dist = (np.maximum(core.comfort_low_c - t_air_c, 0.0)
-            + np.maximum(t_air_c - core.comfort_high_c, 0.0))
+    dist = gm.comfort_distance_c(t_air_c, core.comfort_low_c, core.comfort_high_c)
     return dist @ core.weight / core.weight.sum()

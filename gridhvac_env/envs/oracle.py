@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gridhvac_env.homes import HomePopulation, HomeThermalModel
+from gridhvac_env.homes import HomePopulation
 from gridhvac_env.thermostat import CompressorLockout
+from gridhvac_env.types import AffineHomes
 
 if TYPE_CHECKING:
     from gridhvac_env.core import CoSimulation
@@ -31,7 +32,8 @@ class OracleView:
     """Snapshot of the simulator (see module docstring); shapes per field."""
 
     population: HomePopulation        # the homes (names, load_index, weight, params, setpoints)
-    thermal_model: HomeThermalModel   # the exact model the env steps (``affine_step`` for MPC)
+    thermal_model: AffineHomes | None # the env's home model if it has the affine capability
+    #   (``affine_step``: x' = A x + c(u), what MPC plans on; ETP homes), else None (OCHRE)
     lockout: CompressorLockout        # the compressor lockout the env applies
     day: str                          # "MM-DD"
     minute: int                       # minute of day the next step simulates
@@ -46,7 +48,7 @@ class OracleView:
     comfort_low_c: np.ndarray         # (n_homes,) °C
     comfort_high_c: np.ndarray        # (n_homes,) °C
     t_air_c: np.ndarray               # (n_homes,) indoor air now, °C
-    t_mass_c: np.ndarray              # (n_homes,) building mass now, °C
+    t_mass_c: np.ndarray | None       # (n_homes,) building mass now, °C (None: no such state)
     ac_on: np.ndarray                 # (n_homes,) bool AC state now
     minutes_in_state: np.ndarray      # (n_homes,) int minutes since the last AC switch
     locked: np.ndarray                # (n_homes,) bool: a switch now would be overridden
@@ -63,7 +65,7 @@ def make_oracle_view(core: CoSimulation) -> OracleView:
     d = core.data
     return OracleView(
         population=core.population,
-        thermal_model=core.thermal,
+        thermal_model=core.homes if isinstance(core.homes, AffineHomes) else None,
         lockout=core.lockout,
         day=core.day,
         minute=core.minute,
@@ -78,7 +80,7 @@ def make_oracle_view(core: CoSimulation) -> OracleView:
         comfort_low_c=_ro(core.comfort_low_c, copy=True),
         comfort_high_c=_ro(core.comfort_high_c, copy=True),
         t_air_c=_ro(core.t_air_c, copy=True),
-        t_mass_c=_ro(core.t_mass_c, copy=True),
+        t_mass_c=_ro(core.t_mass_c, copy=True) if "t_mass_c" in core.homes.state_names else None,
         ac_on=_ro(core.ac_on, copy=True),
         minutes_in_state=_ro(core.minutes_in_state, copy=True),
         locked=_ro(core.lockout.locked(core.ac_on, core.minutes_in_state), copy=True),

@@ -1,0 +1,91 @@
+"""The composition root: a scenario row and its options become a :class:`CoSimulation`.
+
+:func:`compose` is the one place that turns names into parts (docs/extending.md):
+
+1. the feeder: ``feeders.feeder_spec(row.feeder)`` -> :class:`~gridhvac_env.feeder.Feeder`
+   (its own OpenDSS context; ``regulator_delay_s`` applied);
+2. the population of homes on the feeder's residential loads (``layout``, home seed), its
+   weights re-sized under ``load_sizing="table_iv"``;
+3. the home model: :data:`scenarios.HOME_MODELS` ``[home_model](population)``;
+4. the day source: :data:`scenarios.DAY_SOURCES` ``[row.day_source]`` (PV timing from the row);
+5. ``CoSimulation(feeder, population, homes, days, config)``.
+
+Nothing below this module builds a part from a name.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
+
+from gridhvac_env.core import CoSimulation
+from gridhvac_env.daysource import home_pv_offsets
+from gridhvac_env.feeder import Feeder
+from gridhvac_env.feeders import feeder_spec
+from gridhvac_env.homes import HomePopulation, make_population
+from gridhvac_env.scenarios import DAY_SOURCES, HOME_MODELS, EnvConfig, load_sizing_factors
+from gridhvac_env.types import DaySource, HomeModel
+
+__all__ = ["compose", "make_day_source", "make_home_model", "make_population_of", "resolve_part"]
+
+
+def resolve_part(table: Mapping[str, str], name: str, what: str) -> type:
+    """The class ``"module:Class"`` registered as `name` in `table` (ValueError naming the valid ones)."""
+    if name not in table:
+        raise ValueError(f"unknown {what} {name!r}; valid: {', '.join(table)}")
+    module, _, cls = table[name].partition(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def make_population_of(config: EnvConfig, feeder: Feeder) -> HomePopulation:
+    """The homes of `config`'s layout and home seed on `feeder`'s residential loads."""
+    t = feeder.tables
+    home_seed = config.scenario_row.home_seed if config.home_seed is None else config.home_seed
+    population = make_population(config.layout, t.load_names, t.n_models, t.scaling, home_seed)
+    if config.load_sizing == "table_iv":   # each load's homes re-weighted (factor per load)
+        factors = load_sizing_factors(feeder.name, config.layout, t.load_names)
+        population = replace(population, weight=population.weight * factors[population.load_index])
+    return population
+
+
+def make_home_model(name: str, population: HomePopulation) -> HomeModel:
+    """The :data:`HOME_MODELS` backend `name` for `population`."""
+    return resolve_part(HOME_MODELS, name, "home_model")(population)
+
+
+def make_day_source(config: EnvConfig, feeder: Feeder, population: HomePopulation) -> DaySource:
+    """The row's day source for `population` on `feeder`, with the row's PV timing and seeds."""
+    row, options = config.scenario_row, config.data_options()
+    home_seed = row.home_seed if config.home_seed is None else config.home_seed
+    t = feeder.tables
+    kwargs: dict[str, Any] = {"weather_seed": row.weather_seed, "home_seed": home_seed,
+                              "pv_timing": options.pv_timing, "pv_resolution": options.pv_resolution}
+    if options.pv_timing == "spread":
+        offsets = home_pv_offsets(home_seed, population.n, options.pv_spread_max_min)
+        offsets.flags.writeable = False
+        kwargs["home_pv_offset_min"] = offsets
+    else:
+        kwargs["pv_offsets_min"] = row.pv_offsets([t.load_names[i] for i in t.pv_load_index])
+    # the data are deterministic in these (and the day): environments of a process share them
+    kwargs["cache_key"] = (row.day_source, feeder.name, row.weather_seed, config.layout, home_seed,
+                           tuple(kwargs.get("pv_offsets_min", ())), options)
+    return resolve_part(DAY_SOURCES, row.day_source, "day_source")(t, population, **kwargs)
+
+
+def compose(config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any) -> CoSimulation:
+    """The co-simulation of `config` (an EnvConfig, or its fields as a mapping / keywords)."""
+    if config is None:
+        config = EnvConfig.from_kwargs(kwargs)
+    elif kwargs:
+        raise ValueError("give either a configuration or keyword arguments, not both")
+    else:
+        config = EnvConfig.from_kwargs(config)
+    options = config.data_options()
+    feeder = Feeder(feeder_spec(config.scenario_row.feeder), regulator_delay_s=(
+        None if options.regulator_delay_s is None else dict(options.regulator_delay_s)))
+    population = make_population_of(config, feeder)
+    homes = make_home_model(config.home_model_name, population)
+    days = make_day_source(config, feeder, population)
+    return CoSimulation(feeder, population, homes, days, config)
