@@ -1,13 +1,15 @@
 """`gridhvac bench env`: a simulated day per layout, and one env step vs the bare OpenDSS step.
 
+Any scenario row (``--scenario``; its feeder: ``ieee123_nosync`` times the IEEE 123 feeder).
+
 * ``day_seconds.<layout>``: median over ``--repeats`` of the wall time of reset + one whole
   day (1440 steps) of the Gymnasium env under the deadband agent (construction excluded).
 * ``env_step_us``: median over all timed steps of one ``env.step`` call (``paper`` layout;
   the agent's decision is outside the timed call).
 * ``bare_opendss_step_us``: median over all steps of one step of the same feeder driven by
   ``benchmarks.feeder.BareOpenDSSLoop``, the bare dss-python loop of ``gridhvac bench feeder``
-  (C-API batch set of the 14 load and
-  18 PV kW, one time-step solve, node voltages, taps, substation power and losses read),
+  (C-API batch set of the residential load and
+  PV kW (IEEE 34: 14 and 18), one time-step solve, node voltages, taps, substation power and losses read),
   replaying the exact injections the env sent that day, interleaved with the env days.
   Per-step medians are robust to the odd preempted step on a shared machine.
 * ``overhead_ratio`` = env_step_us / bare_opendss_step_us (target <= 1.5).
@@ -25,8 +27,12 @@ from gridhvac_env.constants import LAYOUTS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from gridhvac_env.scenarios import SCENARIOS
+
     parser.add_argument("--repeats", type=int, default=3, help="days timed per layout (median)")
-    parser.add_argument("--scenario", default="nosync", help="scenario name (nosync, sync)")
+    parser.add_argument("--scenario", default="nosync", choices=tuple(SCENARIOS),
+                        help="scenario row, hence the feeder (default nosync: IEEE 34; "
+                             "ieee123_nosync: IEEE 123, 1,587 homes in the individual layout)")
 
 
 def _timed_day(env, agent, seed: int) -> tuple[float, list[float]]:
