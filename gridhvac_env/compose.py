@@ -83,6 +83,9 @@ def compose(config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any) 
     else:
         config = EnvConfig.from_kwargs(config)
     options = config.data_options()
+    home_cls = resolve_part(HOME_MODELS, config.home_model_name, "home_model")
+    if hasattr(home_cls, "require"):       # an optional extra: a clear error before anything is built
+        home_cls.require()
     feeder = Feeder(feeder_spec(config.scenario_row.feeder), regulator_delay_s=(
         None if options.regulator_delay_s is None else dict(options.regulator_delay_s)))
     population = make_population_of(config, feeder)

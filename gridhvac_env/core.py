@@ -184,7 +184,7 @@ class CoSimulation:
         m0 = self.start_minute
         # Initial state (ETP: homes.initial_state: air uniform in the comfort band, mass at the
         # air temperature, AC off), no lockout pending; seeded from `rng`.
-        state, ac_on = self.homes.initial_state(home_day, int(rng.integers(2**63)))
+        state, ac_on = self.homes.initial_state(home_day, int(rng.integers(2**63)), m0)
         obs_exo = d.obs_exogenous                                         # (T + 1, G, 91)
         forecast_seed = None
         if self._noisy_params is not None:    # drawn after the state: "perfect" is unchanged

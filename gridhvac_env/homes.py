@@ -485,8 +485,9 @@ class EtpHomes:
         """The day's :class:`ThermalDay` (ValueError for non-finite or negative kW)."""
         return ThermalDay.build(self.thermal, data, weight)
 
-    def initial_state(self, day: ThermalDay, seed: int) -> tuple[HomeState, np.ndarray]:
-        """:func:`initial_state` of the population: ((t_air_c, t_mass_c), ac_on)."""
+    def initial_state(self, day: ThermalDay, seed: int, start_minute: int = 0) -> tuple[HomeState, np.ndarray]:
+        """:func:`initial_state` of the population, whatever the start minute: ((t_air_c,
+        t_mass_c), ac_on)."""
         t_air, t_mass, ac_on = initial_state(self.population, seed=seed)
         return (t_air, t_mass), np.ascontiguousarray(ac_on, dtype=bool)
 

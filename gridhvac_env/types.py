@@ -160,8 +160,8 @@ class HomeModel(Protocol):
         object is handed back to :meth:`step`. Validates the kW the day will send (ValueError)."""
         ...
 
-    def initial_state(self, day: Any, seed: int) -> tuple[HomeState, np.ndarray]:
-        """Start-of-episode (state, ac_on (n,) bool), seeded."""
+    def initial_state(self, day: Any, seed: int, start_minute: int = 0) -> tuple[HomeState, np.ndarray]:
+        """(state, ac_on (n,) bool) at the episode's first minute `start_minute`, seeded."""
         ...
 
     def step(self, day: Any, state: HomeState, applied_on: np.ndarray,

@@ -103,12 +103,14 @@ class OchreHomes:
     """n OCHRE dwellings stepped together, one minute per :meth:`step`.
 
     `warmup_low_c`, `warmup_high_c`: (n,) comfort bounds of the deadband thermostat used for the
-    warm-up day (°C). Call :meth:`precompute_day`, then :meth:`initial_state`, then :meth:`step`
+    warm-up day (°C); `warmup_minutes` how much of the day the warm-up runs (default all of it).
+    Call :meth:`precompute_day`, then :meth:`initial_state`, then :meth:`step`
     for minutes 0, 1, ... of the day.
     """
 
     def __init__(self, homes: Sequence[OchreHome] = SHIPPED_HOMES, warmup_low_c: np.ndarray | float = 23.0,
-                 warmup_high_c: np.ndarray | float = 25.0, lockout: CompressorLockout | None = None):
+                 warmup_high_c: np.ndarray | float = 25.0, lockout: CompressorLockout | None = None,
+                 warmup_minutes: int = STEPS_PER_DAY):
         self._ochre = require_ochre()
         self.homes = tuple(homes)
         if not self.homes:
@@ -119,6 +121,9 @@ class OchreHomes:
         if not np.all(self.warmup_low_c < self.warmup_high_c):
             raise ValueError("warmup_low_c must be below warmup_high_c for every home")
         self.lockout = lockout or CompressorLockout()
+        if not 0 <= int(warmup_minutes) <= STEPS_PER_DAY:
+            raise ValueError(f"warmup_minutes must be in [0, {STEPS_PER_DAY}], got {warmup_minutes}")
+        self.warmup_minutes = int(warmup_minutes)
         self.weather: DayWeather | None = None
         self.log = io.StringIO()          # what OCHRE printed (warnings); it writes to stdout
         self._snapshots: dict[int, tuple[list, np.ndarray]] = {}
@@ -189,7 +194,7 @@ class OchreHomes:
         on = np.zeros(self.n, dtype=bool)
         minutes = np.full(self.n, 10**6, dtype=np.int64)
         t_air = self.t_air_c()
-        for m in range(STEPS_PER_DAY):
+        for m in range(self.warmup_minutes):
             request = deadband_request(t_air, self.warmup_low_c, self.warmup_high_c, on)
             on, _, minutes = self.lockout.apply(request, on, minutes)
             self._minute = m
