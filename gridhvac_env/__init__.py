@@ -1,9 +1,11 @@
-"""GridHVAC: grid-interactive residential HVAC control on the IEEE 34-bus feeder (OpenDSS).
+"""GridHVAC: grid-interactive residential HVAC control on the IEEE 34-bus (and IEEE 123) feeder (OpenDSS).
 
 ``import gridhvac_env`` registers the Gymnasium ids (``GridHVAC-NoSync-v1``,
-``GridHVAC-Sync-v1``, ``GridHVAC-Spread-v1`` and their ``-Individual-v1`` forms, generated
-from the scenario table of :mod:`gridhvac_env.scenarios`, which also lists them as
-``ENV_IDS``) and exposes :func:`parallel_env` for the PettingZoo form.
+``GridHVAC-Sync-v1``, ``GridHVAC-Spread-v1``, ``GridHVAC-IEEE123-NoSync-v1``,
+``GridHVAC-IEEE123-Sync-v1`` and their ``-Individual-v1`` forms, generated from the scenario
+table of :mod:`gridhvac_env.scenarios`, which also lists them as ``ENV_IDS``) and exposes
+:func:`parallel_env` for the PettingZoo form. :func:`gridhvac_env.compose.compose` builds the
+co-simulation from a scenario row (docs/extending.md).
 """
 
 from __future__ import annotations

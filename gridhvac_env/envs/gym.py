@@ -18,11 +18,12 @@ _UNSIGNED = {np.dtype(f"int{b}"): np.dtype(f"uint{b}") for b in (8, 16, 32, 64)}
 
 
 class GridHVACEnv(GridHVACBase, gymnasium.Env):
-    """Residential air conditioners on the IEEE 34-bus feeder, all homes controlled at once.
+    """Residential air conditioners on a distribution feeder (the paper's IEEE 34-bus, or IEEE
+    123), all homes controlled at once.
 
     ## Description
     Every minute each simulated home's AC is switched on or off; the homes' thermal state
-    advances (exact ETP step), their load (HVAC + base load, times the number of homes an
+    advances (the home model's step; default the exact ETP step), their load (HVAC + base load, times the number of homes an
     instance represents) and the rooftop PV are set on the feeder's residential loads, and
     OpenDSS solves the feeder with its regulators and capacitors under their own controls
     (Salter et al., Sections III-IV). One episode is one day (1440 one-minute steps).
@@ -73,20 +74,24 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
 
     ## Arguments
     Keyword only, the fields of :class:`gridhvac_env.scenarios.EnvConfig` (unknown names raise
-    ``ValueError`` listing these): ``scenario`` ("nosync" | "sync" | "spread"), ``layout``
+    ``ValueError`` listing these): ``scenario`` (a row of the scenario table: "nosync" | "sync" |
+    "spread" on IEEE 34, "ieee123_nosync" | "ieee123_sync"), ``layout``
     ("paper" | "individual"), ``day`` ("MM-DD", "training", "evaluation", a list of days drawn
     per reset, or None = the default day; ``reset(options={"day": ...})`` overrides it once),
     ``home_seed`` (population seed, None = the scenario's), ``reward``, ``start_minute`` and
     ``episode_minutes`` (shorten an episode, e.g. for tests), ``render_mode`` (None |
     "rgb_array"), ``forecast`` ("perfect" (default) | "noisy" | a dict of ``NoisyForecast``
     parameters ``sigma_pv_fraction``, ``sigma_t_out_c``, ``rho``; the noise is drawn from the
-    reset seed), and the data options ``pv_resolution`` ("1min" | "5min-hold" |
+    reset seed), ``home_model`` (None = the row's "etp" | "ochre": OCHRE dwellings, extra
+    ``ochre``, slow; docs/extending.md), and the data options ``pv_resolution`` ("1min" | "5min-hold" |
     "5min-linear"), ``load_sizing`` ("instances" | "table_iv"), ``regulator_delay_s`` (dict
     bank -> first-tap delay in s, e.g. ``{"RG11": 60}``), ``pv_timing`` (None = the
     scenario's | "paper" | "spread") and ``pv_spread_max_min`` (spread only, default 6);
     see docs/env.md.
 
     ## Version History
+    * v1, later: the IEEE 123 ids (``GridHVAC-IEEE123-*-v1``, two scenario rows) and the
+      ``home_model`` option; the IEEE 34 ids unchanged bit for bit (tests/test_golden_ieee34.py).
     * v1: customer-node violations exclude the substation bus (800); the data options;
       ``GridHVAC-Spread-v1``; actions checked by value; failed resets leave nothing half-done.
     * v0: initial release (removed: ``gym.make("...-v0")`` names the v1 id).

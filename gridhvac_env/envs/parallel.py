@@ -15,7 +15,7 @@ from gridhvac_env.scenarios import ENV_VERSION, PETTINGZOO_PROBE_OPTIONS, check_
 
 
 class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
-    """Residential air conditioners on the IEEE 34-bus feeder, one PettingZoo agent per home.
+    """Residential air conditioners on a distribution feeder, one PettingZoo agent per home.
 
     Same dynamics, observation, reward, episode and arguments as
     :class:`gridhvac_env.envs.gym.GridHVACEnv` (see its docstring for the observation
