@@ -13,6 +13,7 @@ Imports point down only: physics (weather, pv, baseload, homes), metrics and obs
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Hashable
 
 import numpy as np
@@ -132,6 +133,16 @@ def noisy_exogenous_block(data: DayData, tables: FeederTables, forecast: NoisyFo
     return block
 
 
+def population_digest(population: HomePopulation) -> str:
+    """SHA-1 of what a day's data depend on in `population` (names, loads, weights, archetypes,
+    floor areas)."""
+    h = hashlib.sha1("\x1f".join(population.names).encode())
+    for arr in (population.load_index, population.weight, population.archetype,
+                population.params.floor_area_m2):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
 class TableDaySource:
     """Weather, PV and base load of a day for `population` on the feeder of `tables`.
 
@@ -140,7 +151,7 @@ class TableDaySource:
     system by `pv_offsets_min` (n_pv,) int minutes; ``"spread"`` gives each home's rooftop its
     own offset `home_pv_offset_min` (n_homes,) int. `pv_resolution` coarsens the day's
     irradiance (PV and solar gains alike). `cache_key` names everything else the data depend
-    on, for the per-process cache (``None``: no caching).
+    on (with the population's digest), for the per-process cache (``None``: no caching).
     """
 
     def __init__(self, tables: FeederTables, population: HomePopulation, *, weather_seed: int,
@@ -164,7 +175,9 @@ class TableDaySource:
         self.pv_timing, self.pv_resolution = pv_timing, pv_resolution
         self.pv_offsets_min = offsets if pv_timing == "paper" else None
         self.home_pv_offset_min = None if pv_timing == "paper" else np.asarray(home_pv_offset_min)
-        self.cache_key = cache_key
+        # the key names the configuration; the population's own digest makes a hand-built
+        # population (another subset of homes under the same key) a different entry
+        self.cache_key = None if cache_key is None else (cache_key, population_digest(population))
 
     def day_data(self, day: str) -> DayData:
         """:meth:`build`, memoized on (`cache_key`, day): the inputs are deterministic in

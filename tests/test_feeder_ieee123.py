@@ -156,6 +156,8 @@ def test_derive_script_reproduces_the_shipped_tables(tmp_path):
     folder = REPO / "feeders" / "ieee123"
     subprocess.run([sys.executable, str(REPO / "scripts" / "derive_ieee123_tables.py"), "--out", str(tmp_path)],
                    check=True, capture_output=True)
-    shipped = {p.name: p.read_bytes() for p in folder.iterdir() if p.suffix in (".csv", ".toml")}
+    # (load_sizing_table_iv.csv is made by scripts/derive_load_sizing.py, checked by its --check)
+    shipped = {p.name: p.read_bytes() for p in folder.iterdir()
+               if p.suffix in (".csv", ".toml") and p.name != "load_sizing_table_iv.csv"}
     derived = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     assert derived == shipped

@@ -217,3 +217,16 @@ def test_env_kwargs_are_listed_once_in_env_config_and_shown_as_the_signatures():
     assert EnvConfig(**cfg.as_kwargs()) == cfg
     assert cfg.data_options().pv_spread_max_min == 3 and cfg.regulator_delay_s == (("RG11", 60.0),)
     assert len(cfg.days) == 40 and cfg.episode_minutes == 1440
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("feeder", ["ieee34", "ieee123"])
+def test_shipped_load_sizing_tables_are_what_the_script_derives(feeder):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "derive_load_sizing.py"
+    out = subprocess.run([sys.executable, str(script), "--check", "--feeder", feeder],
+                         capture_output=True, text=True)
+    assert out.returncode == 0 and "up to date" in out.stdout, out.stdout + out.stderr
