@@ -37,13 +37,13 @@ from gridhvac_env.daysource import OBS_EXOGENOUS, noisy_exogenous_block
 from gridhvac_env.days import DEFAULT_DAY, parse_day
 from gridhvac_env.feeder import Feeder, FeederError, FeederTables
 from gridhvac_env.forecast import NoisyForecast
-from gridhvac_env.homes import NO_LOCKOUT_MIN, HomePopulation
+from gridhvac_env.homes import HomePopulation
 from gridhvac_env.metrics import comfort_distance_c
 from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, check_forecast, data_options_dict
 from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
                                     check_episode_window)
-from gridhvac_env.thermostat import CompressorLockout
+from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout
 from gridhvac_env.types import DayData, DaySource, HomeModel, HomeState
 
 

@@ -407,10 +407,6 @@ def initial_state(population: HomePopulation, seed: int = 0) -> tuple[np.ndarray
 
 # --- the ETP homes as the co-simulation's HomeModel ------------------------------------------
 
-NO_LOCKOUT_MIN = 10**6
-"""minutes_in_state given at reset: long since the last switch, so no lockout is pending."""
-
-
 @dataclass(frozen=True)
 class ThermalDay:
     """The thermal step of every home for every minute of a day, precomputed from

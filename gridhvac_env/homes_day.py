@@ -15,7 +15,7 @@ from tqdm import tqdm
 from gridhvac_env.baseload import BaseloadDay, daily_baseload
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.homes import HomePopulation, HomeThermalModel, initial_state, is_double_wide
-from gridhvac_env.thermostat import CompressorLockout, deadband_request
+from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 from gridhvac_env.weather import DayWeather
 
 
@@ -67,7 +67,7 @@ def simulate_homes_day(
     model = HomeThermalModel(population.params)
     lock = lockout or CompressorLockout()
     t_air, t_mass, ac_on = initial_state(population, seed)
-    minutes = np.full(n, 10**6, dtype=np.int64)  # long since the last switch
+    minutes = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)  # long since the last switch
     out_air = np.empty((n_steps, n))
     out_mass = np.empty((n_steps, n))
     out_on = np.empty((n_steps, n), dtype=bool)

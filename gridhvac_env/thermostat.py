@@ -17,6 +17,8 @@ MIN_ON_MIN: int = 5
 """Minimum compressor on time (minutes)."""
 MIN_OFF_MIN: int = 5
 """Minimum compressor off time (minutes)."""
+NO_LOCKOUT_MIN: int = 10**6
+"""minutes_in_state at the start of a day: long since the last switch, so no lockout is pending."""
 TRAINING_SETPOINT_RANGE_C = (22.0, 28.0)
 TRAINING_DEADBAND_RANGE_C = (1.0, 3.0)
 TRAINING_HOLD_RANGE_MIN = (120, 240)

@@ -30,7 +30,7 @@ from gridhvac_env.homes import HomeThermalModel, archetype_params, is_double_wid
 from gridhvac_env.metrics import comfort_distance_c
 from gridhvac_env.pv import pv_ac_per_kw, pv_signal
 from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
-from gridhvac_env.thermostat import CompressorLockout, deadband_request
+from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 
 from gridhvac_env.agents.base import HomeInfo
 from gridhvac_env.agents.dpc.agent import DPCAgent
@@ -68,7 +68,7 @@ def run_day(controller: Callable[[np.ndarray, np.ndarray], np.ndarray], archetyp
     lock = CompressorLockout()
     t_air, t_mass = t_in0_c.astype(np.float64).copy(), t_in0_c.astype(np.float64).copy()
     ac_on = np.zeros(n, dtype=bool)
-    minutes = np.full(n, 10**6, dtype=np.int64)
+    minutes = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
     obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
     air = np.empty((T, n))
     on = np.empty((T, n), dtype=bool)

@@ -45,7 +45,7 @@ import numpy as np
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.ochre._compat import fix_event_times, require_ochre
 from gridhvac_env.ochre.weather import day_start, mains_and_ground_c, weather_metadata, write_weather_file
-from gridhvac_env.thermostat import CompressorLockout, deadband_request
+from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 from gridhvac_env.weather import DayWeather, day_weather
 
 
@@ -192,7 +192,7 @@ class OchreHomes:
     def _warm_up(self, dwellings: list) -> np.ndarray:
         saved, self._dwellings = self._dwellings, dwellings
         on = np.zeros(self.n, dtype=bool)
-        minutes = np.full(self.n, 10**6, dtype=np.int64)
+        minutes = np.full(self.n, NO_LOCKOUT_MIN, dtype=np.int64)
         t_air = self.t_air_c()
         for m in range(self.warmup_minutes):
             request = deadband_request(t_air, self.warmup_low_c, self.warmup_high_c, on)

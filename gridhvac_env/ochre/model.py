@@ -33,7 +33,7 @@ from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.homes import HomePopulation
 from gridhvac_env.ochre._compat import require_ochre
 from gridhvac_env.ochre.homes import SHIPPED_HOMES, OchreHomes
-from gridhvac_env.thermostat import CompressorLockout, deadband_request
+from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 from gridhvac_env.types import DayData, HomeState
 
 
@@ -75,7 +75,7 @@ class OchreHomeModel:
         """Build and warm up the dwellings (cached per seed), then run minutes 0..start_minute-1
         under the deadband thermostat at the comfort band; ((t_air_c,), ac_on) at start_minute."""
         t_air, on = self.ochre.initial_state(seed)
-        minutes = np.full(self.n_homes, 10**6, dtype=np.int64)
+        minutes = np.full(self.n_homes, NO_LOCKOUT_MIN, dtype=np.int64)
         low, high = self.population.comfort_low_c, self.population.comfort_high_c
         self._last_kw = np.zeros(self.n_homes)
         for m in range(int(start_minute)):
