@@ -37,6 +37,9 @@ def test_nosync_staggers_the_three_pv_models_of_s48_and_s47_only():
         j1, j2, j3 = (names.index(f"PV_{load}_{k}") for k in (1, 2, 3))
         assert np.array_equal(pv[3:, j2], pv[:-3, j1]) and np.array_equal(pv[6:, j3], pv[:-6, j1])
         assert not np.array_equal(pv[:, j1], pv[:, j2])
+    env.step(np.zeros(env.n_agents, dtype=np.int64))
+    attrs = env.timeseries().attrs                      # what the panel figure needs to pick its load
+    assert (attrs["feeder"], attrs["panel_load"]) == ("ieee123", "S48")
     sync = gym.make(IDS[1], start_minute=700, episode_minutes=2).unwrapped
     sync.reset(seed=0)
     j1, j2 = names.index("PV_S48_1"), names.index("PV_S48_2")

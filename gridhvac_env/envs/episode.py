@@ -31,7 +31,8 @@ column                       meaning
 before the first step), ``comfort_low_c`` / ``comfort_high_c`` / ``home_weight`` of the
 homes in the columns (dicts by agent), ``initial_ac_on`` (their AC state at reset, 0/1),
 ``home_load`` (their load), ``load_homes`` (represented homes of each load), ``load_bus``
-(load -> bus), ``day``, ``scenario``, ``layout``, ``data_options``. Every metric can be recomputed from the
+(load -> bus), ``day``, ``scenario``, ``layout``, ``data_options``, ``feeder`` (its name) and
+``panel_load`` (the residential load of the feeder's panel figure, ``FeederSpec.panel_load``). Every metric can be recomputed from the
 frame (``homes="all"``) with :func:`gridhvac_env.metrics.episode_metrics` (tested).
 """
 
@@ -138,6 +139,8 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "scenario": core.scenario.name,
         "layout": core.layout,
         "data_options": core.data_options,
+        "feeder": f.name,
+        "panel_load": f.spec.panel_load,
         "load_bus": dict(zip(t.load_names, t.load_bus)),
         "initial_taps": dict(zip(f.regulator_names, rec.tap_positions[0].tolist())),
         "comfort_low_c": dict(zip(names, core.comfort_low_c[idx].tolist())),
