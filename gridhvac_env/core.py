@@ -172,8 +172,12 @@ class CoSimulation:
         built into locals and installed only after the feeder's reset succeeded. An error
         before the feeder's reset (bad day, bad data) leaves the env as it was; an error from
         the feeder's reset ends the episode (``step`` raises ResetNeeded until a reset works).
+        A home model that is not ``retry_safe`` (its own state moves when used) ends the running
+        episode as soon as it is touched, before the day is prepared.
         """
         parse_day(day)
+        if not self.homes.retry_safe:
+            self.record = None
         if self.data is not None and self.data.day == day:
             data, home_day = self.data, self._home_day
         else:

@@ -21,8 +21,8 @@ What it cannot do (documented in docs/homes.md and docs/extending.md):
   at ``start_minute`` m first runs minutes 0..m-1 under the deadband thermostat at the comfort
   band (the same controller as the warm-up);
 * an affine model: no ``affine_step``, so the MPC oracle refuses it;
-* speed: about 5 ms per home and minute (OCHRE 0.9.2; measured in docs/homes.md), slow enough
-  for validation, not for training.
+* speed: about 2 ms per home and minute, plus about 4 s per home to build and warm up at the
+  first reset of a seed (OCHRE 0.9.2, measured in docs/extending.md): validation, not training.
 """
 
 from __future__ import annotations
