@@ -31,8 +31,9 @@ column                       meaning
 before the first step), ``comfort_low_c`` / ``comfort_high_c`` / ``home_weight`` of the
 homes in the columns (dicts by agent), ``initial_ac_on`` (their AC state at reset, 0/1),
 ``home_load`` (their load), ``load_homes`` (represented homes of each load), ``load_bus``
-(load -> bus), ``source_held_buses``
-(buses the source holds, not customer nodes), ``day``, ``scenario``, ``layout``, ``data_options``. Every metric can be recomputed from the
+(load -> bus), ``source_held_buses`` (buses the source holds, not customer nodes), ``day``,
+``scenario``, ``layout``, ``data_options``, ``feeder`` (its name) and ``panel_load`` (the
+residential load of the feeder's panel figure, ``FeederSpec.panel_load``). Every metric can be recomputed from the
 frame (``homes="all"``) with :func:`gridhvac_env.metrics.episode_metrics` (tested).
 """
 
@@ -139,6 +140,8 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "scenario": core.scenario.name,
         "layout": core.layout,
         "data_options": core.data_options,
+        "feeder": f.name,
+        "panel_load": f.spec.panel_load,
         "load_bus": dict(zip(t.load_names, t.load_bus)),
         "source_held_buses": list(f.source_held_buses),
         "initial_taps": dict(zip(f.regulator_names, rec.tap_positions[0].tolist())),
@@ -165,6 +168,5 @@ def _block(prefix: str, names, values: np.ndarray) -> pd.DataFrame:
 
 
 def _weighted_violation(core: CoSimulation, t_air_c: np.ndarray) -> np.ndarray:
-    dist = (np.maximum(core.comfort_low_c - t_air_c, 0.0)
-            + np.maximum(t_air_c - core.comfort_high_c, 0.0))
+    dist = gm.comfort_distance_c(t_air_c, core.comfort_low_c, core.comfort_high_c)
     return dist @ core.weight / core.weight.sum()
