@@ -1,6 +1,6 @@
 """The paper's comparison figures (Figs. 9-14 style), base case vs each agent, as PNG.
 
-Bar charts and the S890 panel reuse :mod:`gridhvac_env.plots`; the voltage envelopes and the
+Bar charts and the load panel (the feeder's panel load) reuse :mod:`gridhvac_env.plots`; the voltage envelopes and the
 feeder's residential net load are drawn here. Inputs: the time series and metrics of the
 first evaluation day of every (scenario, agent).
 """
@@ -90,7 +90,13 @@ def save_comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]], out
             save(plot_voltage_envelopes({base_agent: ts[base_agent], agent: ts[agent]},
                                         f"{env_id}: voltage envelope, {base_agent} vs {agent}"),
                  f"{tag}_voltage_envelope_{plots.safe_name(agent)}.png")
-            save(plots.plot_load_panel(ts[agent], "S890"), f"{tag}_s890_panel_{plots.safe_name(agent)}.png")
+            save(plots.plot_load_panel(ts[agent]), f"{tag}_{_panel(ts[agent])}_panel_{plots.safe_name(agent)}.png")
         if base_agent in ts:
-            save(plots.plot_load_panel(ts[base_agent], "S890"), f"{tag}_s890_panel_{plots.safe_name(base_agent)}.png")
+            save(plots.plot_load_panel(ts[base_agent]),
+                 f"{tag}_{_panel(ts[base_agent])}_panel_{plots.safe_name(base_agent)}.png")
     return paths
+
+
+def _panel(ts) -> str:
+    """The feeder's panel load of a time series, as a file-name part (lower case)."""
+    return plots.safe_name(str(ts.attrs["panel_load"]).lower())

@@ -26,9 +26,10 @@ FIGURE_FILES: dict[str, str] = {
     "vfi_by_bus": "vfi_by_bus.png",
     "tap_changes": "tap_changes.png",
     "net_energy": "net_energy_by_bus.png",
-    "s890_panel": "s890_panel.png",
+    "load_panel": "{panel_load}_panel.png",
 }
-"""File name of each figure written by :func:`save_figures`."""
+"""File name of each figure written by :func:`save_figures` (``{panel_load}``: the feeder's panel
+load, lower case, from ``ts.attrs["panel_load"]``)."""
 
 
 def safe_name(text: str) -> str:
@@ -68,8 +69,8 @@ def _grouped_bars(runs: dict[str, Mapping[str, Any]], key: str, title: str, ylab
 
 def customer_voltages(ts: pd.DataFrame) -> pd.DataFrame:
     """The ``v_pu`` columns of customer nodes: without the buses the source holds
-    (``ts.attrs["source_held_buses"]``; ``sourcebus`` if the attribute is absent)."""
-    held = set(ts.attrs.get("source_held_buses", ("sourcebus",)))
+    (``ts.attrs["source_held_buses"]``)."""
+    held = set(ts.attrs.get("source_held_buses", ()))
     v = columns(ts, "v_pu")
     return v[[c for c in v.columns if c.split(".")[0] not in held]]
 
@@ -128,9 +129,11 @@ def plot_net_energy(metrics: Mapping[str, Any]) -> Figure:
                          "Net energy by residential load", "net energy (kWh)")
 
 
-def plot_load_panel(ts: pd.DataFrame, load: str = "S890", home: str | None = None) -> Figure:
-    """The paper's S890 panel: one home's indoor temperature and comfort band, the load's
+def plot_load_panel(ts: pd.DataFrame, load: str | None = None, home: str | None = None) -> Figure:
+    """The paper's panel of one residential load (default: the feeder's panel load,
+    ``ts.attrs["panel_load"]``): one home's indoor temperature and comfort band, the load's
     bus voltage, and its residential load, PV and net load over the day."""
+    load = load or ts.attrs["panel_load"]
     t_in = columns(ts, "t_in_c")
     prefix = load.lower() + "_"
     candidates = [c for c in t_in.columns if c.startswith(prefix)]
@@ -185,11 +188,11 @@ def save_figures(ts: pd.DataFrame, metrics: Mapping[str, Any], out_dir: str | Pa
         "vfi_by_bus": plot_vfi_by_bus(metrics),
         "tap_changes": plot_tap_changes(metrics),
         "net_energy": plot_net_energy(metrics),
-        "s890_panel": plot_load_panel(ts, "S890"),
+        "load_panel": plot_load_panel(ts),
     }
     paths = []
     for key, fig in figures.items():
-        path = out / FIGURE_FILES[key]
+        path = out / FIGURE_FILES[key].format(panel_load=safe_name(str(ts.attrs["panel_load"]).lower()))
         fig.savefig(path, dpi=dpi)
         paths.append(path)
     return paths

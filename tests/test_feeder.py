@@ -285,7 +285,7 @@ def test_feeder_specs_are_discovered_and_carry_the_ieee34_facts():
 # Feeder-specific names may appear only in the feeder packages and tests. The files of other
 # areas listed here still carry them until the coordinator wires the FeederSpec API in (report).
 FEEDER_LITERALS = ("S890", "RG10", "sourcebus")
-PENDING_OTHER_OWNERS = {"gridhvac_env/plots.py", "baselines/figures.py", "gridhvac_env/cli/simulate_cmd.py"}
+PENDING_OTHER_OWNERS: set[str] = set()
 
 
 def test_no_feeder_specific_literal_outside_the_feeder_packages():

@@ -33,7 +33,7 @@ def test_simulate_writes_metrics_timeseries_and_figures(tmp_path, capsys):
     assert len(ts) == 30 and ts.index[0] == 600
     assert ts.filter(like="v_pu:").shape[1] > 100
     for name in plots.FIGURE_FILES.values():
-        assert (out / name).read_bytes()[:8] == PNG_MAGIC
+        assert (out / name.format(panel_load="s890")).read_bytes()[:8] == PNG_MAGIC
     run = json.loads((out / "run.json").read_text())
     assert run["env"] == "GridHVAC-NoSync-v1" and run["agent"] == "deadband"
 

@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "configuration and wall time), OUT/timeseries.csv (per-minute voltages, loads, PV, "
             "taps, switching homes per load, sampled homes) and the paper's figures as PNG: bus "
             "voltages with the ANSI limits, VFI per bus, tap changes per regulator, net energy "
-            "per residential bus and the S890 panel. Every argument is checked before OUT is "
+            "per residential bus and the panel of the feeder's largest residential load. Every argument is checked before OUT is "
             "touched; the files are written into a temporary folder beside OUT and renamed into "
             "place, so OUT holds one whole run or nothing; an existing OUT needs --overwrite and "
             "a folder another run is writing is refused. With no arguments: the no-sync "
