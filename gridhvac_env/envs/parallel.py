@@ -23,7 +23,8 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
 
     * agents: ``possible_agents`` = the homes, named by load and index (``"s890_07"``),
       fixed by ``layout`` and ``home_seed``; all present until the episode is truncated.
-    * ``action_space(agent)``: ``Discrete(2)`` (0 off, 1 on); ``step`` needs exactly one
+    * ``action_space(agent)``: ``Discrete(2)`` (0 off, 1 on; its ``sample()`` draws in blocks,
+      see :class:`BlockSampledDiscrete`); ``step`` needs exactly one
       action per live agent (missing, unknown, NaN or non-0/1 -> ``ValueError``).
     * ``observation_space(agent)``: ``Box(0, 1, (155,), float32)``.
     * rewards: the agent's own reward (default ``linear_comfort``: minus the objective of its minute).
@@ -49,7 +50,7 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
         self.observation_spaces = {
             a: spaces.Box(0.0, 1.0, (OBS_DIM,), dtype=np.float32) for a in self.possible_agents
         }
-        self.action_spaces = {a: spaces.Discrete(2) for a in self.possible_agents}
+        self.action_spaces = {a: BlockSampledDiscrete(2) for a in self.possible_agents}
 
     __init__.__signature__ = config_signature()  # type: ignore[attr-defined]
 
@@ -126,6 +127,42 @@ class GridHVACParallelEnv(GridHVACBase, ParallelEnv):
 
     def close(self) -> None:
         pass
+
+
+class BlockSampledDiscrete(spaces.Discrete):
+    """``Discrete(n)`` whose plain ``sample()`` is served from a block of draws.
+
+    Gymnasium's ``Discrete.sample`` makes one ``Generator.integers`` call per sample (about
+    3 µs): a random rollout of the individual layout (477 agents × 1440 minutes) spent 2-3 s
+    per day sampling, more than the simulation. Here one call draws :data:`BLOCK` samples at
+    once from the space's own ``np_random`` and ``sample()`` hands them out in order, so the
+    samples stay a function of the space's seed alone (``seed(s)`` discards the block; so does
+    assigning a new ``np_random``). ``sample(mask=...)`` / ``sample(probability=...)`` are
+    Gymnasium's own. Equal to ``Discrete(n)`` in every other respect (type, ``==``, ``contains``).
+    """
+
+    BLOCK = 256
+
+    def __init__(self, n: int, seed: Any = None, start: int = 0) -> None:
+        self._block: np.ndarray | None = None     # (BLOCK,) samples, dtype of the space
+        self._block_rng: np.random.Generator | None = None
+        self._next = 0
+        super().__init__(n, seed=seed, start=start)
+
+    def seed(self, seed: Any = None) -> Any:
+        self._block = None
+        return super().seed(seed)
+
+    def sample(self, mask: Any = None, probability: Any = None) -> np.int64:
+        if mask is not None or probability is not None:
+            return super().sample(mask=mask, probability=probability)
+        rng = self.np_random
+        if self._block is None or self._next >= self.BLOCK or rng is not self._block_rng:
+            self._block = self.start + rng.integers(self.n, size=self.BLOCK, dtype=self.dtype.type)
+            self._block_rng, self._next = rng, 0
+        value = self._block[self._next]
+        self._next += 1
+        return value
 
 
 def _is_binary(value: Any) -> bool:
