@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from gridhvac_env.baselines.reference import PAPER_REFERENCE
-from gridhvac_env.evaluation import (BASE_AGENT, Cell, env_id_for, has_metric, mean_metrics,
-                                     metric_value, paired_stats, run_cell)
+from gridhvac_env.evaluation import (BASE_AGENT, Cell, CellRunner, Job, env_id_for, has_metric,
+                                     mean_metrics, metric_value, paired_stats, run_cell, run_cells)
 from gridhvac_env.scenarios import get_variant
 
 SCENARIOS: tuple[str, ...] = ("nosync", "sync")
@@ -170,29 +170,28 @@ def format_table(result: Mapping[str, Any], n_cells: int, cell_text: str = "") -
 
 def run_comparison(agents: Sequence[str], cells: Sequence[Cell], *, progress: bool = True,
                    keep_first_timeseries: bool = True,
-                   on_cell: Callable[[str, Cell, dict[str, Any]], None] | None = None) -> tuple[dict, dict]:
-    """Run every agent (the base case first) on every cell. Returns (per_cell runs
-    ``{env_id: {agent: {label: run}}}``, first cell of each env id ``{env_id: {agent:
-    {"metrics", "timeseries"}}}`` for the figures)."""
-    from tqdm.auto import tqdm
-
+                   on_cell: Callable[[str, Cell, dict[str, Any]], None] | None = None,
+                   runner: CellRunner | None = None) -> tuple[dict, dict]:
+    """Run every agent (the base case first) on every cell, through `runner` (default: serially
+    here, with a progress bar if `progress`; a given runner's own ``progress`` applies). Returns
+    (per_cell runs ``{env_id: {agent: {label: run}}}``, first cell of each env id ``{env_id:
+    {agent: {"metrics", "timeseries"}}}`` for the figures); `on_cell(agent, cell, run)` is called
+    for every run, in job order, once all have run."""
     order = [BASE_AGENT] + [a for a in agents if a != BASE_AGENT]
+    first_label: dict[str, str] = {}
+    for cell in cells:
+        first_label.setdefault(cell.env_id, cell.label)
+    keep = (("keep_timeseries", True),)
+    jobs = [Job(agent, cell, keep if keep_first_timeseries and first_label[cell.env_id] == cell.label else ())
+            for cell in cells for agent in order]
+    runs = run_cells(run_compare_cell, jobs, runner or CellRunner(progress=progress), desc="compare", unit="day")
     per_cell: dict[str, dict[str, dict[str, Any]]] = {}
     first: dict[str, dict[str, Any]] = {}
-    jobs = [(c, a) for c in cells for a in order]
-    with tqdm(jobs, desc="compare", unit="day", disable=not progress) as bar:
-        for cell, agent in bar:
-            bar.set_postfix_str(f"{agent} {cell.env_id} {cell.label}")
-            keep = keep_first_timeseries and (cell.env_id not in first or
-                                              (agent not in first[cell.env_id] and
-                                               first[cell.env_id]["_cell"] == cell.label))
-            run = run_compare_cell(agent, cell, progress=False, keep_timeseries=keep)
-            if keep:
-                first.setdefault(cell.env_id, {"_cell": cell.label})[agent] = {
-                    "metrics": run["metrics"], "timeseries": run.pop("timeseries")}
-            per_cell.setdefault(cell.env_id, {}).setdefault(agent, {})[cell.label] = run
-            if on_cell is not None:
-                on_cell(agent, cell, run)
-    for env_first in first.values():
-        env_first.pop("_cell")
+    for job, run in zip(jobs, runs):
+        if job.options:
+            first.setdefault(job.cell.env_id, {})[job.agent] = {
+                "metrics": run["metrics"], "timeseries": run.pop("timeseries")}
+        per_cell.setdefault(job.cell.env_id, {}).setdefault(job.agent, {})[job.cell.label] = run
+        if on_cell is not None:
+            on_cell(job.agent, job.cell, run)
     return per_cell, first

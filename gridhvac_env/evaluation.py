@@ -16,13 +16,21 @@ with a zero base value have no percent change and are left out (``n`` says how m
 Errors raised by an agent, or by the env on the agent's action, are re-raised as
 :class:`AgentError` (a ``ValueError``), other failures of a step as :class:`EpisodeError`
 (a ``RuntimeError``); both name the agent, env id, day, home seed, reset seed and minute.
+
+Many cells: :func:`run_cells` runs a list of :class:`Job` (agent spec × cell) through a
+:class:`CellRunner`, serially in this process or on a Ray cluster
+(:mod:`gridhvac_env.distributed`), and returns the results in job order, the same bit for bit
+either way. Serially the first failing cell stops the run with its own error; on Ray a failed
+cell is retried, the other cells go on, and :class:`CellsFailedError` then names every cell
+that failed on all its attempts. Either runner can log events (cell started / finished /
+failed) to a JSON-lines file. docs/scale.md.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -73,6 +81,9 @@ class EvaluationError(Exception):
     def __init__(self, message: str, where: Mapping[str, Any]):
         super().__init__(message)
         self.where = dict(where)
+
+    def __reduce__(self):   # picklable (process pools, Ray): rebuilt from (message, where)
+        return type(self), (str(self), self.where)
 
 
 class AgentError(EvaluationError, ValueError):
@@ -208,6 +219,169 @@ def paired_cells(env_ids: Sequence[str], days: Sequence[str] = PAIRED_EVALUATION
                  **cell_kwargs: Any) -> list[Cell]:
     """Every cell env id × day × home seed (fixed reset seed), in that order."""
     return [Cell(e, d, h, seed, **cell_kwargs) for e in env_ids for d in days for h in home_seeds]
+
+
+# -- many cells: serially or on Ray -------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Job:
+    """One cell run under one agent: what a :class:`CellRunner` hands out. ``options`` are
+    further keyword arguments of the cell function (e.g. ``keep_timeseries``), as pairs."""
+
+    agent: str
+    cell: Cell
+    options: tuple[tuple[str, Any], ...] = field(default=())
+
+    def identity(self) -> dict[str, Any]:
+        """agent, env_id, day, home_seed, seed (and the episode window): the cell by name."""
+        c = self.cell
+        return {"agent": self.agent, "env_id": c.env_id, "day": c.day, "home_seed": c.home_seed,
+                "seed": c.seed, "start_minute": c.start_minute, "episode_minutes": c.episode_minutes}
+
+    @property
+    def name(self) -> str:
+        """``agent 'x' on <env id>, day 07-15, home_seed 0, seed 0``."""
+        return job_name(self.identity())
+
+
+def job_name(identity: Mapping[str, Any]) -> str:
+    """A job named by its :meth:`Job.identity`: agent, env id, day, home seed, reset seed."""
+    h = identity["home_seed"]
+    return (f"agent {identity['agent']!r} on {identity['env_id']}, day {identity['day']}, "
+            f"home_seed {'-' if h is None else h}, seed {identity['seed']}")
+
+
+class CellsFailedError(EvaluationError, ValueError):
+    """Cells of a Ray run that failed on every attempt. ``failures``: per failed cell its
+    :meth:`Job.identity` plus ``attempts`` and ``error`` (type and message of the last one);
+    ``where`` is the first failed cell's identity."""
+
+    def __init__(self, message: str, failures: Sequence[Mapping[str, Any]]):
+        super().__init__(message, failures[0] if failures else {})
+        self.failures = [dict(f) for f in failures]
+
+    def __reduce__(self):
+        return type(self), (str(self), self.failures)
+
+
+RAY_EXTRA_HINT = "pip install 'gridhvac-env[ray]'"
+
+
+@dataclass(frozen=True)
+class CellRunner:
+    """How :func:`run_cells` runs its jobs.
+
+    ``ray``: None = serially in this process; ``"local"`` = a Ray cluster started on this
+    machine (``ray_cpus`` worker CPUs, None = every core), or reuse the one this process is
+    already connected to; any other string = the address of a running cluster
+    (``ray.init(address=...)``, e.g. ``"auto"`` or ``"ray://head:10001"``). ``retries``:
+    further attempts of a failed cell on Ray (serial runs stop at the first failure).
+    ``jsonl``: append the events of the run to this JSON-lines file. ``progress``: a tqdm bar
+    over cells."""
+
+    ray: str | None = None
+    ray_cpus: int | None = None
+    retries: int = 1
+    jsonl: str | None = None
+    progress: bool = True
+
+    def check(self) -> CellRunner:
+        """Validate everything before any output exists: ValueError for a bad retry count or
+        CPU count, a log path that is a folder, or ``ray`` asked without the ``[ray]`` extra."""
+        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0:
+            raise ValueError(f"retries must be an int >= 0, got {self.retries!r}")
+        if self.ray_cpus is not None and (isinstance(self.ray_cpus, bool) or not isinstance(self.ray_cpus, int)
+                                          or self.ray_cpus < 1):
+            raise ValueError(f"ray_cpus must be an int >= 1 or None, got {self.ray_cpus!r}")
+        if self.ray_cpus is not None and self.ray != "local":
+            raise ValueError("ray_cpus sizes a local Ray cluster only (ray='local')")
+        if self.jsonl is not None:
+            from pathlib import Path
+
+            if Path(self.jsonl).is_dir():
+                raise ValueError(f"event log {self.jsonl!r} is a folder; give a file path (e.g. run.jsonl)")
+        if self.ray is not None:
+            if not isinstance(self.ray, str) or not self.ray:
+                raise ValueError(f"ray must be 'local' or a cluster address, got {self.ray!r}")
+            try:
+                import ray  # noqa: F401
+            except ImportError:
+                raise ValueError(f"running cells on Ray needs the optional extra [ray], which is not "
+                                 f"installed: {RAY_EXTRA_HINT}") from None
+        return self
+
+    @property
+    def mode(self) -> str:
+        """``"serial"`` or ``"ray"``."""
+        return "serial" if self.ray is None else "ray"
+
+
+CellFunction = Callable[..., Any]
+"""``fn(agent_spec, cell, **options) -> result``: a module-level (picklable) function."""
+
+
+def run_cells(fn: CellFunction, jobs: Sequence[Job], runner: CellRunner | None = None, *,
+              desc: str = "cells", unit: str = "cell",
+              on_result: Callable[[int, Job, Any], None] | None = None) -> list[Any]:
+    """``[fn(job.agent, job.cell, **job.options) for job in jobs]``, serially or on Ray
+    (`runner`, default serial), in job order; `on_result(index, job, result)` is called as each
+    job finishes (in finishing order on Ray). Serial: the first error propagates (after its
+    ``cell_failed`` event). Ray: each failed job is retried ``runner.retries`` times, the others
+    go on; then :class:`CellsFailedError` names every job that failed on all attempts."""
+    from tqdm.auto import tqdm
+
+    from gridhvac_env.distributed import EventLog, run_jobs_on_ray
+
+    runner = (runner or CellRunner()).check()
+    jobs = list(jobs)
+    log = EventLog(runner.jsonl)
+    t0 = time.perf_counter()
+    log.write("run_started", runner=runner.mode, address=runner.ray, n_cells=len(jobs), desc=desc,
+              retries=runner.retries if runner.ray is not None else 0)
+    n_failed = 0
+    try:
+        with tqdm(total=len(jobs), desc=desc, unit=unit, disable=not runner.progress) as bar:
+            if runner.ray is None:
+                results = _run_serial(fn, jobs, log, bar, on_result)
+            else:
+                results, failures = run_jobs_on_ray(fn, jobs, runner, log, bar, on_result)
+                n_failed = len(failures)
+                if failures:
+                    raise CellsFailedError(_failures_text(failures, runner.retries + 1), failures)
+    except BaseException:
+        log.write("run_finished", ok=False, n_cells=len(jobs), n_failed=max(n_failed, 1),
+                  wall_s=round(time.perf_counter() - t0, 3))
+        log.close()
+        raise
+    log.write("run_finished", ok=True, n_cells=len(jobs), n_failed=0, wall_s=round(time.perf_counter() - t0, 3))
+    log.close()
+    return results
+
+
+def _run_serial(fn: CellFunction, jobs: Sequence[Job], log: Any, bar: Any,
+                on_result: Callable[[int, Job, Any], None] | None) -> list[Any]:
+    results = []
+    for i, job in enumerate(jobs):
+        bar.set_postfix_str(f"{job.agent} {job.cell.env_id} {job.cell.label}")
+        log.write("cell_started", index=i, attempt=1, **job.identity())
+        t0 = time.perf_counter()
+        try:
+            out = fn(job.agent, job.cell, **dict(job.options))
+        except BaseException as exc:
+            log.write("cell_failed", index=i, attempt=1, final=True, error=f"{type(exc).__name__}: {exc}",
+                      wall_s=round(time.perf_counter() - t0, 3), **job.identity())
+            raise
+        log.write("cell_finished", index=i, attempt=1, wall_s=round(time.perf_counter() - t0, 3), **job.identity())
+        results.append(out)
+        if on_result is not None:
+            on_result(i, job, out)
+        bar.update(1)
+    return results
+
+
+def _failures_text(failures: Sequence[Mapping[str, Any]], attempts: int) -> str:
+    parts = [f"{job_name(f)} ({' '.join(str(f['error']).split())})" for f in failures]
+    return (f"{len(failures)} cell(s) failed on all {attempts} attempt(s): " + "; ".join(parts))
 
 
 # -- metric values and paired statistics --------------------------------------------------------

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from gridhvac_env._version import __version__
+from gridhvac_env.evaluation import CellRunner
 from gridhvac_env.leaderboard import score as sc
 from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, metrics_hash, validate_entry
 from gridhvac_env.leaderboard import suite as _suite
@@ -64,10 +65,10 @@ def build_entry(name: str, agent: str, rows: list[dict[str, Any]], tracks: tuple
 
 
 def evaluate(agent: str, name: str | None = None, tracks: tuple[str, ...] = tuple(SUITE),
-             progress: bool = True) -> dict[str, Any]:
-    """Run the suite for `agent` and return its entry."""
+             progress: bool = True, runner: CellRunner | None = None) -> dict[str, Any]:
+    """Run the suite for `agent` (through `runner`: default serially here) and return its entry."""
     t0 = time.perf_counter()
-    rows = run_suite(agent, tracks, progress=progress)
+    rows = run_suite(agent, tracks, progress=progress, runner=runner)
     return build_entry(name or agent, agent, rows, tracks, time.perf_counter() - t0)
 
 
@@ -81,12 +82,15 @@ def write_entry(entry: dict[str, Any], path: str | Path, overwrite: bool = True)
 
 def evaluate_to_file(agent: str, out: str | Path, *, name: str | None = None,
                      tracks: tuple[str, ...] = tuple(SUITE), overwrite: bool = False,
-                     progress: bool = True) -> dict[str, Any]:
+                     progress: bool = True, runner: CellRunner | None = None) -> dict[str, Any]:
     """Claim `out` first (refused at once if another run holds it, or it exists and not
-    `overwrite`), run the suite, write the entry atomically; returns the entry."""
+    `overwrite`; `runner` is checked before that), run the suite (through `runner`), write the
+    entry atomically; returns the entry."""
+    if runner is not None:
+        runner.check()
     claim = OutputClaim(out, overwrite=overwrite, kind="file").claim()
     try:
-        entry = evaluate(agent, name=name, tracks=tracks, progress=progress)
+        entry = evaluate(agent, name=name, tracks=tracks, progress=progress, runner=runner)
         with claim as tmp:
             tmp.write_text(json.dumps(entry, indent=2) + "\n")
     except BaseException:

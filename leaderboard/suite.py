@@ -2,7 +2,8 @@
 
 Owns: which env ids, days and seeds a leaderboard entry is scored on (:data:`SUITE`,
 :data:`HOME_SEEDS`, :data:`SEEDS`), the metrics an entry stores (:data:`METRIC_KEYS`), and
-:func:`run_suite`. Episodes run through the one harness, :mod:`gridhvac_env.evaluation`.
+:func:`run_suite`. Episodes run through the one harness, :mod:`gridhvac_env.evaluation`, as
+jobs of :func:`run_pairs` (agent and base case per cell, serially or on Ray).
 
 The cells are those of a paired evaluation: the held-out days
 :data:`gridhvac_env.days.PAIRED_EVALUATION_DAYS` (no training command may use them) × the home
@@ -14,13 +15,13 @@ and the score never depends on a stored reference.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from gridhvac_env.days import PAIRED_EVALUATION_DAYS
-from gridhvac_env.evaluation import (BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, Cell, env_id_for,
-                                     metric_value)
+from gridhvac_env.evaluation import (BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, Cell, CellRunner,
+                                     Job, env_id_for, metric_value, run_cells)
 from gridhvac_env.evaluation import run_cell as _run_cell
 
 SUITE_ID = "gridhvac-suite-v2"
@@ -104,26 +105,56 @@ def run_cell(agent_spec: str, env_id: str, day: str, seed: int, progress: bool =
     return flatten_metrics(result["metrics"]), result["wall_time_s"]
 
 
+def suite_cell(key: CellKey) -> Cell:
+    """The harness cell of a suite cell key (with :data:`EPISODE_MINUTES` as it is now, in
+    this process: a Ray worker receives the cell, not the module constant)."""
+    _track, env_id, day, home_seed, seed = key
+    return Cell(env_id, day, home_seed, seed, episode_minutes=EPISODE_MINUTES)
+
+
+def run_suite_cell(agent_spec: str, cell: Cell) -> dict[str, Any]:
+    """The job function of the suite's runs: ``{"metrics": flat metrics, "wall_time_s"}``."""
+    result = _run_cell(agent_spec, cell)
+    return {"metrics": flatten_metrics(result["metrics"]), "wall_time_s": result["wall_time_s"]}
+
+
+def run_pairs(agent_spec: str, keys: Sequence[CellKey], runner: CellRunner | None = None,
+              desc: str | None = None) -> list[dict[str, Any]]:
+    """Run `agent_spec` and the base case on every suite cell of `keys` (the base case once,
+    if it is the agent) through `runner` (default serial); per key, in order: ``{"metrics",
+    "baseline_metrics", "wall_time_s", "baseline_wall_time_s"}`` (each episode's own wall
+    time, measured where it ran). Shared by evaluate and verify."""
+    jobs = []
+    for key in keys:
+        cell = suite_cell(key)
+        jobs.append(Job(agent_spec, cell))
+        if agent_spec != BASELINE_AGENT:
+            jobs.append(Job(BASELINE_AGENT, cell))
+    runs = iter(run_cells(run_suite_cell, jobs, runner, desc=desc or f"leaderboard {agent_spec}",
+                          unit="episode"))
+    out = []
+    for _ in keys:
+        agent = next(runs)
+        base = agent if agent_spec == BASELINE_AGENT else next(runs)
+        out.append({"metrics": agent["metrics"], "baseline_metrics": dict(base["metrics"]),
+                    "wall_time_s": agent["wall_time_s"], "baseline_wall_time_s": base["wall_time_s"]})
+    return out
+
+
 def run_suite(agent_spec: str, tracks: tuple[str, ...] = tuple(SUITE), progress: bool = True,
-              on_cell: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Evaluate `agent_spec` and the base case on every cell; returns the result rows
-    (track, env_id, day, home_seed, seed, metrics, baseline_metrics, wall_time_s)."""
-    from tqdm.auto import tqdm
-
-    rows = []
+              on_cell: Callable[[dict[str, Any]], None] | None = None,
+              runner: CellRunner | None = None) -> list[dict[str, Any]]:
+    """Evaluate `agent_spec` and the base case on every cell, through `runner` (default:
+    serially, with a progress bar if `progress`); returns the result rows (track, env_id, day,
+    home_seed, seed, metrics, baseline_metrics, wall_time_s); `on_cell(row)` per row, in order."""
     todo = cells(tracks)
-    with tqdm(todo, desc=f"leaderboard {agent_spec}", unit="cell", disable=not progress) as bar:
-        for track, env_id, day, home_seed, seed in bar:
-            bar.set_postfix_str(f"{env_id} {day} h{home_seed}")
-            metrics, wall = run_cell(agent_spec, env_id, day, seed, progress=progress, home_seed=home_seed)
-            if agent_spec == BASELINE_AGENT:
-                base = dict(metrics)
-            else:
-                base, _ = run_cell(BASELINE_AGENT, env_id, day, seed, home_seed=home_seed)
-            row = {"track": track, "env_id": env_id, "day": day, "home_seed": home_seed, "seed": seed,
-                   "metrics": metrics, "baseline_metrics": base, "wall_time_s": round(wall, 3)}
-            rows.append(row)
-            if on_cell is not None:
-                on_cell(row)
+    runs = run_pairs(agent_spec, todo, runner or CellRunner(progress=progress))
+    rows = []
+    for (track, env_id, day, home_seed, seed), run in zip(todo, runs):
+        row = {"track": track, "env_id": env_id, "day": day, "home_seed": home_seed, "seed": seed,
+               "metrics": run["metrics"], "baseline_metrics": run["baseline_metrics"],
+               "wall_time_s": round(run["wall_time_s"], 3)}
+        rows.append(row)
+        if on_cell is not None:
+            on_cell(row)
     return rows
-

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from gridhvac_env.cli.runner_args import add_runner_arguments, runner_from_args
 from gridhvac_env.days import DEFAULT_DAY, PAIRED_EVALUATION_DAYS
 from gridhvac_env.evaluation import BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED
 from gridhvac_env.scenarios import LAYOUTS
@@ -71,12 +72,13 @@ def _run(args: argparse.Namespace) -> int:
     from gridhvac_env.outputs import OutputClaim, json_text
 
     agents, days, home_seeds, layout, cells = _plan(args)
+    runner = runner_from_args(args, progress=not args.quiet)
     claim = OutputClaim(args.out, overwrite=args.overwrite).claim()    # refused before any run
     try:
         _preflight(agents, cells[0])
         t0 = time.perf_counter()
-        per_cell, first = run_comparison(agents, cells, progress=not args.quiet,
-                                         keep_first_timeseries=not args.no_figures)
+        per_cell, first = run_comparison(agents, cells, keep_first_timeseries=not args.no_figures,
+                                         runner=runner)
         result = aggregate(per_cell)
         n_cells = len(days) * len(home_seeds)
         result["config"] = {
@@ -84,6 +86,7 @@ def _run(args: argparse.Namespace) -> int:
             "seed": args.seed, "layout": layout,
             "fast": bool(args.fast), "episode_minutes": args.minutes, "cells_per_env": n_cells,
             "reward": cells[0].reward, "wall_time_s": round(time.perf_counter() - t0, 1),
+            "runner": {"mode": runner.mode, "address": runner.ray},
         }
         note = (" (--fast: one day, one home seed: no confidence interval)" if args.fast
                 else f" = {len(days)} day(s) x {len(home_seeds)} home seed(s)")
@@ -123,7 +126,9 @@ def register(sub: argparse._SubParsersAction) -> None:
             "{metric: mean}}}, paired {env_id: {agent: {metric: {mean_pct, ci95_pct, n, "
             "mean_diff, ci95_diff}}}}, per_cell, paper_reference, config), OUT/table.txt and "
             "OUT/figures/*.png (first cell), atomically; an existing OUT needs --overwrite. "
-            "--fast: one cell per scenario (07-15, home seed 0), no CI."),
+            "--fast: one cell per scenario (07-15, home seed 0), no CI. --ray distributes the "
+            "cells (agent x scenario x day x home seed) over a Ray cluster with the same results; "
+            "a cell that fails every attempt is named and the run exits with an error."),
     )
     p.add_argument("--agents", nargs="+", default=None,
                    help=f"agents (built-in or module:Class); default {' '.join(DEFAULT_AGENTS)}; "
@@ -145,4 +150,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_runner_arguments(p)
     p.set_defaults(func=_run)

@@ -8,12 +8,14 @@ import sys
 
 def _evaluate(args: argparse.Namespace) -> int:
     from gridhvac_env.cli._common import print_json
+    from gridhvac_env.cli.runner_args import runner_from_args
     from gridhvac_env.leaderboard.evaluate import evaluate_to_file
 
     tracks = tuple(args.track) if args.track else ("paper", "individual")
     out = args.out or f"results/{args.name or args.agent}.json"
+    runner = runner_from_args(args, progress=not args.quiet)
     entry = evaluate_to_file(args.agent, out, name=args.name, tracks=tracks, overwrite=args.overwrite,
-                             progress=not args.quiet)
+                             progress=not args.quiet, runner=runner)
     print_json({"written": str(out), "name": entry["name"], "score": entry["score"],
                 "headline": entry["headline"], "wall_time_s": entry["wall_time_s"],
                 "metrics_hash": entry["metrics_hash"]})
@@ -73,6 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--track", action="append", choices=("paper", "individual"),
                    help="track(s) to run (repeatable; default: both)")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
+    from gridhvac_env.cli.runner_args import add_runner_arguments
+
+    add_runner_arguments(e)
     e.set_defaults(func=_evaluate)
 
     v = lsub.add_parser("verify", formatter_class=fmt, help="re-run entries and reject mismatches",
