@@ -12,6 +12,7 @@ _BENCHES = {
     "homes": "thermal + AC + thermostat home-steps per second (470 and 5000 homes)",
     "env": "a simulated day per layout, and one env step vs the bare OpenDSS step",
     "dpc": "batched DPC decision for all homes vs one MILP MPC decision (HiGHS)",
+    "vec": "env-steps/s of 1, 2 and 4 envs in parallel processes, memory per env process",
 }
 
 
