@@ -146,23 +146,24 @@ class BlockSampledDiscrete(spaces.Discrete):
     def __init__(self, n: int, seed: Any = None, start: int = 0) -> None:
         self._block: np.ndarray | None = None     # (BLOCK,) samples, dtype of the space
         self._block_rng: np.random.Generator | None = None
-        self._next = 0
+        self._next = self.BLOCK                   # position in the block; BLOCK = draw a new one
         super().__init__(n, seed=seed, start=start)
 
     def seed(self, seed: Any = None) -> Any:
-        self._block = None
+        self._next = self.BLOCK
         return super().seed(seed)
 
     def sample(self, mask: Any = None, probability: Any = None) -> np.int64:
+        i = self._next
+        if i < self.BLOCK and mask is None and probability is None and self._np_random is self._block_rng:
+            self._next = i + 1
+            return self._block[i]
         if mask is not None or probability is not None:
             return super().sample(mask=mask, probability=probability)
         rng = self.np_random
-        if self._block is None or self._next >= self.BLOCK or rng is not self._block_rng:
-            self._block = self.start + rng.integers(self.n, size=self.BLOCK, dtype=self.dtype.type)
-            self._block_rng, self._next = rng, 0
-        value = self._block[self._next]
-        self._next += 1
-        return value
+        self._block = self.start + rng.integers(self.n, size=self.BLOCK, dtype=self.dtype.type)
+        self._block_rng, self._next = rng, 1
+        return self._block[0]
 
 
 def _is_binary(value: Any) -> bool:
