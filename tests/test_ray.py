@@ -6,8 +6,11 @@ module (skipped with a reason without the ``[ray]`` extra); slow ones run the CL
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -44,8 +47,21 @@ class FailsOnHotMorning(BatchAgent):
         return np.zeros(len(observations), dtype=np.int64)
 
 
+class DiesOnce(BatchAgent):
+    """Kills its worker process at its first decision, once per marker folder (the folder is
+    given to the Ray workers in $GRIDHVAC_TEST_MARKS): a lost worker, then a good retry."""
+
+    def act_array(self, observations):
+        mark = Path(os.environ["GRIDHVAC_TEST_MARKS"]) / "died"
+        if not mark.exists():
+            mark.write_text("once")
+            os._exit(3)
+        return np.zeros(len(observations), dtype=np.int64)
+
+
 RANDOM = f"{__name__}:RandomAgent"
 FAILS = f"{__name__}:FailsOnHotMorning"
+DIES = f"{__name__}:DiesOnce"
 
 
 def _same(a, b) -> bool:
@@ -58,14 +74,24 @@ def _metrics_only(result: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def local_ray():
+def marks(tmp_path_factory):
+    """A folder for DiesOnce's marker, named to this process and (at ray.init) to the workers."""
+    folder = tmp_path_factory.mktemp("marks")
+    os.environ["GRIDHVAC_TEST_MARKS"] = str(folder)
+    yield folder
+    os.environ.pop("GRIDHVAC_TEST_MARKS", None)
+
+
+@pytest.fixture(scope="module")
+def local_ray(marks):
     ray = pytest.importorskip("ray", reason="the [ray] extra is not installed (pip install 'gridhvac-env[ray]')")
     started = not ray.is_initialized()
     if started:
         import logging
 
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
-    yield ray
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
+                 runtime_env={"env_vars": {"GRIDHVAC_TEST_MARKS": str(marks)}})
+    yield SimpleNamespace(ray=ray, started_here=started)
     if started:
         ray.shutdown()
 
@@ -122,6 +148,22 @@ def test_a_failed_cell_is_retried_then_named_and_the_others_finish(local_ray, tm
     assert all("AgentError" in e["error"] for e in fails)
     assert all("Traceback" in e["traceback"] for e in fails if e["final"])
     assert events[-1]["event"] == "run_finished" and events[-1]["ok"] is False
+
+
+def test_a_lost_worker_is_retried_and_the_run_completes_with_the_serial_results(local_ray, marks, tmp_path):
+    if not local_ray.started_here:
+        pytest.skip("Ray was started elsewhere: its workers do not know the test's marker folder")
+    jobs = [Job(DIES, c) for c in (j.cell for j in _jobs(["deadband"], minutes=3))]
+    log = tmp_path / "events.jsonl"
+    on_ray = run_cells(run_compare_cell, jobs, CellRunner(ray="local", retries=1, progress=False, jsonl=str(log)))
+    serial = run_cells(run_compare_cell, jobs, CellRunner(progress=False))     # the mark exists by now
+    assert all(_same(r["metrics"], s["metrics"]) for r, s in zip(on_ray, serial))
+    events = [json.loads(line) for line in log.read_text().splitlines()]
+    lost = [e for e in events if e["event"] == "cell_failed"]
+    assert len(lost) == 1 and lost[0]["final"] is False and lost[0]["attempt"] == 1
+    assert "Worker" in lost[0]["error"] or "died" in lost[0]["error"].lower()
+    retried = [e for e in events if e["event"] == "cell_finished" and e["index"] == lost[0]["index"]]
+    assert len(retried) == 1 and retried[0]["attempt"] == 2
 
 
 # -- quick: the serial runner and the options ----------------------------------------------------
