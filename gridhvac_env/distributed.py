@@ -39,12 +39,16 @@ class EventLog:
     def __init__(self, path: str | os.PathLike | None) -> None:
         self.path = None if path is None else Path(path)
         self.run_id = uuid.uuid4().hex[:12]
+        self.final_failures = 0
+        """``cell_failed`` events with ``final`` written so far (counted without a path too)."""
         self._fh = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fh = self.path.open("a", encoding="utf-8")
 
     def write(self, event: str, **fields: Any) -> None:
+        if event == "cell_failed" and fields.get("final"):
+            self.final_failures += 1
         if self._fh is None:
             return
         now = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")

@@ -338,19 +338,18 @@ def run_cells(fn: CellFunction, jobs: Sequence[Job], runner: CellRunner | None =
     t0 = time.perf_counter()
     log.write("run_started", runner=runner.mode, address=runner.ray, n_cells=len(jobs), desc=desc,
               retries=runner.retries if runner.ray is not None else 0)
-    n_failed = 0
     try:
         with tqdm(total=len(jobs), desc=desc, unit=unit, disable=not runner.progress) as bar:
             if runner.ray is None:
                 results = _run_serial(fn, jobs, log, bar, on_result)
             else:
                 results, failures = run_jobs_on_ray(fn, jobs, runner, log, bar, on_result)
-                n_failed = len(failures)
                 if failures:
                     raise CellsFailedError(_failures_text(failures, runner.retries + 1), failures)
-    except BaseException:
-        log.write("run_finished", ok=False, n_cells=len(jobs), n_failed=max(n_failed, 1),
-                  wall_s=round(time.perf_counter() - t0, 3))
+    except BaseException as exc:
+        first = (str(exc).splitlines() or [""])[0]
+        log.write("run_finished", ok=False, n_cells=len(jobs), n_failed=log.final_failures,
+                  wall_s=round(time.perf_counter() - t0, 3), error=f"{type(exc).__name__}: {first}"[:500])
         log.close()
         raise
     log.write("run_finished", ok=True, n_cells=len(jobs), n_failed=0, wall_s=round(time.perf_counter() - t0, 3))
@@ -368,8 +367,11 @@ def _run_serial(fn: CellFunction, jobs: Sequence[Job], log: Any, bar: Any,
         try:
             out = fn(job.agent, job.cell, **dict(job.options))
         except BaseException as exc:
+            import traceback
+
             log.write("cell_failed", index=i, attempt=1, final=True, error=f"{type(exc).__name__}: {exc}",
-                      wall_s=round(time.perf_counter() - t0, 3), **job.identity())
+                      wall_s=round(time.perf_counter() - t0, 3), **job.identity(),
+                      traceback=traceback.format_exc())
             raise
         log.write("cell_finished", index=i, attempt=1, wall_s=round(time.perf_counter() - t0, 3), **job.identity())
         results.append(out)

@@ -147,7 +147,8 @@ def test_a_failed_cell_is_retried_then_named_and_the_others_finish(local_ray, tm
         (i, a, a == 2) for i in failed for a in (1, 2))
     assert all("AgentError" in e["error"] for e in fails)
     assert all("Traceback" in e["traceback"] for e in fails if e["final"])
-    assert events[-1]["event"] == "run_finished" and events[-1]["ok"] is False
+    assert events[-1]["event"] == "run_finished" and events[-1]["ok"] is False and events[-1]["n_failed"] == 2
+    assert events[-1]["error"].startswith("CellsFailedError: 2 cell(s) failed")
 
 
 def test_a_lost_worker_is_retried_and_the_run_completes_with_the_serial_results(local_ray, marks, tmp_path):
@@ -181,7 +182,8 @@ def test_serial_runner_logs_events_and_stops_at_the_first_failure_with_its_own_e
     assert [e["event"] for e in events] == [
         "run_started", "cell_started", "cell_finished", "cell_started", "cell_finished", "run_finished",
         "run_started", "cell_started", "cell_failed", "run_finished"]
-    assert events[8]["final"] is True and events[8]["agent"] == FAILS and events[9]["ok"] is False
+    assert events[8]["final"] is True and events[8]["agent"] == FAILS and "Traceback" in events[8]["traceback"]
+    assert events[9]["ok"] is False and events[9]["n_failed"] == 1 and "AgentError" in events[9]["error"]
     assert events[0]["run"] != events[6]["run"]
 
 
