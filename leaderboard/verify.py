@@ -11,14 +11,15 @@ entry that failed a static check is ever re-run):
    entry's tracks, field by field (stale ids, days, env versions, episode length); the
    results are exactly the suite's cells; ``metrics_hash`` matches the metrics; ``score`` and
    ``headline`` equal what the stored metrics give; ``package_version`` is this package's;
-   ``created_utc`` is not in the future; the total ``wall_time_s`` is at least the sum of the
-   cells' agent times (it also includes the base-case runs).
+   ``created_utc`` is not in the future; the total ``wall_time_s`` (the sum of every episode's
+   own wall time, agent and base case, so the same whether the cells ran one after the other or
+   on Ray) is at least the sum of the cells' agent times.
 4. **Re-run**: every cell is run again, agent and base case; every stored metric must match
    within :data:`REL_TOL` (the runs are deterministic; the tolerance only absorbs
    floating-point noise across machines).
 5. **Wall time** (it cannot be re-derived exactly): each cell's stored agent time, and the
    entry's total, must lie within a factor :data:`WALL_TIME_FACTOR` (plus
-   :data:`WALL_TIME_SLACK_S`) of the time the re-run took on the verifying machine.
+   :data:`WALL_TIME_SLACK_S`) of the re-run's episode times on the verifying machine.
 
 Verifying runs the entry's agent code. Built-in agents are package code; an entry naming
 ``module:Class`` is re-run only when the caller passes the agent explicitly (``agent=``) or
@@ -217,9 +218,10 @@ def _agent_to_run(entry: dict[str, Any], agent: str | None, trust_entry_agent: b
 
 
 def verify_entry(path: str | Path, agent: str | None = None, progress: bool = True,
-                 trust_entry_agent: bool = False) -> VerifyReport:
+                 trust_entry_agent: bool = False, runner: Any = None) -> VerifyReport:
     """Verify the entry at `path` (module docstring). `agent`: the spec to re-run (default:
-    the entry's own, for built-in agents or with `trust_entry_agent`)."""
+    the entry's own, for built-in agents or with `trust_entry_agent`); `runner`: where the cells
+    run (:class:`gridhvac_env.evaluation.CellRunner`, e.g. on Ray; default serial)."""
     report = VerifyReport(str(path))
     try:
         entry = load_entry(path)
@@ -241,7 +243,7 @@ def verify_entry(path: str | Path, agent: str | None = None, progress: bool = Tr
         return report
     report.stage = "rerun"
     try:
-        _rerun(entry, spec, report, progress)
+        _rerun(entry, spec, report, progress, runner)
     except ValueError as exc:  # a cell could not be run (the agent's or the env's error)
         report.problems.append(f"re-run failed at cell {report.cells_checked}: {exc}")
         return report
@@ -249,31 +251,27 @@ def verify_entry(path: str | Path, agent: str | None = None, progress: bool = Tr
     return report
 
 
-def _rerun(entry: dict[str, Any], spec: str, report: VerifyReport, progress: bool) -> None:
-    """Stages 4 and 5 of the module docstring; problems go into `report`."""
-    from tqdm import tqdm
-
-    from gridhvac_env.leaderboard.suite import BASELINE_AGENT, run_cell
+def _rerun(entry: dict[str, Any], spec: str, report: VerifyReport, progress: bool,
+           runner: Any = None) -> None:
+    """Stages 4 and 5 of the module docstring; problems go into `report`. The cells run through
+    `runner` (an :class:`gridhvac_env.evaluation.CellRunner`; default serial, with a progress bar
+    if `progress`): the same episodes on Ray or serially."""
+    from gridhvac_env.evaluation import CellRunner
+    from gridhvac_env.leaderboard.suite import cell_key, episode_seconds, run_pairs
 
     rows = entry["results"]
-    total_s = 0.0
+    runs = run_pairs(spec, [cell_key(r) for r in rows], runner or CellRunner(progress=progress),
+                     desc=f"verify {entry['name']}")
     timing: list[tuple[float, float, str]] = []
-    with tqdm(rows, desc=f"verify {entry['name']}", unit="cell", disable=not progress) as bar:
-        for i, row in enumerate(bar):
-            where = f"results[{i}] ({row['env_id']} {row['day']} home_seed {row['home_seed']})"
-            t0 = time.perf_counter()
-            fresh, wall = run_cell(spec, row["env_id"], row["day"], row["seed"], home_seed=row["home_seed"])
-            report.problems += compare_metrics(row["metrics"], fresh, f"{where}.metrics")
-            if spec == BASELINE_AGENT:
-                base = fresh
-            else:
-                base = run_cell(BASELINE_AGENT, row["env_id"], row["day"], row["seed"],
-                                home_seed=row["home_seed"])[0]
-            report.problems += compare_metrics(row["baseline_metrics"], base, f"{where}.baseline_metrics")
-            total_s += time.perf_counter() - t0
-            timing.append((row["wall_time_s"], wall, f"results[{i}].wall_time_s"))
-            report.cells_checked += 1
-    for stored, rerun, where in [*timing, (entry["wall_time_s"], total_s, "wall_time_s")]:
+    for i, (row, run) in enumerate(zip(rows, runs)):
+        where = f"results[{i}] ({row['env_id']} {row['day']} home_seed {row['home_seed']})"
+        report.problems += compare_metrics(row["metrics"], run["metrics"], f"{where}.metrics")
+        report.problems += compare_metrics(row["baseline_metrics"], run["baseline_metrics"],
+                                           f"{where}.baseline_metrics")
+        timing.append((row["wall_time_s"], run["wall_time_s"], f"results[{i}].wall_time_s"))
+        report.cells_checked += 1
+    total = (entry["wall_time_s"], episode_seconds(runs, spec), "wall_time_s")
+    for stored, rerun, where in [*timing, total]:
         problem = wall_time_problem(stored, rerun, where)
         if problem:
             report.problems.append(problem)

@@ -13,6 +13,7 @@ _BENCHES = {
     "env": "a simulated day per layout, and one env step vs the bare OpenDSS step",
     "dpc": "batched DPC decision for all homes vs one MILP MPC decision (HiGHS)",
     "batched": "torch feeder-steps/s at B = 1, 64, 1024 vs the OpenDSS Feeder.step in the same run",
+    "vec": "env-steps/s of 1, 2 and 4 envs in parallel processes, memory per env process",
 }
 
 

@@ -10,12 +10,14 @@ from gridhvac_env.cli._common import agent_arg
 
 def _evaluate(args: argparse.Namespace) -> int:
     from gridhvac_env.cli._common import print_json
+    from gridhvac_env.cli.runner_args import runner_from_args
     from gridhvac_env.leaderboard.evaluate import evaluate_to_file
 
     tracks = tuple(args.track) if args.track else ("paper", "individual")
     out = args.out or f"results/{args.name or args.agent}.json"
+    runner = runner_from_args(args, progress=not args.quiet)
     entry = evaluate_to_file(args.agent, out, name=args.name, tracks=tracks, overwrite=args.overwrite,
-                             progress=not args.quiet)
+                             progress=not args.quiet, runner=runner)
     print_json({"written": str(out), "name": entry["name"], "score": entry["score"],
                 "headline": entry["headline"], "wall_time_s": entry["wall_time_s"],
                 "metrics_hash": entry["metrics_hash"]})
@@ -23,6 +25,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from gridhvac_env.cli.runner_args import runner_from_args
     from gridhvac_env.leaderboard.verify import verify_entry
 
     paths = args.entries
@@ -30,10 +33,11 @@ def _verify(args: argparse.Namespace) -> int:
         from gridhvac_env.leaderboard.render import entries_dir
 
         paths = sorted(str(p) for p in entries_dir().glob("*.json"))
+    runner = runner_from_args(args, progress=not args.quiet)
     rejected, missing = [], []
     for path in paths:
         report = verify_entry(path, agent=args.agent, progress=not args.quiet,
-                              trust_entry_agent=args.trust_entry_agent)
+                              trust_entry_agent=args.trust_entry_agent, runner=runner)
         if report.ok:
             print(f"OK {path}: {report.cells_checked} cells re-run with agent {report.agent!r}, "
                   "every metric and field matches", flush=True)
@@ -98,6 +102,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--track", action="append", choices=("paper", "individual"),
                    help="track(s) to run (repeatable; default: both)")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
+    from gridhvac_env.cli.runner_args import add_runner_arguments
+
+    add_runner_arguments(e)
     e.set_defaults(func=_evaluate)
 
     v = lsub.add_parser(
@@ -117,6 +124,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--trust-entry-agent", action="store_true",
                    help="import and run the 'module:Class' an entry names (only for code you trust)")
     v.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_runner_arguments(v)
     v.set_defaults(func=_verify)
 
     r = lsub.add_parser("render", formatter_class=fmt, help="write leaderboard/README.md",
