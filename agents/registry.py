@@ -18,6 +18,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dpc": "gridhvac_env.agents.dpc.agent:DPCAgent",
     "ppo": "gridhvac_env.agents.ppo:PPOAgent",
     "mpc": "gridhvac_env.agents.mpc:MPCAgent",
+    "dithered": "gridhvac_env.agents.dithered:DitheredAgent",
 }
 """Built-in agent names -> ``module:Class``."""
 
