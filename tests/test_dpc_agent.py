@@ -120,3 +120,105 @@ def test_corrupt_weights_file_is_rejected(tmp_path):
     np.savez(path, **arrays)
     with pytest.raises(ValueError, match="wrong shape"):
         load_archetype(2, tmp_path)
+
+
+class _ChunkedReference:
+    """The DPCAgent decision as shipped before the speed work (commit a5900c5): homes of one
+    archetype in padded chunks of 16 rows, one stacked matmul per layer. Kept here only to
+    check that the faster agent takes the same actions."""
+
+    def __init__(self, homes, weights_dir=None, chunk=16):
+        from gridhvac_env.agents.dpc.agent import USED_COLUMNS, fold_first_layer
+
+        arch = np.array([h.archetype for h in homes], dtype=int)
+        archetypes = np.unique(arch)
+        weights = [load_archetype(int(a), weights_dir) for a in archetypes]
+        rows, valid, owner = [], [], []
+        for g, a in enumerate(archetypes):
+            members = np.flatnonzero(arch == a)
+            for start in range(0, members.size, chunk):
+                part = members[start:start + chunk]
+                rows.append(np.concatenate([part, np.repeat(part[:1], chunk - part.size)]))
+                valid.append(np.arange(chunk) < part.size)
+                owner.append(g)
+        self._rows, self._valid = np.stack(rows), np.stack(valid)
+        self._dest = self._rows[self._valid]
+        own = np.asarray(owner)
+        folded = [fold_first_layer(w) for w in weights]
+        self._pw = [np.stack([f[0][USED_COLUMNS] for f in folded])[own]] + [
+            np.stack([w.policy[f"w{i}"] for w in weights])[own] for i in (1, 2)]
+        self._pb = [np.stack([f[1] for f in folded])[own, None, :]] + [
+            np.stack([w.policy[f"b{i}"] for w in weights])[own, None, :] for i in (1, 2)]
+        self._cw = [np.stack([w.classifier[f"w{i}"] for w in weights])[own] for i in (0, 1, 2)]
+        self._cb = [np.stack([w.classifier[f"b{i}"] for w in weights])[own, None, :] for i in (0, 1, 2)]
+        self._gather = (self._rows[:, :, None], USED_COLUMNS[None, None, :])
+        self.n = len(homes)
+
+    @staticmethod
+    def _mlp(x, ws, bs):
+        for i, (w, b) in enumerate(zip(ws, bs)):
+            x = x * w if w.shape[1] == 1 else np.matmul(x, w)
+            x += b
+            if i < len(ws) - 1:
+                np.maximum(x, 0.0, out=x)
+        return 1.0 / (1.0 + np.exp(-x))
+
+    def act_array(self, obs):
+        x = np.asarray(obs, dtype=np.float32)[self._gather]
+        mode = self._mlp(self._mlp(x, self._pw, self._pb), self._cw, self._cb)
+        out = np.empty(self.n, dtype=np.float32)
+        out[self._dest] = mode[..., 0][self._valid]
+        return (out > 0.5).astype(np.int64)
+
+
+def _same_actions_over_episode(env_id, start_minute, minutes):
+    import gymnasium as gym
+
+    import gridhvac_env  # noqa: F401
+
+    env = gym.make(env_id, day="07-15", start_minute=start_minute, episode_minutes=minutes)
+    homes = env.unwrapped.agent_metadata()
+    fast, ref = DPCAgent(homes), _ChunkedReference(homes)
+    obs, _ = env.reset(seed=0)
+    truncated, decisions, switches = False, 0, 0
+    while not truncated:
+        a_fast, a_ref = fast.act_array(obs), ref.act_array(obs)
+        np.testing.assert_array_equal(a_fast, a_ref)
+        mode = fast.mode(obs)
+        np.testing.assert_array_equal(a_fast, (mode > 0.5).astype(np.int64))
+        decisions += a_fast.size
+        switches += int((a_fast != (obs[:, ob.AC_ON] >= 0.5)).sum())
+        obs, _, _, truncated, _ = env.step(a_ref)
+    env.close()
+    return decisions, switches
+
+
+def test_fast_agent_takes_the_previous_agents_actions_on_real_observations():
+    from gridhvac_env.scenarios import ENV_VARIANTS
+
+    env_id = next(v.env_id for v in ENV_VARIANTS if v.scenario == "nosync" and v.layout == "paper")
+    decisions, switches = _same_actions_over_episode(env_id, start_minute=600, minutes=120)
+    assert decisions == 120 * 66 and switches > 0          # the window has real decisions
+
+
+@pytest.mark.slow
+def test_fast_agent_takes_the_previous_agents_actions_over_a_whole_day_individual():
+    from gridhvac_env.scenarios import ENV_VARIANTS
+
+    env_id = next(v.env_id for v in ENV_VARIANTS if v.scenario == "nosync" and v.layout == "individual")
+    decisions, switches = _same_actions_over_episode(env_id, start_minute=0, minutes=1440)
+    assert decisions == 1440 * 477 and switches > 1000
+
+
+def test_act_array_decides_exactly_like_mode_near_the_threshold(tmp_path):
+    """act_array tests the classifier's pre-activation; where the sigmoid rounds to exactly
+    0.5 it must still agree with mode() > 0.5."""
+    from gridhvac_env.agents.dpc import agent as dpc_agent
+
+    z = np.array([-1e-3, -5e-8, -1e-9, 0.0, 1e-9, 5e-8, 1e-7, 1e-3], dtype=np.float32)
+    exact = dpc_agent._sigmoid(z.copy()) > 0.5
+    assert not exact[4] and not exact[5]                     # sigmoid(tiny z > 0) == 0.5 in float32
+    _random_weights(tmp_path, [3])
+    agent = DPCAgent(_homes([3] * z.size), weights_dir=tmp_path)
+    agent._pre_activation = lambda obs: z[:, None].copy()  # the classifier's output, given
+    np.testing.assert_array_equal(agent.act_array(_observations(z.size)), exact.astype(np.int64))

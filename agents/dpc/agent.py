@@ -5,8 +5,8 @@ temperature, comfort bounds, outdoor temperature and the binary PV signal over t
 horizon. The observation's temperature scaling (0–50 °C) is undone and the archetype's own
 input encoding applied — together one affine map, folded once into the policy's first
 layer (so the layer reads the observation's columns directly). A decision is then one
-batched matrix product per layer over homes grouped by archetype (padded to the largest
-group) and ``classifier(policy(obs)) > 0.5``. Pure numpy float32: no torch at run time.
+matrix product per layer and archetype over that archetype's contiguous block of homes,
+and ``classifier(policy(obs)) > 0.5``. Pure numpy float32: no torch at run time.
 """
 
 from __future__ import annotations
@@ -28,8 +28,6 @@ OBS_COLUMNS = ob.PV_SIGNAL.stop
 USED_COLUMNS = np.r_[ob.T_IN, np.arange(ob.COMFORT_LOW.start, ob.T_OUT.stop),
                      np.arange(ob.PV_SIGNAL.start, ob.PV_SIGNAL.stop)]
 """The 121 columns the policy reads (t_in, comfort bounds, t_out, pv_signal; not pv_fraction)."""
-CHUNK_HOMES = 16
-"""Rows per batched chunk of one archetype's homes (less padding than one block per archetype)."""
 
 
 def observation_to_policy_input(w: ArchetypeWeights) -> tuple[np.ndarray, np.ndarray]:
@@ -75,64 +73,113 @@ class DPCAgent(BatchAgent):
         ``archetype`` selects its weights.
     weights_dir:
         Folder of ``archetype_XX.npz`` files (default: the weights shipped in the package).
+
+    A decision gathers the observation rows sorted by archetype (one ``take``) and the 121
+    policy columns, then runs each layer as one matrix product per archetype over its
+    contiguous block of homes (no padding) into preallocated buffers; biases, ReLUs and
+    sigmoids act on the whole batch at once (per-row bias tables). ``act_array`` tests the
+    classifier's pre-activation (sigmoid(z) > 0.5 is z > 0), computing the sigmoid itself
+    only where z is within rounding of 0, so it equals ``mode(obs) > 0.5`` bit for bit.
     """
 
-    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None,
-                 chunk: int = CHUNK_HOMES):
+    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None):
         super().__init__(homes)
         if not self.homes:
             raise ValueError("DPCAgent needs at least one home")
-        if chunk < 1:
-            raise ValueError(f"chunk must be >= 1, got {chunk}")
         arch = np.array([h.archetype for h in self.homes], dtype=int)
         self.archetypes = np.unique(arch)                              # (G,)
         weights = [load_archetype(int(a), weights_dir) for a in self.archetypes]
-        # Homes of one archetype in chunks of <= `chunk` rows: one batched matmul over all
-        # chunks with little padding (padding repeats a real row and is dropped at the end).
-        rows, valid, owner = [], [], []
-        for g, a in enumerate(self.archetypes):
-            members = np.flatnonzero(arch == a)
-            for start in range(0, members.size, chunk):
-                part = members[start:start + chunk]
-                rows.append(np.concatenate([part, np.repeat(part[:1], chunk - part.size)]))
-                valid.append(np.arange(chunk) < part.size)
-                owner.append(g)
-        self._rows = np.stack(rows)                                    # (K, chunk) home index
-        self._valid = np.stack(valid)                                  # (K, chunk) real rows
-        self._dest = self._rows[self._valid]
-        own = np.asarray(owner)
-        folded = [fold_first_layer(w) for w in weights]
-        self._pw = [np.stack([f[0][USED_COLUMNS] for f in folded])[own]] + [
-            np.stack([w.policy[f"w{i}"] for w in weights])[own] for i in (1, 2)]
-        self._pb = [np.stack([f[1] for f in folded])[own, None, :]] + [
-            np.stack([w.policy[f"b{i}"] for w in weights])[own, None, :] for i in (1, 2)]
-        self._cw = [np.stack([w.classifier[f"w{i}"] for w in weights])[own] for i in (0, 1, 2)]
-        self._cb = [np.stack([w.classifier[f"b{i}"] for w in weights])[own, None, :] for i in (0, 1, 2)]
-        self._gather = (self._rows[:, :, None], USED_COLUMNS[None, None, :])
         self.weights = tuple(weights)
+        n = len(self.homes)
+        self._perm = np.argsort(arch, kind="stable")                   # (n,) rows by archetype
+        group = np.searchsorted(self.archetypes, arch[self._perm])     # (n,) group of each row
+        bounds = np.r_[0, np.flatnonzero(np.diff(group)) + 1, n]
+        self._blocks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]   # per group
+        folded = [fold_first_layer(w) for w in weights]
+        self._pw = [[np.ascontiguousarray(f[0][USED_COLUMNS]) for f in folded],
+                    [w.policy["w1"] for w in weights], [w.policy["w2"] for w in weights]]
+        self._cw = [None, [w.classifier["w1"] for w in weights], [w.classifier["w2"] for w in weights]]
+        rows = lambda per_group: np.ascontiguousarray(np.stack(per_group)[group])   # noqa: E731
+        self._pb = [rows([f[1] for f in folded]), rows([w.policy["b1"] for w in weights]),
+                    rows([w.policy["b2"] for w in weights])]                         # (n, width)
+        self._cw0 = rows([w.classifier["w0"][0] for w in weights])                  # (n, 64)
+        self._cb = [rows([w.classifier[f"b{i}"] for w in weights]) for i in (0, 1, 2)]
+        self._col_runs = _contiguous_runs(USED_COLUMNS)
+        width = [self._pb[0].shape[1], self._pb[1].shape[1], 1, self._cb[0].shape[1], self._cb[1].shape[1], 1]
+        self._buf = [np.empty((n, w), dtype=np.float32) for w in width]
+        self._x = np.empty((n, USED_COLUMNS.size), dtype=np.float32)
 
-    @staticmethod
-    def _sigmoid_mlp(x: np.ndarray, ws: list[np.ndarray], bs: list[np.ndarray]) -> np.ndarray:
-        """ReLU hidden layers, sigmoid output; a first layer of fan-in 1 is a broadcast."""
-        for i, (w, b) in enumerate(zip(ws, bs)):
-            x = x * w if w.shape[1] == 1 else np.matmul(x, w)
-            x += b
-            if i < len(ws) - 1:
-                np.maximum(x, 0.0, out=x)
-        return 1.0 / (1.0 + np.exp(-x))
-
-    def mode(self, observations: np.ndarray) -> np.ndarray:
-        """Classifier output (HVAC mode in (0, 1)) per home, (n_homes,) float32."""
+    def _pre_activation(self, observations: np.ndarray) -> np.ndarray:
+        """Classifier pre-activation z (n_homes, 1) float32, rows sorted by archetype."""
         obs = np.asarray(observations, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[0] != len(self.homes) or obs.shape[1] < OBS_COLUMNS:
             raise ValueError(f"observations must be ({len(self.homes)}, >= {OBS_COLUMNS}), got {obs.shape}")
-        x = obs[self._gather]                                          # (K, chunk, 121)
-        action = self._sigmoid_mlp(x, self._pw, self._pb)              # (K, chunk, 1) policy output
-        mode = self._sigmoid_mlp(action, self._cw, self._cb)           # (K, chunk, 1) classifier
+        rows = obs.take(self._perm, axis=0)                            # (n, obs_dim)
+        x, at = self._x, 0
+        for a, b in self._col_runs:                                    # the 121 policy columns
+            x[:, at:at + b - a] = rows[:, a:b]
+            at += b - a
+        h1, h2, act, c1, c2, z = self._buf
+        blocks = self._blocks
+        self._layer(x, self._pw[0], h1, blocks)
+        h1 += self._pb[0]
+        np.maximum(h1, 0.0, out=h1)
+        self._layer(h1, self._pw[1], h2, blocks)
+        h2 += self._pb[1]
+        np.maximum(h2, 0.0, out=h2)
+        self._layer(h2, self._pw[2], act, blocks)
+        act += self._pb[2]
+        _sigmoid(act)                                                  # policy output in (0, 1)
+        np.multiply(act, self._cw0, out=c1)                            # classifier fan-in 1
+        c1 += self._cb[0]
+        np.maximum(c1, 0.0, out=c1)
+        self._layer(c1, self._cw[1], c2, blocks)
+        c2 += self._cb[1]
+        np.maximum(c2, 0.0, out=c2)
+        self._layer(c2, self._cw[2], z, blocks)
+        z += self._cb[2]
+        return z
+
+    @staticmethod
+    def _layer(x: np.ndarray, ws: list[np.ndarray], out: np.ndarray, blocks: list[tuple[int, int]]) -> None:
+        for w, (a, b) in zip(ws, blocks):
+            np.matmul(x[a:b], w, out=out[a:b])
+
+    def mode(self, observations: np.ndarray) -> np.ndarray:
+        """Classifier output (HVAC mode in (0, 1)) per home, (n_homes,) float32."""
+        z = self._pre_activation(observations).copy()
         out = np.empty(len(self.homes), dtype=np.float32)
-        out[self._dest] = mode[..., 0][self._valid]
+        out[self._perm] = _sigmoid(z)[:, 0]
         return out
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         """On/off (n_homes,) int64 from observations (n_homes, obs_dim): classifier > 0.5."""
-        return (self.mode(observations) > 0.5).astype(np.int64)
+        z = self._pre_activation(observations)[:, 0]
+        on = z > 0.0
+        edge = np.abs(z) < SIGMOID_EDGE                # sigmoid may round to exactly 0.5 here
+        if edge.any():
+            on[edge] = _sigmoid(z[edge].copy()) > 0.5
+        out = np.empty(len(self.homes), dtype=np.int64)
+        out[self._perm] = on
+        return out
+
+
+SIGMOID_EDGE = np.float32(1e-6)
+"""|z| below which ``act_array`` evaluates the sigmoid itself: in float32, 1/(1+exp(-z))
+rounds to exactly 0.5 for |z| < ~6e-8 (so z > 0 alone could disagree with mode > 0.5)."""
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    """In place: x <- 1 / (1 + exp(-x)) (float32, the same operations as the training code's
+    export path); returns x."""
+    np.negative(x, out=x)
+    np.exp(x, out=x)
+    x += 1.0
+    np.reciprocal(x, out=x)
+    return x
+
+
+def _contiguous_runs(columns: np.ndarray) -> list[tuple[int, int]]:
+    """[(start, stop), ...] of the maximal runs of consecutive values in sorted `columns`."""
+    breaks = np.flatnonzero(np.diff(columns) != 1) + 1
+    return [(int(r[0]), int(r[-1]) + 1) for r in np.split(columns, breaks)]
