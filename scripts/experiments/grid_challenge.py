@@ -49,7 +49,10 @@ HOME_SEEDS = (0, 1)
 RESET_SEED = 0
 SCENARIOS = ("nosync", "sync")
 LAYOUTS = ("paper", "individual")
-RESEARCH_AGENTS: dict[str, str] = {}
+RESEARCH_AGENTS: dict[str, str] = {
+    "slotted": "gridhvac_env.agents.slotted:SlottedAgent",
+    "coord": "gridhvac_env.agents.coordinator:CoordinatorAgent",
+}
 """Extra names for experimental classes (``name -> module:Class``)."""
 TARGETS = {"vfi": -20.0, "taps": -14.0, "hot": 0.25, "net": 1.0}
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
