@@ -92,6 +92,6 @@ class DitheredAgent(BatchAgent):
         return np.where(due, wish, ac_on).astype(np.int64)
 
     @property
-    def delays_drawn_min(self) -> np.ndarray:
-        """Delays (minutes) started so far this episode, one array per home (for tests)."""
-        return np.array([self._table[i, :u] for i, u in enumerate(self._used)], dtype=object)
+    def delays_drawn_min(self) -> tuple[np.ndarray, ...]:
+        """Delays (minutes) of the switches started so far this episode, one array per home."""
+        return tuple(self._table[i, :u].copy() for i, u in enumerate(self._used))

@@ -19,6 +19,8 @@ BUILTIN_AGENTS: dict[str, str] = {
     "ppo": "gridhvac_env.agents.ppo:PPOAgent",
     "mpc": "gridhvac_env.agents.mpc:MPCAgent",
     "dithered": "gridhvac_env.agents.dithered:DitheredAgent",
+    "coordinator": "gridhvac_env.agents.coordinator:CoordinatorAgent",
+    "slotted": "gridhvac_env.agents.slotted:SlottedAgent",
 }
 """Built-in agent names -> ``module:Class``."""
 

@@ -1,12 +1,24 @@
-"""Autonomous thermostat variants (research version): each home sees only its own observation.
+"""Slotted thermostat (the ``autonomous`` track): each home decides from its own observation only.
 
-Options (all off = the deadband thermostat):
+Three rules on top of the deadband thermostat:
 
-* ``widen_hot_c`` / ``widen_cold_c``: switch on at high + widen_hot, off at low - widen_cold;
-* ``slot_min``: make a due switch only at a slot minute (minute of day ≡ phase mod slot_min);
-* ``volt_gain_c_per_pu``: shift both thresholds by -gain x (v_bus - its slow average): a low
-  bus voltage (heavy load) delays turn-ons and advances turn-offs; voltage steps larger than
-  ``tap_jump_pu`` (regulator taps) move the average with them.
+1. **Slots.** A thermostat switch (on at the upper bound, off at the lower one, each widened
+   by ``widen_c``) is made only at a slot minute, when the minute of day (the observation's
+   clock) is a multiple of ``slot_min``. Between slots the homes' AC load does not move, and
+   at a slot the switches of many homes fall together, turn-ons cancelling turn-offs.
+2. **Stochastic PV response.** In any minute, when the PV fraction of the home's load (the
+   observation's present ``pv_fraction``) falls, a home that is on, unlocked and in the
+   lower ``pv_elig_frac`` of its band switches off with probability
+   ``min(1, pv_gain x |change|)``; when it rises, a home that is off, unlocked and in the
+   upper part switches on with that probability. Each home draws its own random numbers, so
+   the homes of a load answer a PV step in proportion to it instead of all together.
+3. **Widened band** by ``widen_c`` on both sides: fewer, longer cycles (energy-neutral to
+   first order, a little above the upper bound at worst).
+
+Randomness is per home (stream seeded by ``(seed, crc32(agent id))``, one uniform per minute
+of day, drawn at ``reset``), so the same seed gives the same actions bit for bit and a home's
+draws do not depend on the other homes. The parameters were chosen on training days; see
+docs/controllers.md for the measured table and the variants that failed.
 """
 
 from __future__ import annotations
@@ -14,145 +26,77 @@ from __future__ import annotations
 import numpy as np
 
 from gridhvac_env.agents.base import BatchAgent, HomeInfo
+from gridhvac_env.agents.dithered import home_stream_seed
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.observation import (AC_ON, COMFORT_HIGH, COMFORT_LOW, LOCKED, OBS_DIM, PV_FRACTION, T_IN, TIME_OF_DAY,
-                                      V_BUS, denormalize_temperature, denormalize_voltage)
+from gridhvac_env.observation import (AC_ON, COMFORT_HIGH, COMFORT_LOW, LOCKED, OBS_DIM, PV_FRACTION,
+                                      T_IN, TIME_OF_DAY, denormalize_temperature)
+
+
+def minute_of_day(observations: np.ndarray) -> int:
+    """The minute of day (0..1439) an observation batch is for (its ``time_of_day`` column)."""
+    return int(round(float(observations[0, TIME_OF_DAY]) * STEPS_PER_DAY)) % STEPS_PER_DAY
 
 
 class SlottedAgent(BatchAgent):
-    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], slot_min: int = 1,
-                 phase: int = 0, widen_hot_c: float = 0.0, widen_cold_c: float = 0.0,
-                 volt_gain_c_per_pu: float = 0.0, volt_tau_min: float = 30.0,
-                 tap_jump_pu: float = 0.004, volt_clip_c: float = 0.5,
-                 align_edge: float = 0.0, align_early_min: float = 3.0, align_hot_c: float = 0.3,
-                 align_cold_c: float = 0.1, rate_alpha: float = 0.3,
-                 on_period_min: int = 0, on_early_c: float = 0.0, on_hot_slack_c: float = 0.5,
-                 phase_rule: str = "golden", pv_gain: float = 0.0, pv_elig_frac: float = 0.3,
-                 quiet_var: float = 0.0, quiet_widen_c: float = 0.0):
+    """Deadband thermostat switching at shared slot minutes, plus a stochastic PV response
+    (see module docstring).
+
+    Parameters
+    ----------
+    homes:
+        The homes in environment order (``env.agent_metadata()``).
+    slot_min:
+        Minutes between slots (1: every minute, no slots).
+    widen_c:
+        °C added beyond both comfort bounds before a thermostat switch.
+    pv_gain:
+        Switch probability per unit change of the PV fraction (0: no PV response).
+    pv_elig_frac:
+        Part of the band (from the bound the home is heading to) in which it answers PV.
+    """
+
+    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], slot_min: int = 6,
+                 widen_c: float = 0.1, pv_gain: float = 1.0, pv_elig_frac: float = 0.3):
         super().__init__(homes)
-        if slot_min < 1:
-            raise ValueError(f"slot_min must be >= 1, got {slot_min}")
-        self.slot_min, self.phase = int(slot_min), int(phase)
-        self.widen_hot_c, self.widen_cold_c = float(widen_hot_c), float(widen_cold_c)
-        self.volt_gain, self.volt_tau = float(volt_gain_c_per_pu), float(volt_tau_min)
-        self.tap_jump_pu, self.volt_clip_c = float(tap_jump_pu), float(volt_clip_c)
-        self.align_edge, self.align_early_min = float(align_edge), float(align_early_min)
-        self.align_hot_c, self.align_cold_c, self.rate_alpha = float(align_hot_c), float(align_cold_c), float(rate_alpha)
+        if isinstance(slot_min, bool) or not isinstance(slot_min, (int, np.integer)) or slot_min < 1:
+            raise ValueError(f"slot_min must be an int >= 1, got {slot_min!r}")
+        for name, value in (("widen_c", widen_c), ("pv_gain", pv_gain)):
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not 0 <= pv_elig_frac <= 1:
+            raise ValueError(f"pv_elig_frac must be in [0, 1], got {pv_elig_frac!r}")
+        self.slot_min, self.widen_c = int(slot_min), float(widen_c)
         self.pv_gain, self.pv_elig_frac = float(pv_gain), float(pv_elig_frac)
-        self.quiet_var, self.quiet_widen_c = float(quiet_var), float(quiet_widen_c)
-        self.on_period, self.on_early_c, self.on_hot_slack_c = int(on_period_min), float(on_early_c), float(on_hot_slack_c)
-        # each home's phase: its index among the homes of its load, spread by the golden ratio
-        idx = np.zeros(len(self.homes))
-        count: dict[str, int] = {}
-        for i, h in enumerate(self.homes):
-            idx[i] = count.get(h.load, 0)
-            count[h.load] = idx[i] + 1
-        if phase_rule == "golden":
-            frac = (idx * 0.6180339887498949) % 1.0
-        else:
-            import zlib
-            frac = np.array([zlib.crc32(h.agent.encode()) / 2**32 for h in self.homes])
-        self._phase = np.floor(frac * max(self.on_period, 1)).astype(int)
-        self.reset()
+        self.reset(0)
 
     def reset(self, seed: int | None = None) -> None:
-        n = len(self.homes)
-        self._v_avg = None
-        self._v_prev = None
-        self._t_prev = None
-        self._on_prev = None
-        self._pvf_prev = None
-        self._rate = np.zeros((2, n))
-        self._rate_known = np.zeros((2, n), dtype=bool)
-        import zlib
-        s0 = 0 if seed is None else int(seed)
-        self._rng = np.random.default_rng([s0, 12345])
-        self._pv0_prev = None
-
-    def _update_rates(self, t, on):
-        if self._t_prev is not None:
-            same = on == self._on_prev
-            r = t - self._t_prev
-            for s in (0, 1):
-                m = same & (on == bool(s))
-                upd = np.where(self._rate_known[s], (1 - self.rate_alpha) * self._rate[s] + self.rate_alpha * r, r)
-                self._rate[s] = np.where(m, upd, self._rate[s])
-                self._rate_known[s] |= m
-        self._t_prev, self._on_prev = t, on
-
-    def _align(self, obs, t, low, high, on, wish):
-        """PV-edge alignment: switch at a forecast PV edge of the compensating direction."""
-        self._update_rates(t, on)
-        pvf = obs[:, PV_FRACTION]                                    # (n, H) t .. t+H-1
-        prev = pvf[:, 0] if self._pvf_prev is None else self._pvf_prev
-        self._pvf_prev = pvf[:, 0].copy()
-        d = np.diff(np.concatenate([prev[:, None], pvf], axis=1), axis=1)   # (n, H): edge at t+k
-        sgn = np.where(on, -1.0, 1.0)                                # an on-home wants a PV drop
-        edge = sgn[:, None] * d >= self.align_edge                   # (n, H) compensating edges
-        rise = np.where(self._rate_known[0], self._rate[0], 0.0)
-        fall = np.where(self._rate_known[1], -self._rate[1], 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # minutes until the bound (natural switch) and until the slack beyond it is used
-            eta = np.where(on, np.where(fall > 1e-4, (t - low) / fall, np.inf),
-                           np.where(rise > 1e-4, (high - t) / rise, np.inf))
-            last = np.where(on, np.where(fall > 1e-4, (t - low + self.align_cold_c) / fall, 0.0),
-                            np.where(rise > 1e-4, (high + self.align_hot_c - t) / rise, 0.0))
-        k = np.arange(pvf.shape[1])[None, :]
-        ok = edge & (k >= eta[:, None] - self.align_early_min) & (k <= last[:, None])
-        now = ok[:, 0]
-        later = ok[:, 1:].any(axis=1)
-        past_slack = np.where(on, t <= low - self.align_cold_c, t >= high + self.align_hot_c)
-        # switch now at an edge; wait (hold) for a coming edge unless the slack is used up
-        return np.where(now, ~on, np.where(later & ~past_slack, on, wish))
+        """New episode: draw every home's uniforms for the day's minutes (None -> seed 0)."""
+        seed = 0 if seed is None else int(seed)
+        self._uniform = np.stack([np.random.default_rng(home_stream_seed(seed, a)).random(STEPS_PER_DAY)
+                                  for a in self.agent_ids]) if self.homes else np.empty((0, STEPS_PER_DAY))
+        self._pvf_prev: np.ndarray | None = None               # (n,) PV fraction last minute
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
-        obs = np.asarray(observations, dtype=np.float64)
-        if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
-            raise ValueError(f"observations must have shape (n, {OBS_DIM}), got {obs.shape}")
-        t = denormalize_temperature(obs[:, T_IN])
+        """Actions (n_agents,) int64 in {0, 1} from observations (n_agents, 155) float32."""
+        obs = np.asarray(observations)
+        if obs.ndim != 2 or obs.shape[1] != OBS_DIM or obs.shape[0] != len(self.homes):
+            raise ValueError(f"observations must have shape ({len(self.homes)}, {OBS_DIM}), got {obs.shape}")
+        obs = obs.astype(np.float64)
+        t = denormalize_temperature(obs[:, T_IN])                          # (n,) °C
         low = denormalize_temperature(obs[:, COMFORT_LOW.start])
         high = denormalize_temperature(obs[:, COMFORT_HIGH.start])
         on = obs[:, AC_ON] >= 0.5
-        shift = 0.0
-        if self.volt_gain:
-            v = denormalize_voltage(obs[:, V_BUS])
-            if self._v_avg is None:
-                self._v_avg = v.copy()
-            else:
-                jump = v - self._v_prev
-                tap = np.abs(jump) >= self.tap_jump_pu
-                self._v_avg = np.where(tap, self._v_avg + jump, self._v_avg)
-                self._v_avg += (v - self._v_avg) / self.volt_tau
-            self._v_prev = v
-            shift = np.clip(-self.volt_gain * (v - self._v_avg), -self.volt_clip_c, self.volt_clip_c)
-        widen = 0.0
-        if self.quiet_var > 0:
-            var = np.abs(np.diff(obs[:, PV_FRACTION], axis=1)).sum(axis=1)     # (n,) over 30 min
-            widen = np.where(var >= self.quiet_var, self.quiet_widen_c, 0.0)
-        on_at = high + self.widen_hot_c + shift + widen
-        off_at = low - self.widen_cold_c + shift - widen
-        wish = np.where(t >= on_at, True, np.where(t <= off_at, False, on))
-        if self.on_period > 0:
-            minute = int(round(float(obs[0, TIME_OF_DAY]) * STEPS_PER_DAY))
-            my_slot = (minute - self._phase) % self.on_period == 0
-            go_on = ~on & ((my_slot & (t >= high - self.on_early_c)) | (t >= high + self.on_hot_slack_c))
-            wish = np.where(on, t > low - self.widen_cold_c + shift, go_on)
-        if self.slot_min > 1:
-            minute = int(round(float(obs[0, TIME_OF_DAY]) * STEPS_PER_DAY))
-            if (minute - self.phase) % self.slot_min != 0:
-                wish = on
-        if self.pv_gain > 0:
-            pv0 = obs[:, PV_FRACTION.start]
-            if self._pv0_prev is not None:
-                d = pv0 - self._pv0_prev
-                band = high - low
-                u = self._rng.random(len(t))
-                q = np.minimum(1.0, self.pv_gain * np.abs(d))
-                free = obs[:, LOCKED] < 0.5
-                off_now = on & free & (d < 0) & (t <= low + self.pv_elig_frac * band) & (u < q)
-                on_now = ~on & free & (d > 0) & (t >= high - self.pv_elig_frac * band) & (u < q)
-                wish = np.where(off_now, False, np.where(on_now, True, wish))
-            self._pv0_prev = pv0.copy()
-        if self.align_edge > 0:
-            wish = self._align(obs, t, low, high, on, wish)
-        return wish.astype(np.int64)
+        minute = minute_of_day(obs)
+        act = on.copy()
+        if minute % self.slot_min == 0:                        # thermostat switches, widened
+            act = np.where(t >= high + self.widen_c, True, np.where(t <= low - self.widen_c, False, on))
+        pvf = obs[:, PV_FRACTION.start]
+        if self.pv_gain > 0 and self._pvf_prev is not None:
+            change = pvf - self._pvf_prev
+            band = high - low
+            answer = (self._uniform[:, minute] < self.pv_gain * np.abs(change)) & (obs[:, LOCKED] < 0.5)
+            off_now = answer & on & (change < 0) & (t <= low + self.pv_elig_frac * band)
+            on_now = answer & ~on & (change > 0) & (t >= high - self.pv_elig_frac * band)
+            act = np.where(off_now, False, np.where(on_now, True, act))
+        self._pvf_prev = pvf
+        return act.astype(np.int64)

@@ -50,10 +50,13 @@ RESET_SEED = 0
 SCENARIOS = ("nosync", "sync")
 LAYOUTS = ("paper", "individual")
 RESEARCH_AGENTS: dict[str, str] = {
-    "slotted": "gridhvac_env.agents.slotted:SlottedAgent",
+    "variant": "variants:RuleVariantAgent",
+    "coord_v1": "variants:CoordinatorV1Agent",
     "coord": "gridhvac_env.agents.coordinator:CoordinatorAgent",
 }
-"""Extra names for experimental classes (``name -> module:Class``)."""
+"""Extra names for research classes (``name -> module:Class``; ``variants`` is the module
+next to this script)."""
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 TARGETS = {"vfi": -20.0, "taps": -14.0, "hot": 0.25, "net": 1.0}
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
         9: 2.262, 10: 2.228, 11: 2.201, 12: 2.179, 14: 2.145, 19: 2.093, 29: 2.045, 39: 2.023}
