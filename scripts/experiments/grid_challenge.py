@@ -24,7 +24,8 @@ module source and the cell, so a design iteration reruns only what changed.
 
 Example (about 2 min per agent for the 40 cells on a quiet 2-core machine)::
 
-    nice python scripts/experiments/grid_challenge.py --agents dithered coordinator
+    nice python scripts/experiments/grid_challenge.py                      # dithered, slotted, coordinator
+    nice python scripts/experiments/grid_challenge.py --agents "slotted(pv_gain=0.5)" "variant(slot_min=5)"
 """
 
 from __future__ import annotations
@@ -122,8 +123,9 @@ def hot_side_deg_h(t_air_c: np.ndarray, high_c: np.ndarray, weight: np.ndarray,
     return float(per_home @ weight / weight.sum())
 
 
-def run_cell(spec: str, scenario: str, layout: str, day: str, home_seed: int) -> dict[str, float]:
-    """One whole day of the cell under `spec`: the metrics compared here."""
+def run_cell(spec: str, scenario: str, layout: str, day: str, home_seed: int,
+             agent_seed: int = RESET_SEED) -> dict[str, float]:
+    """One whole day of the cell under `spec` (env reset seed 0, agent reset `agent_seed`)."""
     import gymnasium as gym
 
     import gridhvac_env  # noqa: F401 - registers the ids
@@ -132,7 +134,7 @@ def run_cell(spec: str, scenario: str, layout: str, day: str, home_seed: int) ->
     try:
         t0 = time.perf_counter()
         agent = build_agent(spec, env)
-        agent.reset(seed=RESET_SEED)
+        agent.reset(seed=agent_seed)
         obs, _ = env.reset(seed=RESET_SEED)
         truncated = False
         while not truncated:
@@ -227,7 +229,8 @@ def fmt(mc: tuple[float, float], digits: int = 1) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--agents", nargs="+", default=["dithered"], help="agent specs (see module doc)")
+    ap.add_argument("--agents", nargs="+", default=["dithered", "slotted", "coordinator"],
+                    help="agent specs (see module doc)")
     ap.add_argument("--days", nargs="+", default=list(DAYS))
     ap.add_argument("--home-seeds", nargs="+", type=int, default=list(HOME_SEEDS))
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
@@ -235,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", type=Path, default=DEFAULT_CACHE, help="cell cache (JSON)")
     ap.add_argument("--no-cache", action="store_true", help="rerun every cell, write nothing")
     ap.add_argument("--json", type=Path, help="write the summary table here")
+    ap.add_argument("--agent-seed", type=int, default=RESET_SEED,
+                    help="seed of agent.reset for the agents other than the deadband (env reset stays 0)")
     args = ap.parse_args(argv)
 
     cache = Cache(None if args.no_cache else args.cache)
@@ -246,13 +251,14 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, dict[tuple, dict]] = {}
     for spec in specs:
         fp = agent_fingerprint(spec)
+        seed = RESET_SEED if spec == BASE else args.agent_seed
         results[spec] = {}
         t0 = time.perf_counter()
         for cell in cells:
-            key = cache.key(fp, spec, cell)
+            key = cache.key(fp, spec if seed == RESET_SEED else f"{spec}@seed{seed}", cell)
             row = cache.get(key)
             if row is None:
-                row = run_cell(spec, *cell)
+                row = run_cell(spec, *cell, agent_seed=seed)
                 cache.put(key, row)
             results[spec][cell] = row
         print(f"# {spec}: {len(cells)} cells ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
@@ -288,8 +294,15 @@ def main(argv: list[str] | None = None) -> int:
                 for s, lay in groups}
     print("deadband means:", json.dumps(base_abs, indent=None))
     if args.json:
-        args.json.write_text(json.dumps({"cells": len(cells), "base": base_abs, "agents": summary},
-                                        indent=1))
+        meta = {"command": "python scripts/experiments/grid_challenge.py " + " ".join(argv or sys.argv[1:]),
+                "days": args.days, "home_seeds": args.home_seeds, "env_reset_seed": RESET_SEED,
+                "agent_seed": args.agent_seed, "scenarios": args.scenarios, "layouts": args.layouts,
+                "env_ids": {f"{s}/{lay}": env_id_for(s, lay) for s, lay in groups},
+                "fingerprints": {spec: agent_fingerprint(spec) for spec in specs},
+                "paired": "per cell 100*(agent-deadband)/deadband (net, vfi, taps), agent-deadband (hot, sw); "
+                          "mean and 95 % Student t half-width over cells"}
+        args.json.write_text(json.dumps({"meta": meta, "cells": len(cells), "base": base_abs,
+                                         "agents": summary}, indent=1) + "\n")
     return 0
 
 
