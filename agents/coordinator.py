@@ -104,7 +104,7 @@ class CoordinatorAgent(BatchAgent):
     pv_kw_by_load:
         PV nameplate per load (kW), a feeder name whose table gives it, or None: no PV
         tracking (target 0). Loads missing from the mapping are not tracked (warning).
-    predict:
+    predict_partner:
         Wait for a partner only when one is predicted (False: always wait up to the slack).
     pair_tol:
         A pair is accepted if it worsens the mismatch by at most this fraction of the due
@@ -116,7 +116,7 @@ class CoordinatorAgent(BatchAgent):
     def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], hot_slack_c: float = 0.3,
                  cold_slack_c: float = 0.1, early_on_min: float = 5.0, early_off_min: float = 10.0,
                  blind_hot_c: float = 0.1, pv_kw_by_load: Mapping[str, float] | str | None = "ieee34",
-                 predict: bool = True, pair_tol: float = 0.25, rate_alpha: float = 0.3):
+                 predict_partner: bool = True, pair_tol: float = 0.25, rate_alpha: float = 0.3):
         super().__init__(homes)
         if not self.homes:
             raise ValueError("CoordinatorAgent needs at least one home")
@@ -129,7 +129,7 @@ class CoordinatorAgent(BatchAgent):
             raise ValueError(f"rate_alpha must be in (0, 1], got {rate_alpha!r}")
         self.hot_slack_c, self.cold_slack_c = float(hot_slack_c), float(cold_slack_c)
         self.early_on_min, self.early_off_min = float(early_on_min), float(early_off_min)
-        self.blind_hot_c, self.predict = float(blind_hot_c), bool(predict)
+        self.blind_hot_c, self.predict_partner = float(blind_hot_c), bool(predict_partner)
         self.pair_tol, self.rate_alpha = float(pair_tol), float(rate_alpha)
         self.load_names: tuple[str, ...] = tuple(dict.fromkeys(h.load for h in self.homes))
         where = {name: g for g, name in enumerate(self.load_names)}
@@ -223,7 +223,7 @@ class CoordinatorAgent(BatchAgent):
                     taken[i] = taken[j] = True
                     net += s * (p[i] - p[j])
                     continue
-            if self.predict:
+            if self.predict_partner:
                 coming = ~taken & (sign == -s) & (eta <= slack_left[i]) & (p >= 0.5 * p[i])
                 if not coming.any() and past[i] >= blind[i]:   # nobody to wait for: go alone
                     taken[i] = True

@@ -65,16 +65,20 @@ def test_agent_keeps_the_contract_in_pettingzoo_form(spec):
 def test_agent_runs_short_episode_in_gymnasium_form_and_predicts(spec):
     env = GridHVACEnv(**KW)
     agent = _make(spec, env)
+    # the dict form and the array form are the same policy: a twin agent (same seed) driven
+    # through act() makes the same decisions (stateful agents advance once per call)
+    twin = None if is_oracle(spec) else _make(spec, env)
     obs, _ = env.reset(seed=0)
     agent.reset(seed=0)
+    if twin is not None:
+        twin.reset(seed=0)
     truncated = False
     while not truncated:
         action, state = agent.predict(obs, deterministic=True)
         assert state is None and action.shape == (env.n_agents,) and action.dtype == np.int64
         assert set(np.unique(action)) <= {0, 1}
-        # the dict form and the array form are the same policy
-        if not is_oracle(spec):
-            as_dict = agent.act({a: obs[i] for i, a in enumerate(env.possible_agents)})
+        if twin is not None:
+            as_dict = twin.act({a: obs[i] for i, a in enumerate(env.possible_agents)})
             assert [as_dict[a] for a in env.possible_agents] == action.tolist()
         obs, _, _, truncated, info = env.step(action)
     assert "metrics" in info
