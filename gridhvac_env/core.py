@@ -33,13 +33,14 @@ import numpy as np
 from gymnasium.error import ResetNeeded
 
 from gridhvac_env import observation as ob
+from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.daysource import OBS_EXOGENOUS, noisy_exogenous_block
 from gridhvac_env.days import DEFAULT_DAY, parse_day
 from gridhvac_env.feeder import Feeder, FeederError, FeederTables
 from gridhvac_env.forecast import NoisyForecast
 from gridhvac_env.homes import HomePopulation
 from gridhvac_env.metrics import comfort_distance_c
-from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
+from gridhvac_env.rewards import REWARD_FORMS, FormReward, RewardFn, RewardInputs, resolve_reward
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, check_forecast, data_options_dict
 from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
                                     check_episode_window)
@@ -100,6 +101,9 @@ class CoSimulation:
         self.start_minute, self.episode_minutes = config.start_minute, config.episode_minutes
         self.home_seed = self.scenario.home_seed if config.home_seed is None else config.home_seed
         self.reward_fn: RewardFn = resolve_reward(config.reward)
+        form = REWARD_FORMS.get(self.reward_fn)
+        self._reward_form = None if form is None else FormReward(form, len(population.names))
+        """The built-in reward's per-step form (None: a custom callable, on RewardInputs)."""
         self.options: DataOptions = config.data_options()
         self.feeder = feeder
         self.tables: FeederTables = feeder.tables
@@ -121,17 +125,37 @@ class CoSimulation:
         self._step_min = self.lockout.step_minutes
         lk = self.lockout                     # minimum minutes in the present state, by state
         self._lock_need = np.array([lk.min_off_min, lk.min_on_min], dtype=np.int64)
-        self._locked = np.zeros(len(pop.names), dtype=bool)
+        # The lockout is kept as the minutes each home stays locked (`_lock_left_min`, <= 0:
+        # free): minutes in state = need(state) - lock_left. Per step all count down by one
+        # step and a home that switched starts at need(new state) - step. (n,) arrays for the
+        # constants: an array operand is cheaper than a Python scalar.
+        n = len(pop.names)
+        self._lock_symmetric = lk.min_off_min == lk.min_on_min
+        self._lock_left_min = np.zeros(n, dtype=np.int64)                # (n,)
+        self._lock_step = np.full(n, self._step_min, dtype=np.int64)     # (n,)
+        self._lock_restart = np.full(n, lk.min_on_min - self._step_min, dtype=np.int64)  # (n,)
+        self._lock_zero = np.zeros(n, dtype=np.int64)                    # (n,)
+        self._locked = np.zeros(n, dtype=bool)
 
         n = self.n_homes
         self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)            # (n, 155)
         self.rewards = np.zeros(n)                                        # (n,)
         self.comfort_violation_c = np.zeros(n)                            # (n,)
         self.overridden = np.zeros(n, dtype=bool)                         # (n,)
-        self.reward_inputs = RewardInputs(*(np.zeros(n) for _ in range(7)), np.ones(n))
+        self._reward_inputs = RewardInputs(*(np.zeros(n) for _ in range(7)), np.ones(n))
         self.reward_mean = 0.0
-        self._t_span = ob.T_MAX_C - ob.T_MIN_C       # same arithmetic as observation.py
-        self._v_span = ob.V_MAX_PU - ob.V_MIN_PU
+        self._u = self._u_prev = np.zeros(n)     # (n,) float AC state now / before (built-in rewards)
+        self._pv_change: np.ndarray | None = None  # (T, n) pv - pv_prev of the reward's PV, per minute
+        self._pv_change_of: Any = None             # the DayData it was computed from
+        # observation.py's normalizations, as (n,) / (2, n) operands
+        self._t_min = np.full(n, ob.T_MIN_C) if ob.T_MIN_C else None   # x - 0.0 == x: skipped
+        self._t_span = np.full(n, ob.T_MAX_C - ob.T_MIN_C)
+        self._v_min = np.full(n, ob.V_MIN_PU)
+        self._v_span = np.full(n, ob.V_MAX_PU - ob.V_MIN_PU)
+        self._clip_lo, self._clip_hi = np.zeros((2, n)), np.ones((2, n))
+        self._norm = np.zeros((2, n))            # (2, n) normalized t_in, v_bus before the cast
+        self._norm_t, self._norm_v = self._norm
+        self._obs_views()
         self.day: str = DEFAULT_DAY
         self.data: DayData | None = None
         self.record: EpisodeRecord | None = None
@@ -155,6 +179,28 @@ class CoSimulation:
         if "t_mass_c" not in self.homes.state_names:
             raise AttributeError(f"the home model {type(self.homes).__name__} has no t_mass_c state")
         return self.home_state[self.homes.state_names.index("t_mass_c")]
+
+    @property
+    def minutes_in_state(self) -> np.ndarray:
+        """(n,) int minutes each AC has held its present state (NO_LOCKOUT_MIN + elapsed
+        minutes for a home that has not switched since reset)."""
+        return self._lock_need.take(self.ac_on.view(np.uint8)) - self._lock_left_min
+
+    @property
+    def reward_inputs(self) -> RewardInputs:
+        """The :class:`RewardInputs` of the last simulated minute (after a reset: ``ac_on``
+        the state at reset). A custom reward is called on this object each step; for the
+        built-in ones it is filled when read."""
+        ri = self._reward_inputs
+        if self._reward_form is not None:
+            m = self.minute - 1
+            prev = m - 1 if m > 0 else 0
+            ri.ac_on, ri.ac_on_prev = self._u, self._u_prev
+            if self.steps_done:
+                ri.pv_fraction, ri.pv_fraction_prev = self._pvf_home[:, m], self._pvf_home[:, prev]
+                ri.pv_signal, ri.pv_signal_prev = self._pvs_home[:, m], self._pvs_home[:, prev]
+                ri.comfort_violation_c, ri.v_bus_pu = self.comfort_violation_c, self.v_home_pu
+        return ri
 
     @property
     def data_options(self) -> dict[str, Any]:
@@ -202,7 +248,11 @@ class CoSimulation:
         else:       # a model whose step advances it: the load of the AC states at reset, directly
             feeder_kw0 = self.homes.start_feeder_kw(home_day, state, ac_on, m0)
         res0 = np.bincount(self.load_index, weights=feeder_kw0, minlength=self.n_loads)
-        self._check_reward_fn()
+        if self._reward_form is None:
+            self._check_reward_fn()
+            pv_change = None
+        else:
+            pv_change = self._pv_change_table(d)
         record = EpisodeRecord.allocate(
             self.episode_minutes, len(self.feeder.node_names), self.n_loads,
             len(self.feeder.regulator_names), len(self.feeder.capacitor_names), n,
@@ -215,7 +265,8 @@ class CoSimulation:
             self.forecast_seed = forecast_seed
         self.home_state, self.t_air_c, self.ac_on = state, state[0], ac_on
         self.initial_ac_on = ac_on.copy()             # (n,) state at reset: metrics' first switch
-        self.minutes_in_state = np.full(n, NO_LOCKOUT_MIN, dtype=np.int64)
+        # minutes in state NO_LOCKOUT_MIN: lock left need - NO_LOCKOUT_MIN (long free)
+        self._lock_left_min = self._lock_need.take(ac_on.view(np.uint8)) - NO_LOCKOUT_MIN
         self._v_load_pu = self.feeder.load_voltages_pu()                  # (n_loads,)
         self.v_home_pu = self._v_load_pu[self.load_index]
         self.steps_done = 0
@@ -224,7 +275,13 @@ class CoSimulation:
         self.overridden = np.zeros(n, dtype=bool)
         self.rewards = np.zeros(n)
         self.reward_mean = 0.0
-        self.reward_inputs.ac_on = self.ac_on.astype(np.float64)
+        self._u = self._u_prev = self._reward_inputs.ac_on = self.ac_on.astype(np.float64)
+        if pv_change is not None:
+            self._pv_change, self._pv_change_of = pv_change, d
+        # rows known at reset: the minutes, and the capacitor states (the feeder reads them
+        # at reset only: fixed over the episode)
+        record.minute[:] = np.arange(m0, m0 + self.episode_minutes)
+        record.capacitor_states[:] = self.feeder.capacitor_states()
         record.tap_positions[0] = self.feeder.tap_positions()
         # Static observation fields: the comfort band is constant over the day.
         self.obs[:, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, None]
@@ -250,24 +307,42 @@ class CoSimulation:
         """(n,) bool: the lockout would override a change of AC state right now.
 
         Same rule as ``CompressorLockout.locked`` (minutes in state < the minimum of the
-        present state), by a table lookup on the AC state (tested equal)."""
-        need = self._lock_need.take(self.ac_on.view(np.uint8))    # min_off / min_on per home
-        return self.minutes_in_state < need
+        present state): with ``lock_left = need - minutes_in_state``, that is ``lock_left > 0``
+        (tested equal)."""
+        return self._lock_left_min > self._lock_zero
+
+    def _pv_change_table(self, d: DayData) -> np.ndarray:
+        """(T, n) pv - pv_prev of the built-in reward's PV at every minute (pv_prev = pv at
+        minute 0), exactly the difference the reward would take; cached per day."""
+        if self._pv_change_of is d:
+            return self._pv_change
+        pv = d.pv_signal_home_major if self._reward_form.form.pv == "signal" else d.pv_fraction_home_major
+        out = np.empty((STEPS_PER_DAY, self.n_homes))
+        out[0] = pv[:, 0] - pv[:, 0]
+        np.subtract(pv[:, 1:STEPS_PER_DAY].T, pv[:, :STEPS_PER_DAY - 1].T, out=out[1:])
+        return out
+
+    def _obs_views(self) -> None:
+        """Views of the observation columns written each step (of the present `obs`)."""
+        obs = self.obs
+        self._obs_t_in, self._obs_v_bus = obs[:, ob.T_IN], obs[:, ob.V_BUS]
+        self._obs_ac_on, self._obs_locked = obs[:, ob.AC_ON], obs[:, ob.LOCKED]
+        self._obs_exo_cols = obs[:, OBS_EXOGENOUS]
 
     def _write_observation(self) -> None:
-        m = self.minute
-        obs = self.obs
-        t = self.t_air_c - ob.T_MIN_C if ob.T_MIN_C else self.t_air_c   # x - 0.0 == x exactly
-        # clipped in float64 and cast into the float32 column by the ufunc itself (one call)
-        _CLIP_UFUNC(t / self._t_span, 0.0, 1.0, out=obs[:, ob.T_IN])
-        obs[:, OBS_EXOGENOUS] = self._obs_exo[m].take(self._obs_group, axis=0)  # t_out, PV, time
-        obs[:, ob.AC_ON] = self.ac_on
-        self._locked = locked = self.locked()
-        obs[:, ob.LOCKED] = locked
-        # elementwise on the 14 load voltages, then gathered: the same values as on the homes'
-        v = self._v_load_pu - ob.V_MIN_PU
-        v /= self._v_span
-        _CLIP_UFUNC(v.take(self.load_index), 0.0, 1.0, out=obs[:, ob.V_BUS])
+        """The observation's per-step fields (observation.py's normalizations, same values)."""
+        norm, t, v = self._norm, self._norm_t, self._norm_v    # (2, n), its rows t_in, v_bus
+        t_air = self.t_air_c if self._t_min is None else self.t_air_c - self._t_min
+        np.divide(t_air, self._t_span, out=t)
+        np.subtract(self.v_home_pu, self._v_min, out=v)
+        np.divide(v, self._v_span, out=v)
+        _CLIP_UFUNC(norm, self._clip_lo, self._clip_hi, out=norm)   # in float64, then cast to float32
+        np.copyto(self._obs_t_in, t)
+        np.copyto(self._obs_v_bus, v)
+        np.copyto(self._obs_exo_cols, self._obs_exo[self.minute].take(self._obs_group, axis=0))
+        np.copyto(self._obs_ac_on, self.ac_on)
+        self._locked = locked = np.greater(self._lock_left_min, self._lock_zero)   # = locked()
+        np.copyto(self._obs_locked, locked)
 
     def step(self, requested_on: np.ndarray) -> None:
         """Simulate one minute with the requested AC states (n,) bool.
@@ -279,20 +354,18 @@ class CoSimulation:
         rec = self.record
         if rec is None:
             raise ResetNeeded("no episode: call reset() (successfully) before step()")
-        d = self.data
         m = self.minute
         k = self.steps_done
         ac_prev = self.ac_on
         # == CompressorLockout.apply(requested_on, ac_prev, minutes_in_state) (tested equal),
         # reusing the lockout flag already computed for the observation
         # (written straight into this step's record rows, never overwritten in the episode)
-        requested_on = np.asarray(requested_on, dtype=bool)
-        overridden = np.not_equal(requested_on, ac_prev, out=rec.overridden[k])
-        overridden &= self._locked
+        if type(requested_on) is not np.ndarray or requested_on.dtype is not _BOOL:
+            requested_on = np.asarray(requested_on, dtype=bool)
+        switched = np.not_equal(requested_on, ac_prev)
+        overridden = np.bitwise_and(switched, self._locked, out=rec.overridden[k])
         applied = np.bitwise_xor(requested_on, overridden, out=rec.ac_on[k])  # overridden keep ac_prev
-        # minutes in state: +step, or step after a switch (int arithmetic: old * 0 + step)
-        minutes_in_state = self.minutes_in_state * (applied == ac_prev)
-        minutes_in_state += self._step_min
+        switched ^= overridden                                    # the homes that do switch
         # the homes propose the state after the minute (ETP: the exact thermal step, one
         # selection); committed below only once the feeder solved
         state, hvac_kw, feeder_kw = self.homes.step(self._home_day, self.home_state, applied, m)
@@ -301,7 +374,7 @@ class CoSimulation:
         feeder = self.feeder
         try:
             # inputs validated once per day (precompute_day) and built here: skip the checks
-            feeder.step(residential_kw, d.pv_kw[m], validate=False)
+            feeder.step(residential_kw, self.data.pv_kw[m], validate=False)
         except FeederError as exc:
             if not self.homes.retry_safe:      # the homes already moved: the episode is over
                 self.record = None
@@ -309,33 +382,31 @@ class CoSimulation:
                                   "cannot be rolled back: reset() needed)", step=m) from exc
             raise FeederError(f"{exc.cause} (day {self.day}, episode step {k}; the homes were "
                               "not advanced)", step=m) from exc
-        # commit the new state
+        # commit the new state; the lockout counts down, a home that switched starts over
+        left = self._lock_left_min
+        np.subtract(left, self._lock_step, out=left)
+        if self._lock_symmetric:
+            np.copyto(left, self._lock_restart, where=switched)
+        else:
+            np.copyto(left, self._lock_need.take(applied.view(np.uint8)) - self._lock_step, where=switched)
         self.home_state, self.t_air_c = state, t_air
         self.ac_on = applied
-        self.minutes_in_state = minutes_in_state
         self.overridden = overridden
         self.comfort_violation_c = viol = comfort_distance_c(t_air, self.comfort_low_c,
                                                              self.comfort_high_c)
         self._v_load_pu = v_load = feeder.load_voltages_pu()
-        self.v_home_pu = v_load.take(self.load_index)
-        ri = self.reward_inputs
-        ri.ac_on_prev = ri.ac_on
-        ri.ac_on = applied.astype(np.float64)
-        prev = m - 1 if m > 0 else 0
-        ri.pv_fraction = self._pvf_home[:, m]
-        ri.pv_fraction_prev = self._pvf_home[:, prev]
-        ri.pv_signal = self._pvs_home[:, m]
-        ri.pv_signal_prev = self._pvs_home[:, prev]
-        ri.comfort_violation_c = viol
-        ri.v_bus_pu = self.v_home_pu
-        rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
-        if rewards.shape != applied.shape:   # a scalar (checked at reset)
-            rewards = np.full(self.n_homes, float(rewards))
+        self.v_home_pu = v_home = v_load.take(self.load_index)
+        if self._reward_form is not None:
+            u = applied.astype(np.float64)
+            self._u_prev = u_prev = self._u
+            self._u = u
+            rewards = self._reward_form(u, u_prev, self._pv_change[m], viol, v_home)
+        else:
+            rewards = self._custom_reward(applied, m)
         self.rewards = rewards
         self.reward_mean = float(_SUM_REDUCE(rewards)) / self.n_homes   # == rewards.sum()
 
-        rec.minute[k] = m
-        feeder.read_into(rec.node_v_pu[k], rec.tap_positions[k + 1], rec.capacitor_states[k])
+        feeder.read_into(rec.node_v_pu[k], rec.tap_positions[k + 1])
         rec.residential_kw[k] = residential_kw
         rec.t_air_c[k] = t_air
         rec.hvac_kw[k] = hvac_kw
@@ -345,8 +416,27 @@ class CoSimulation:
         self.minute = m + 1
         self._write_observation()
 
+    def _custom_reward(self, applied: np.ndarray, m: int) -> np.ndarray:
+        """A custom reward function on this minute's :class:`RewardInputs` (filled in place)."""
+        ri = self._reward_inputs
+        ri.ac_on_prev = ri.ac_on
+        ri.ac_on = applied.astype(np.float64)
+        prev = m - 1 if m > 0 else 0
+        ri.pv_fraction = self._pvf_home[:, m]
+        ri.pv_fraction_prev = self._pvf_home[:, prev]
+        ri.pv_signal = self._pvs_home[:, m]
+        ri.pv_signal_prev = self._pvs_home[:, prev]
+        ri.comfort_violation_c = self.comfort_violation_c
+        ri.v_bus_pu = self.v_home_pu
+        rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
+        if rewards.shape != applied.shape:   # a scalar (checked at reset)
+            rewards = np.full(self.n_homes, float(rewards))
+        self._u_prev, self._u = ri.ac_on_prev, ri.ac_on
+        return rewards
+
 
 _SUM_REDUCE = np.add.reduce
+_BOOL = np.dtype(bool)
 
 
 try:

@@ -85,49 +85,42 @@ class _Batch:
         circuit.ActiveClass.Name = element_names[0] if element_names else ""
         props = [p.lower() for p in circuit.ActiveCktElement.AllPropertyNames] if element_names else []
         self.prop_index = props.index(prop.lower()) + 1 if element_names else 0
-        # Two staging buffers used in turn: `values` holds what OpenDSS has now, `previous`
-        # what it had before the last set (restored after a failed step), without a copy.
-        self._buffers = (np.zeros(self.n), np.zeros(self.n))                 # (n,) each
-        self._buffers_c = tuple(self._ffi.from_buffer("double[]", b) for b in self._buffers)
-        self._current = 0
+        self._buffer = np.zeros(self.n)                                     # (n,) staging
+        self._buffer_c = self._ffi.from_buffer("double[]", self._buffer)
         self._int_out, self._int_dims = self._ffi.new("int32_t**"), self._ffi.new("int32_t[4]")
-
-    @property
-    def values(self) -> np.ndarray:
-        """(n,) values of the last set (the property's present value in OpenDSS)."""
-        return self._buffers[self._current]
-
-    @property
-    def previous(self) -> np.ndarray:
-        """(n,) values before the last set."""
-        return self._buffers[1 - self._current]
+        self._int_seen, self._int_view = None, None      # the C-API int buffer as an array
 
     def set(self, values: np.ndarray) -> None:
         """Set the property of every element from `values` (copied into a staging buffer)."""
-        i = 1 - self._current
-        np.copyto(self._buffers[i], values)
-        self._lib.Batch_Float64Array(self.ptr, self.n, self.prop_index, 0, self._buffers_c[i], 0)
-        self._current = i
+        np.copyto(self._buffer, values)
+        self._lib.Batch_Float64Array(self.ptr, self.n, self.prop_index, 0, self._buffer_c, 0)
+
+    def set_from(self, values_c) -> None:
+        """Set the property of every element from `values_c`, a cffi ``double *`` to n values
+        that the caller keeps alive (no copy)."""
+        self._lib.Batch_Float64Array(self.ptr, self.n, self.prop_index, 0, values_c, 0)
 
     def get_int(self, prop_index: int, out: np.ndarray | None = None) -> np.ndarray:
         """(n,) int64 value of an integer property of every element (written into `out` if
         given, else a new array). The C-API result buffer is kept between calls (the
-        C-API reuses it while its capacity, dims[1], suffices) and freed by `dispose`."""
+        C-API reuses it while its capacity, dims[1], suffices), and so is its array view
+        while the buffer stays where it is; freed by `dispose`."""
         ptr, dims = self._int_out, self._int_dims
         self._lib.Batch_GetInt32(ptr, dims, self.ptr, self.n, prop_index)
-        raw = np.frombuffer(self._ffi.buffer(ptr[0], dims[0] * 4), dtype=np.int32)
+        if ptr[0] != self._int_seen or dims[0] != self.n:      # moved (or first call): new view
+            self._int_seen = ptr[0]
+            self._int_view = np.frombuffer(self._ffi.buffer(ptr[0], dims[0] * 4), dtype=np.int32)
         if out is None:
-            res = raw.astype(np.int64)
-        else:
-            res = out
-            np.copyto(out, raw)
-        return res
+            return self._int_view.astype(np.int64)
+        np.copyto(out, self._int_view)
+        return out
 
     def dispose(self) -> None:
         if self.ptr is not None:
             self._lib.Batch_Dispose(self.ptr)
             self.ptr = None
         if self._int_out is not None:
+            self._int_seen, self._int_view = None, None
             if self._int_out[0] != self._ffi.NULL:
                 self._lib.DSS_Dispose_PInteger(self._int_out)
             self._int_out = None
@@ -171,6 +164,7 @@ class Feeder:
         self._lib = self._dss._api_util.lib  # noqa: SLF001
         self._ffi = self._dss._api_util.ffi  # noqa: SLF001
         self._gr_ptr, self._gr_cnt = self._dss._api_util.gr_float64_pointers  # noqa: SLF001
+        self._converged = self._lib.Solution_Get_Converged
 
         self.node_names: tuple[str, ...] = tuple(n.lower() for n in self._circuit.AllNodeNames)
         self.bus_names: tuple[str, ...] = tuple(dict.fromkeys(n.split(".")[0] for n in self.node_names))
@@ -206,8 +200,11 @@ class Feeder:
         self._power = (0.0, 0.0)
         self._losses_kw = 0.0
         # What the last reset settled on and every step since (rows), to re-run after a failure.
+        # The rows are also what OpenDSS is set from (C pointers to them, `_history_pointers`).
         self._hist_res = np.zeros((STEPS_PER_DAY, n_load))                # (rows, n_loads)
         self._hist_pv = np.zeros((STEPS_PER_DAY, n_pv))                   # (rows, n_pv)
+        self._history_pointers()
+        self._gr_seen, self._gr_view = None, None    # the GR buffer as an array, while it stays
         self._reset_inputs = (np.zeros(n_load), np.zeros(n_pv))
         self._start_step = 0
         self._needs_reset = True
@@ -265,7 +262,10 @@ class Feeder:
         per-call array wrapping); DSS errors are raised once at the end, as those would."""
         lib, ptr, cnt = self._lib, self._gr_ptr, self._gr_cnt
         lib.Circuit_Get_AllBusVmagPu_GR()
-        np.copyto(self._v_pu, np.frombuffer(self._ffi.buffer(ptr[0], cnt[0] * 8), np.float64))
+        if ptr[0] != self._gr_seen or cnt[0] != self._v_pu.shape[0]:   # moved: a new view
+            self._gr_seen = ptr[0]
+            self._gr_view = np.frombuffer(self._ffi.buffer(ptr[0], cnt[0] * 8), np.float64)
+        np.copyto(self._v_pu, self._gr_view)
         self._regs.get_int(self._regs.prop_index, out=self._taps)   # in place (copied out)
         lib.Circuit_Get_TotalPower_GR()           # kW, kvar flowing *into* the source: negative
         self._power = (-ptr[0][0], -ptr[0][1])
@@ -350,8 +350,14 @@ class Feeder:
         else:
             res, pv = residential_kw, pv_kw
         k = self.step_count
-        self._loads.set(res)
-        self._pvs.set(pv)
+        i = k - self._start_step
+        if i >= self._hist_res.shape[0]:
+            self._grow_history()
+        # recorded first (for a retry), and OpenDSS is set from the recorded rows
+        np.copyto(self._hist_res[i], res)
+        np.copyto(self._hist_pv[i], pv)
+        self._loads.set_from(self._hist_res_c + i * self._loads.n)
+        self._pvs.set_from(self._hist_pv_c + i * self._pvs.n)
         try:
             self._solve(k)
             self._read_state()
@@ -365,11 +371,6 @@ class Feeder:
             err = FeederError(str(exc), k)
             self._restore(err)
             raise err from exc
-        i = k - self._start_step
-        if i >= self._hist_res.shape[0]:
-            self._grow_history()
-        self._hist_res[i] = self._loads.values
-        self._hist_pv[i] = self._pvs.values
         self.step_count = k + 1
 
     def voltages_pu(self) -> np.ndarray:
@@ -388,13 +389,15 @@ class Feeder:
         """(n_caps,) 1 = bank in service, 0 = out (the IEEE caps are fixed: always 1)."""
         return self._caps.copy()
 
-    def read_into(self, v_pu: np.ndarray, taps: np.ndarray, caps: np.ndarray) -> None:
-        """Copy `voltages_pu()`, `tap_positions()` and `capacitor_states()` into the given
-        arrays (shapes (n_nodes,), (n_regs,), (n_caps,)), e.g. rows of a preallocated record,
-        without making new arrays."""
+    def read_into(self, v_pu: np.ndarray, taps: np.ndarray, caps: np.ndarray | None = None) -> None:
+        """Copy `voltages_pu()`, `tap_positions()` and (if `caps` is given)
+        `capacitor_states()` into the given arrays (shapes (n_nodes,), (n_regs,), (n_caps,)),
+        e.g. rows of a preallocated record, without making new arrays. The capacitor states
+        are read at `reset` only (fixed over an episode)."""
         np.copyto(v_pu, self._v_pu)
         np.copyto(taps, self._taps)
-        np.copyto(caps, self._caps)
+        if caps is not None:
+            np.copyto(caps, self._caps)
 
     def substation_power(self) -> tuple[float, float]:
         """(p_kw, q_kvar) delivered by the source into the feeder at the last solved step."""
@@ -479,6 +482,13 @@ class Feeder:
     def _grow_history(self) -> None:
         self._hist_res = np.concatenate([self._hist_res, np.zeros_like(self._hist_res)])
         self._hist_pv = np.concatenate([self._hist_pv, np.zeros_like(self._hist_pv)])
+        self._history_pointers()
+
+    def _history_pointers(self) -> None:
+        """C ``double *`` to the history arrays (row i starts at + i * n); the arrays are kept."""
+        ffi = self._ffi
+        self._hist_buffers = tuple(ffi.from_buffer("double[]", h) for h in (self._hist_res, self._hist_pv))
+        self._hist_res_c, self._hist_pv_c = (ffi.cast("double *", b) for b in self._hist_buffers)
 
     def _time_mode(self) -> None:
         """Daily solution mode, one step of STEP_MINUTES per Solve, controls in TIME mode."""
@@ -510,5 +520,5 @@ class Feeder:
             self._solution.Solve()
         except DSSException as exc:
             raise FeederError(str(exc), step) from exc
-        if not self._solution.Converged:
+        if not self._converged():     # Solution.Converged without its wrapper (errors: Solve's)
             raise FeederError("power flow did not converge", step)

@@ -142,6 +142,63 @@ def grid_reward(inputs: RewardInputs) -> np.ndarray:
     return -(objective_of(inputs, pv="fraction", comfort="linear") + W_VOLTAGE * deviation)
 
 
+@dataclass(frozen=True)
+class RewardForm:
+    """What a built-in reward is made of, for :class:`FormReward` (the environments'
+    per-step path: no :class:`RewardInputs`, the PV change of every minute precomputed)."""
+
+    pv: str                          # "fraction" | "signal": which PV the tracking term follows
+    comfort: str                     # "linear" | "squared"
+    voltage_weight: float = 0.0      # W_VOLTAGE for ``grid``, else 0 (no voltage term)
+
+
+class FormReward:
+    """The built-in reward `form` for `n` homes, stepped without :class:`RewardInputs`: bit
+    for bit what its function gives on the same inputs (tested), in fewer array operations
+    (each weight an (n,) array: an array operand is cheaper than a Python scalar).
+
+    ``__call__(u, u_prev, pv_change, violation_c, v_bus_pu) -> (n,)`` with `u`, `u_prev` (n,)
+    float 0/1 AC state now and before, `pv_change` (n,) = pv − pv_prev of the form's PV
+    (exactly that difference), `violation_c` and `v_bus_pu` (n,). Minus the objective is summed
+    with the weights negated: IEEE rounding is symmetric in sign, so −(a + b + c) equals
+    ((−a) − b) − c exactly, signed zeros included."""
+
+    def __init__(self, form: RewardForm, n: int):
+        w = PAPER_WEIGHTS
+        self.form = form
+        self._squared = check_comfort_form(form.comfort) == "squared"
+        self._neg_w2 = np.full(n, -w.pv_tracking)                    # (n,) each
+        self._w1 = np.full(n, w.control)
+        self._wc = np.full(n, w.comfort)
+        self._one = np.ones(n)
+        self._ansi_span = np.full(n, ANSI_HIGH_PU - 1.0)
+        self._wv = np.full(n, form.voltage_weight) if form.voltage_weight else None
+        self._e, self._p = np.zeros(n), np.zeros(n)                # work space
+
+    def __call__(self, u: np.ndarray, u_prev: np.ndarray, pv_change: np.ndarray,
+                 violation_c: np.ndarray, v_bus_pu: np.ndarray) -> np.ndarray:
+        e, p = self._e, self._p
+        np.subtract(u, u_prev, out=e)                              # u − u_prev
+        np.subtract(pv_change, e, out=e)                           # tracking error
+        np.multiply(e, e, out=e)
+        np.multiply(e, self._neg_w2, out=e)                        # −W2·e²
+        np.multiply(u, self._w1, out=p)
+        np.subtract(e, p, out=e)                                   # −(W1·u + W2·e²)
+        if self._squared:
+            np.multiply(violation_c, violation_c, out=p)
+            np.multiply(p, self._wc, out=p)
+        else:
+            np.multiply(violation_c, self._wc, out=p)
+        if self._wv is None:
+            return np.subtract(e, p)                               # −(... + W_COMFORT·c(v))
+        np.subtract(e, p, out=e)
+        np.subtract(v_bus_pu, self._one, out=p)                    # grid: W_VOLTAGE·|v − 1| / (ANSI − 1)
+        np.abs(p, out=p)
+        np.divide(p, self._ansi_span, out=p)
+        np.multiply(p, self._wv, out=p)
+        return np.subtract(e, p)
+
+
 REWARDS: dict[str, RewardFn] = {
     "linear_comfort": linear_comfort_reward,
     "linear_comfort_pv_signal": linear_comfort_pv_signal_reward,
@@ -149,6 +206,15 @@ REWARDS: dict[str, RewardFn] = {
     "grid": grid_reward,
 }
 """Built-in reward functions by name."""
+
+REWARD_FORMS: dict[RewardFn, RewardForm] = {
+    linear_comfort_reward: RewardForm("fraction", "linear"),
+    linear_comfort_pv_signal_reward: RewardForm("signal", "linear"),
+    dpc_objective_reward: RewardForm("signal", "squared"),
+    grid_reward: RewardForm("fraction", "linear", W_VOLTAGE),
+}
+"""The form of every built-in reward function (the environments step them by
+:class:`FormReward`; a custom callable gets :class:`RewardInputs`)."""
 
 DEFAULT_REWARD: str = "linear_comfort"
 """The environments' default reward."""

@@ -13,8 +13,14 @@ from gridhvac_env.observation import OBS_DIM
 from gridhvac_env.scenarios import check_reset_options
 
 _MAX_REDUCE = np.maximum.reduce
-_UNSIGNED = {np.dtype(f"int{b}"): np.dtype(f"uint{b}") for b in (8, 16, 32, 64)}
-"""Native signed integer dtype -> the unsigned one of its size (the fast path's view)."""
+_COUNT_NONZERO = np.count_nonzero
+_FAST_ACTION_VIEW: dict[np.dtype, np.dtype | None] = {
+    **{np.dtype(f"int{b}"): np.dtype(f"uint{b}") for b in (8, 16, 32, 64)},
+    **{np.dtype(f"uint{b}"): np.dtype(f"uint{b}") for b in (8, 16, 32, 64)},
+    np.dtype(bool): None,
+}
+"""Native integer dtypes -> the unsigned view of the fast path (signed -1 becomes huge); bool:
+no check. Other dtypes and byte orders are not keys (checked by value)."""
 
 
 class GridHVACEnv(GridHVACBase, gymnasium.Env):
@@ -105,6 +111,7 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
         self.possible_agents: list[str] = list(self.core.population.names)
         self.n_agents = n
         self.action_space = spaces.MultiBinary(n)
+        self._action_shape = (n,)
         self.observation_space = spaces.Box(0.0, 1.0, (n, OBS_DIM), dtype=np.float32)
 
     __init__.__signature__ = config_signature()  # type: ignore[attr-defined]
@@ -117,23 +124,26 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
         return self.core.obs.copy(), self._info()
 
     def step(self, action):
-        self._check_can_step()
-        self.core.step(self._check_action(action))
-        truncated = self.core.done
+        c = self.core
+        if c.record is None or c.steps_done >= c.episode_minutes:
+            self._check_can_step()                       # raises, naming why
+        c.step(self._check_action(action))
+        truncated = c.steps_done >= c.episode_minutes    # == c.done
         info = self._info()
         if truncated:
             info["metrics"] = self.metrics()
-        return self.core.obs.copy(), self.core.reward_mean, False, truncated, info
+        return c.obs.copy(), c.reward_mean, False, truncated, info
 
     def _check_action(self, action: Any) -> np.ndarray:
-        if (isinstance(action, np.ndarray) and action.dtype.kind in "biu"
-                and action.dtype.isnative and action.shape == (self.n_agents,)):
-            # fast path, native 0/1 integer arrays: viewed as unsigned, -1 becomes huge
-            if action.dtype.kind == "b":
+        if type(action) is np.ndarray and action.shape == self._action_shape:
+            # fast path, native integer (0/1 checked on the unsigned view) and bool arrays
+            view = _FAST_ACTION_VIEW.get(action.dtype, action)
+            if view is None:
                 return action
-            unsigned = action.view(_UNSIGNED.get(action.dtype, action.dtype))
-            if _MAX_REDUCE(unsigned) <= 1:
-                return unsigned.astype(bool)
+            if view is not action:
+                unsigned = action.view(view)
+                if _MAX_REDUCE(unsigned) <= 1:
+                    return unsigned.astype(bool)
         # every other dtype and byte order: checked by value
         try:
             values = np.asarray(action)
@@ -146,13 +156,14 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
 
     def _info(self) -> dict[str, Any]:
         c = self.core
+        overridden = c.overridden
         return {
             "day": c.day,
             "minute": c.minute,
             "step": c.steps_done,
             "comfort_violation_c": c.comfort_violation_c,   # fresh arrays every step
-            "overridden": c.overridden,
-            "n_overridden": int(np.count_nonzero(c.overridden)),
+            "overridden": overridden,
+            "n_overridden": int(_COUNT_NONZERO(overridden)),
         }
 
 
