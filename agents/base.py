@@ -20,6 +20,17 @@ observation's rows), or ``cls()`` if its constructor takes no argument; the obje
 ``act`` (dict form) or is a :class:`BatchAgent` with ``act_array``; ``reset(seed)`` is
 optional. :class:`Agent` below is that dict form as a typing Protocol (an ``isinstance``
 check against it only looks for the two method names; the registry checks what matters).
+
+Every agent belongs to one leaderboard *track* (:data:`TRACKS`), declared as the class
+attribute ``track`` (default ``"autonomous"``; :func:`agent_track` reads it):
+
+* ``autonomous``: each home's action depends only on its own observation rows and its own
+  ``HomeInfo`` (a home's thermostat: deadband, DPC, PPO, ``slotted``);
+* ``coordinated``: one controller per feeder load sees the observations of all the load's
+  homes (``HomeInfo.load`` groups them) and decides for them together (``coordinator``).
+
+Privileged agents that read the simulator (the MPC oracle) are neither: the leaderboard lists
+them apart as oracles and never ranks them.
 """
 
 from __future__ import annotations
@@ -30,7 +41,12 @@ import numpy as np
 
 from gridhvac_env.types import HomeInfo  # re-exported: the env and the agents share the nameplate
 
-__all__ = ["Agent", "BatchAgent", "HomeInfo"]
+__all__ = ["TRACKS", "Agent", "BatchAgent", "HomeInfo", "agent_track"]
+
+AUTONOMOUS = "autonomous"
+COORDINATED = "coordinated"
+TRACKS: tuple[str, ...] = (AUTONOMOUS, COORDINATED)
+"""The tracks an agent may declare (module docstring)."""
 
 
 @runtime_checkable
@@ -53,6 +69,10 @@ class BatchAgent:
         The homes in the order of the environment's ``possible_agents`` (and of the rows of
         the Gymnasium observation array).
     """
+
+    track: str = AUTONOMOUS
+    """The leaderboard track (:data:`TRACKS`): a subclass whose homes decide together sets
+    ``"coordinated"``."""
 
     def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...]):
         self.homes: tuple[HomeInfo, ...] = tuple(homes)
@@ -97,6 +117,16 @@ class BatchAgent:
         if obs.ndim == 3:
             return np.stack([self.act_array(o) for o in obs]).astype(np.int64), None
         return np.asarray(self.act_array(obs)).astype(np.int64), None
+
+
+def agent_track(agent: object) -> str:
+    """The track (:data:`TRACKS`) an agent class or object declares (``track`` attribute;
+    ``"autonomous"`` when it has none); ValueError for any other value."""
+    track = getattr(agent, "track", AUTONOMOUS)
+    if track not in TRACKS:
+        name = agent.__name__ if isinstance(agent, type) else type(agent).__name__
+        raise ValueError(f"{name}.track is {track!r}; an agent declares one of {', '.join(TRACKS)}")
+    return track
 
 
 def as_array_policy(agent: Agent, agent_ids: tuple[str, ...]):

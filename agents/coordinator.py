@@ -22,8 +22,9 @@ Predictions use each home's own heating and cooling rates, learned from its last
 (exponential average). A home inside its compressor lockout (observation column ``locked``)
 is never asked to switch. The AC power of a home is its archetype's nameplate (public, like
 ``HomeInfo.weight``) at the observed outdoor temperature, times its weight; the PV of a
-load is its PV fraction (observed) times the PV nameplate of the load (``pv_kw_by_load``,
-by default the feeder table's, see :func:`feeder_pv_kw`).
+load is its PV fraction (observed) times the PV nameplate of the load (``pv_kw_by_load``; by
+default the table of the feeder the homes' loads belong to, :func:`feeder_of_loads` and
+:func:`feeder_pv_kw`: published input data, like ``HomeInfo``, so it works on any shipped feeder).
 
 The parameters were chosen on training days (never the evaluation days); see
 docs/controllers.md for the measured effect of each.
@@ -32,26 +33,48 @@ docs/controllers.md for the measured effect of each.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from gridhvac_env.agents.base import BatchAgent, HomeInfo
+from gridhvac_env.agents.base import COORDINATED, BatchAgent, HomeInfo
 from gridhvac_env.homes import archetype_params, capacity_multiplier, eir_multiplier
 from gridhvac_env.observation import (AC_ON, COMFORT_HIGH, COMFORT_LOW, LOCKED, OBS_DIM, PV_FRACTION,
                                       T_IN, T_OUT, denormalize_temperature)
+from gridhvac_env.types import FeederSpec
+
+FEEDER_PV = "feeder"
+"""``pv_kw_by_load`` default: the PV nameplate of the feeder table the homes' loads are in."""
 
 MIN_RATE_C_PER_MIN = 1e-4
 """Heating/cooling rates below this (°C/min) count as unknown: no prediction from them."""
 
 
-def feeder_pv_kw(feeder: str) -> dict[str, float]:
-    """PV nameplate (kW, all PV systems of the load) of every residential load of `feeder`."""
+def feeder_pv_kw(feeder: str | FeederSpec) -> dict[str, float]:
+    """PV nameplate (kW, all PV systems of the load) of every residential load of `feeder`
+    (a shipped feeder's name or its FeederSpec)."""
     from gridhvac_env.feeder_build import load_feeder_tables
 
     t = load_feeder_tables(feeder)
     kw = np.bincount(t.pv_load_index, weights=t.pv_kw_rated, minlength=len(t.load_names))
     return {name: float(v) for name, v in zip(t.load_names, kw)}
+
+
+def feeder_of_loads(loads: Sequence[str]) -> str | None:
+    """The shipped feeder whose residential-load table holds every load of `loads` (else the
+    one holding most of them; None if none holds any). ValueError if several hold them all
+    (then give ``pv_kw_by_load`` explicitly)."""
+    from gridhvac_env.feeder_build import load_feeder_tables
+    from gridhvac_env.paths import feeder_names
+
+    wanted = set(loads)
+    held = {name: len(wanted & set(load_feeder_tables(name).load_names)) for name in feeder_names()}
+    full = [name for name, k in held.items() if k == len(wanted)]
+    if len(full) > 1:
+        raise ValueError(f"the loads {sorted(wanted)[:5]} belong to several feeders ({', '.join(full)}); "
+                         "give pv_kw_by_load (a feeder name or a mapping load -> kW)")
+    best = max(held, key=held.get, default=None)
+    return full[0] if full else (best if best is not None and held[best] > 0 else None)
 
 
 class HomeRates:
@@ -102,8 +125,10 @@ class CoordinatorAgent(BatchAgent):
         A due home past its upper bound by less than this waits even when no partner is
         predicted (the coarse loads of the ``paper`` layout find one more often that way).
     pv_kw_by_load:
-        PV nameplate per load (kW), a feeder name whose table gives it, or None: no PV
-        tracking (target 0). Loads missing from the mapping are not tracked (warning).
+        PV nameplate per load (kW): ``"feeder"`` (default) = the table of the shipped feeder
+        the homes' loads belong to (:func:`feeder_of_loads`); a feeder name or FeederSpec; a
+        mapping load -> kW; or None: no PV tracking (target 0). Loads without a nameplate are
+        not tracked (warning).
     predict_partner:
         Wait for a partner only when one is predicted (False: always wait up to the slack).
     pair_tol:
@@ -113,9 +138,11 @@ class CoordinatorAgent(BatchAgent):
         Weight of the newest minute in the rate averages.
     """
 
+    track = COORDINATED     # one controller per load sees all its homes
+
     def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], hot_slack_c: float = 0.3,
                  cold_slack_c: float = 0.1, early_on_min: float = 5.0, early_off_min: float = 10.0,
-                 blind_hot_c: float = 0.1, pv_kw_by_load: Mapping[str, float] | str | None = "ieee34",
+                 blind_hot_c: float = 0.1, pv_kw_by_load: Mapping[str, float] | FeederSpec | str | None = FEEDER_PV,
                  predict_partner: bool = True, pair_tol: float = 0.25, rate_alpha: float = 0.3):
         super().__init__(homes)
         if not self.homes:
@@ -142,10 +169,16 @@ class CoordinatorAgent(BatchAgent):
         self.pv_kw = self._pv_nameplate(pv_kw_by_load)                              # (L,) or None
         self.reset()
 
-    def _pv_nameplate(self, pv_kw_by_load: Mapping[str, float] | str | None) -> np.ndarray | None:
+    def _pv_nameplate(self, pv_kw_by_load: Mapping[str, float] | FeederSpec | str | None) -> np.ndarray | None:
         if pv_kw_by_load is None:
             return None
-        table = feeder_pv_kw(pv_kw_by_load) if isinstance(pv_kw_by_load, str) else dict(pv_kw_by_load)
+        if isinstance(pv_kw_by_load, str) and pv_kw_by_load == FEEDER_PV:
+            feeder = feeder_of_loads(self.load_names)
+            table = {} if feeder is None else feeder_pv_kw(feeder)
+        elif isinstance(pv_kw_by_load, (str, FeederSpec)):
+            table = feeder_pv_kw(pv_kw_by_load)
+        else:
+            table = dict(pv_kw_by_load)
         missing = [name for name in self.load_names if name not in table]
         if missing:
             warnings.warn(f"CoordinatorAgent: no PV nameplate for loads {missing[:5]}; their PV is "

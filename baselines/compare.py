@@ -1,10 +1,11 @@
-"""Agents × scenarios × paired cells (days × home seeds): run, pair with the base case, tabulate.
+"""Agents × scenarios × paired cells (days × home seeds): run, pair with the references, tabulate.
 
-Every agent runs the same cells (env id, day, home seed, reset seed) as the deadband base
-case through :func:`gridhvac_env.evaluation.run_cell`; :func:`aggregate` gives the mean of
-every metric over the cells and, per metric, the mean paired percent change against the base
-case with its 95 % t interval (:func:`gridhvac_env.evaluation.paired_stats`); the table shows
-both, next to the paper's published changes (:mod:`gridhvac_env.baselines.reference`).
+Every agent runs the same cells (env id, day, home seed, reset seed) as the two references
+(:data:`~gridhvac_env.evaluation.REFERENCE_AGENTS`: the deadband base case and ``dithered``)
+through :func:`gridhvac_env.evaluation.run_cell`; :func:`aggregate` gives the mean of every
+metric over the cells and, per metric and reference, the mean paired percent change with its
+95 % t interval (:func:`gridhvac_env.evaluation.paired_by_reference`); the table shows them,
+next to the paper's published changes (:mod:`gridhvac_env.baselines.reference`).
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ from typing import Any
 import numpy as np
 
 from gridhvac_env.baselines.reference import PAPER_REFERENCE
-from gridhvac_env.evaluation import (BASE_AGENT, Cell, CellRunner, Job, env_id_for, has_metric,
-                                     mean_metrics, metric_value, paired_stats, run_cell, run_cells)
+from gridhvac_env.evaluation import (REFERENCE_AGENTS, Cell, CellRunner, Job, env_id_for,
+                                     has_metric, mean_metrics, metric_value, paired_by_reference, run_cell,
+                                     run_cells)
 from gridhvac_env.scenarios import get_variant
 
 SCENARIOS: tuple[str, ...] = ("nosync", "sync")
@@ -55,26 +57,24 @@ def run_compare_cell(agent_spec: str, cell: Cell, *, progress: bool = False,
     return out
 
 
-def aggregate(per_cell: Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]]) -> dict[str, Any]:
+def aggregate(per_cell: Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]],
+              references: Sequence[str] = REFERENCE_AGENTS) -> dict[str, Any]:
     """{env_id: {agent: {cell label: run}}} (runs with ``metrics``, ``wall_time_s``) -> the
-    compare.json body: per env id and agent the mean metrics over cells, ``paired`` (vs the
-    base case on the same cells) and ``per_cell``."""
+    compare.json body: per env id and agent the mean metrics over cells; ``paired`` =
+    ``{reference: {env_id: {agent: {metric: stats}}}}`` (each agent against each reference
+    that ran, on the same cells); ``per_cell``; ``paper_reference``."""
     out: dict[str, Any] = {}
-    paired: dict[str, Any] = {}
+    paired: dict[str, Any] = {ref: {} for ref in references
+                              if any(ref in agents for agents in per_cell.values())}
     for env_id, agents in per_cell.items():
-        out[env_id], paired[env_id] = {}, {}
-        base = agents.get(BASE_AGENT)
+        out[env_id] = {}
         for agent, cells in agents.items():
-            runs = [cells[c]["metrics"] for c in cells]
-            mean = mean_metrics(runs)
+            mean = mean_metrics([cells[c]["metrics"] for c in cells])
             mean["wall_time_per_day_s"] = float(np.mean([cells[c]["wall_time_s"] for c in cells]))
             out[env_id][agent] = mean
-            if base is not None:
-                if set(cells) != set(base):
-                    raise ValueError(f"{env_id}: {agent} ran cells {sorted(cells)}, the base case "
-                                     f"{sorted(base)}; a paired comparison needs the same cells")
-                keys = [k for k in PAIRED_KEYS if has_metric(runs[0], k)]
-                paired[env_id][agent] = paired_stats(runs, [base[c]["metrics"] for c in cells], keys)
+        metrics = {a: {c: r["metrics"] for c, r in cells.items()} for a, cells in agents.items()}
+        for ref, stats in paired_by_reference(metrics, PAIRED_KEYS, references).items():
+            paired[ref][env_id] = stats
     out["paired"] = paired
     out["per_cell"] = {env_id: {a: {c: r["metrics"] | {"wall_time_s": r["wall_time_s"]} for c, r in cells.items()}
                                 for a, cells in agents.items()} for env_id, agents in per_cell.items()}
@@ -129,18 +129,26 @@ def paired_text(p: Mapping[str, Any] | None, mode: str, fmt: str = "{:.1f}") -> 
     return f"{sign}{fmt.format(abs(mean))}" + (f" ±{fmt.format(ci)}" if _finite(ci) else "")
 
 
+def _references(result: Mapping[str, Any]) -> list[str]:
+    return list(result.get("paired", {}))
+
+
 def format_table(result: Mapping[str, Any], n_cells: int, cell_text: str = "") -> str:
-    """The comparison as plain text: per env id, one column per agent, each value with its mean
-    paired change against the base case ± the 95 % CI half-width, then the paper's changes."""
+    """The comparison as plain text, per env id: one column per agent, each value with its
+    mean paired change against the first reference (the deadband base case) ± the 95 % CI
+    half-width; then the changes against each further reference (``dithered``); then the
+    paper's changes and ours beside them."""
     env_ids = [k for k in result.get("per_cell", {})]
+    refs = _references(result)
     lines = []
     width = 28
     for env_id in env_ids:
         agents = result[env_id]
         names = list(agents)
-        paired = result.get("paired", {}).get(env_id, {})
+        first = refs[0] if refs else None
+        paired = {r: result["paired"][r].get(env_id, {}) for r in refs}
         lines.append(f"\n== {env_id}: mean over {n_cells} cell(s){cell_text}; (paired change vs "
-                     f"{BASE_AGENT} ± 95 % CI, t over cells) ==")
+                     f"{first or 'nothing'} ± 95 % CI, t over cells) ==")
         lines.append(f"{'metric':<34}" + "".join(f"{a:>{width}}" for a in names))
         for label, key, fmt, mode in TABLE_ROWS:
             if not all(has_metric(agents[a], key) for a in names):
@@ -149,35 +157,49 @@ def format_table(result: Mapping[str, Any], n_cells: int, cell_text: str = "") -
             for a in names:
                 x = metric_value(agents[a], key)
                 text = "n/a" if x is None else fmt.format(x)
-                change = paired_text(paired.get(a, {}).get(key), mode, fmt) if a != BASE_AGENT else ""
+                change = paired_text(paired[first].get(a, {}).get(key), mode, fmt) if first else ""
                 if change:
                     text += f" ({change})"
                 cells.append(f"{text:>{width}}")
             lines.append(f"{label:<34}" + "".join(cells))
-        ref = result.get("paper_reference", {}).get(env_id)
-        if ref:
-            lines.append("paper (DPC vs base): " + ", ".join(
-                f"{k.replace('_pct', '')} {v:+.0f}%" for k, v in ref.items()))
-            keys = {"net_energy_pct": "net_energy_kwh", "vfi_pct": "vfi_mean", "taps_pct": "tap_changes_total"}
-            for agent, stats in paired.items():
-                if agent == BASE_AGENT:
+        for ref in refs[1:]:
+            others = [a for a in names if a != ref]
+            lines.append(f"-- {env_id}: paired change vs {ref} ± 95 % CI --")
+            lines.append(f"{'metric':<34}" + "".join(f"{a:>{width}}" for a in others))
+            for label, key, fmt, mode in TABLE_ROWS:
+                if not mode or not all(has_metric(agents[a], key) for a in names):
                     continue
-                parts = [f"{k.replace('_pct', '')} {paired_text(stats.get(keys[k]), 'pct') or 'n/a'}"
-                         for k in ref if k in keys]
-                lines.append(f"ours  ({agent} vs base):".ljust(21) + ", ".join(parts))
+                lines.append(f"{label:<34}" + "".join(
+                    f"{paired_text(paired[ref].get(a, {}).get(key), mode, fmt) or 'n/a':>{width}}" for a in others))
+        ref_numbers = result.get("paper_reference", {}).get(env_id)
+        if ref_numbers:
+            lines.append("paper (DPC vs base): " + ", ".join(
+                f"{k.replace('_pct', '')} {v:+.0f}%" for k, v in ref_numbers.items()))
+            keys = {"net_energy_pct": "net_energy_kwh", "vfi_pct": "vfi_mean", "taps_pct": "tap_changes_total"}
+            for ref in refs:
+                for agent, stats in paired[ref].items():
+                    parts = [f"{k.replace('_pct', '')} {paired_text(stats.get(keys[k]), 'pct') or 'n/a'}"
+                             for k in ref_numbers if k in keys]
+                    lines.append(f"ours  ({agent} vs {ref}):".ljust(21) + ", ".join(parts))
     return "\n".join(lines)
+
+
+def comparison_order(agents: Sequence[str], references: Sequence[str] = REFERENCE_AGENTS) -> list[str]:
+    """The references first (in their order), then the other agents (duplicates dropped)."""
+    return list(dict.fromkeys([*references, *agents]))
 
 
 def run_comparison(agents: Sequence[str], cells: Sequence[Cell], *, progress: bool = True,
                    keep_first_timeseries: bool = True,
                    on_cell: Callable[[str, Cell, dict[str, Any]], None] | None = None,
                    runner: CellRunner | None = None) -> tuple[dict, dict]:
-    """Run every agent (the base case first) on every cell, through `runner` (default: serially
-    here, with a progress bar if `progress`; a given runner's own ``progress`` applies). Returns
+    """Run every agent on every cell (in the order given: :func:`comparison_order` puts the
+    references first), through `runner` (default: serially here, with a progress bar if
+    `progress`; a given runner's own ``progress`` applies). Returns
     (per_cell runs ``{env_id: {agent: {label: run}}}``, first cell of each env id ``{env_id:
     {agent: {"metrics", "timeseries"}}}`` for the figures); `on_cell(agent, cell, run)` is called
     for every run, in job order, once all have run."""
-    order = [BASE_AGENT] + [a for a in agents if a != BASE_AGENT]
+    order = list(dict.fromkeys(agents))
     first_label: dict[str, str] = {}
     for cell in cells:
         first_label.setdefault(cell.env_id, cell.label)

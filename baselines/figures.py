@@ -100,3 +100,50 @@ def save_comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]], out
 def _panel(ts) -> str:
     """The feeder's panel load of a time series, as a file-name part (lower case)."""
     return plots.safe_name(str(ts.attrs["panel_load"]).lower())
+
+
+def plot_challenge(result: dict[str, Any]) -> Figure:
+    """The challenge at a glance: per (scenario, layout) group, each agent's mean paired VFI
+    and tap change vs the deadband base case (%, bars) with their 95 % CIs, and the targets
+    (−20 % VFI, −14 % taps; the −40 % VFI moonshot dotted). Needs compare.json's
+    ``challenge`` block."""
+    from gridhvac_env.baselines.challenge import MOONSHOT, TARGETS
+    from gridhvac_env.evaluation import BASE_AGENT
+
+    groups = result["challenge"]["groups"]
+    agents = [a for a in result["config"]["agents"] if a != BASE_AGENT]
+    paired = result["paired"].get(BASE_AGENT, {})
+    bounds = {t.metric: t.bound for t in TARGETS if t.reference == BASE_AGENT and t.stat == "pct"}
+    fig = Figure(figsize=(11, 2.2 + 0.55 * len(agents) * len(groups) / 2), layout="constrained")
+    axes = fig.subplots(2, (len(groups) + 1) // 2, sharex=True, squeeze=False).ravel()
+    y = np.arange(len(agents))
+    for ax, (group, env_id) in zip(axes, groups.items()):
+        for k, (metric, label) in enumerate((("vfi_mean", "VFI"), ("tap_changes_total", "tap changes"))):
+            stats = [paired.get(env_id, {}).get(a, {}).get(metric, {}) for a in agents]
+            mean = np.array([np.nan if s.get("mean_pct") is None else s["mean_pct"] for s in stats], dtype=float)
+            ci = np.array([np.nan if s.get("ci95_pct") is None else s["ci95_pct"] for s in stats], dtype=float)
+            ax.barh(y + (k - 0.5) * 0.38, mean, height=0.36, xerr=np.nan_to_num(ci), color=f"C{k}",
+                    capsize=2, label=f"{label} (target {bounds[metric]:+.0f} %)")
+            ax.axvline(bounds[metric], color=f"C{k}", ls="--", lw=1)
+        ax.axvline(MOONSHOT[0].bound, color="black", ls=":", lw=1, label=f"moonshot VFI {MOONSHOT[0].bound:+.0f} %")
+        ax.axvline(0.0, color="gray", lw=0.6)
+        ax.set_yticks(y, agents, fontsize=8)
+        ax.invert_yaxis()
+        ax.set_title(f"{group.replace('/', ', ')} ({env_id})", fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+    for ax in axes[len(groups):]:
+        ax.set_visible(False)
+    for ax in axes[-2:]:
+        ax.set_xlabel(f"paired change vs {BASE_AGENT} (%), mean ± 95 % CI")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8)
+    return fig
+
+
+def save_challenge_figure(result: dict[str, Any], out_dir: str | Path, dpi: int = 110) -> list[Path]:
+    """Write ``challenge.png`` (:func:`plot_challenge`) into `out_dir`; returns its path in a list."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "challenge.png"
+    plot_challenge(result).savefig(path, dpi=dpi)
+    return [path]

@@ -7,11 +7,14 @@ episode: env id × day × home seed (the population) × reset seed (initial home
 env kwargs; :func:`run_cell` is a pure function of (agent spec, cell) -> plain result dict, so
 cells can be run anywhere (a process pool, Ray) and give the same metrics bit for bit.
 
-Paired evaluation: every agent runs the same cells as the base case; for each cell the
-percent change ``100 (x − b) / b`` of a metric against the base case's value on that cell is
-formed, and :func:`paired_stats` reports the mean over cells and the half-width of its 95 %
-confidence interval (Student t with n − 1 degrees of freedom: t_{0.975, n−1}·s/√n); cells
-with a zero base value have no percent change and are left out (``n`` says how many remain).
+Paired evaluation: every agent runs the same cells as the references (:data:`REFERENCE_AGENTS`:
+the plain deadband thermostat, the paper's base case, and ``dithered``, the desynchronized one
+a grid claim must also beat); for each cell the percent change ``100 (x − b) / b`` of a metric
+against a reference's value on that cell is formed, and :func:`paired_stats` reports the mean
+over cells and the half-width of its 95 % confidence interval (Student t with n − 1 degrees of
+freedom: t_{0.975, n−1}·s/√n); cells with a zero reference value have no percent change and are
+left out (``n`` says how many remain). :func:`paired_by_reference` does it for every agent
+against every reference.
 
 Errors raised by an agent, or by the env on the agent's action, are re-raised as
 :class:`AgentError` (a ``ValueError``), other failures of a step as :class:`EpisodeError`
@@ -42,6 +45,14 @@ from gridhvac_env.scenarios import DEFAULT_ENV_ID, ENV_VARIANTS, get_variant
 
 BASE_AGENT: str = "deadband"
 """The base case every comparison is paired against (the paper's)."""
+
+DITHERED_AGENT: str = "dithered"
+"""The second reference: the deadband thermostat with a random 0-3 min delay on every switch
+(desynchronized, no information): what a controller that claims to help the grid must beat."""
+
+REFERENCE_AGENTS: tuple[str, ...] = (BASE_AGENT, DITHERED_AGENT)
+"""The references of every paired comparison (compare, the challenge, the leaderboard), in
+this order; each agent is paired against every one of them but itself."""
 
 PAIRED_HOME_SEEDS: tuple[int, ...] = (0, 1)
 """Home (population) seeds of a paired evaluation; with :data:`PAIRED_EVALUATION_DAYS`."""
@@ -450,6 +461,32 @@ def paired_stats(agent_metrics: Sequence[Mapping[str, Any]], base_metrics: Seque
         mean_diff, ci_diff, _ = t_interval(diff)
         out[key] = {"mean_pct": mean_pct, "ci95_pct": ci_pct, "n": n,
                     "mean_diff": mean_diff, "ci95_diff": ci_diff}
+    return out
+
+
+def paired_by_reference(runs: Mapping[str, Mapping[str, Mapping[str, Any]]], keys: Iterable[str],
+                        references: Sequence[str] = REFERENCE_AGENTS) -> dict[str, dict[str, Any]]:
+    """``{reference: {agent: paired_stats(agent vs reference)}}`` for every reference present in
+    `runs` (``{agent: {cell label: metrics}}``, one env id) and every other agent; the cells
+    are aligned by label, and an agent must have run exactly the reference's cells
+    (ValueError otherwise). `keys` missing from the first cell's metrics are left out."""
+    keys = list(keys)
+    out: dict[str, dict[str, Any]] = {}
+    for ref in references:
+        base = runs.get(ref)
+        if base is None:
+            continue
+        out[ref] = {}
+        labels = list(base)
+        for agent, cells in runs.items():
+            if agent == ref:
+                continue
+            if set(cells) != set(labels):
+                raise ValueError(f"{agent} ran cells {sorted(cells)}, the reference {ref} {sorted(labels)}; "
+                                 "a paired comparison needs the same cells")
+            agent_runs = [cells[c] for c in labels]
+            present = [k for k in keys if has_metric(agent_runs[0], k)]
+            out[ref][agent] = paired_stats(agent_runs, [base[c] for c in labels], present)
     return out
 
 

@@ -1,4 +1,5 @@
-"""`gridhvac compare`: agents vs the deadband base case on paired cells (days × home seeds)."""
+"""`gridhvac compare`: agents vs the references (deadband, dithered) on paired cells (days × home
+seeds); ``--challenge``: every built-in controller on both scenarios and layouts, with the verdicts."""
 
 from __future__ import annotations
 
@@ -7,33 +8,42 @@ import time
 
 from gridhvac_env.cli.runner_args import add_runner_arguments, runner_from_args
 from gridhvac_env.days import DEFAULT_DAY, PAIRED_EVALUATION_DAYS
-from gridhvac_env.evaluation import BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED
+from gridhvac_env.evaluation import BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, REFERENCE_AGENTS
 from gridhvac_env.scenarios import LAYOUTS
 
 DEFAULT_AGENTS = ("deadband", "dpc", "ppo")
 FAST_AGENTS = ("deadband", "dpc", "ppo")
 
 
-def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], str, list]:
-    """Validate every argument (before any output exists): agents, days, home seeds, cells."""
+def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], list[str], list]:
+    """Validate every argument (before any output exists): agents, days, home seeds, layouts,
+    cells. The references (deadband, dithered) are always run, first."""
     from gridhvac_env.agents.registry import resolve_agent_class
-    from gridhvac_env.baselines.compare import COMPARE_REWARD, SCENARIOS, scenario_env_ids
+    from gridhvac_env.baselines.compare import COMPARE_REWARD, SCENARIOS, comparison_order, scenario_env_ids
     from gridhvac_env.core import check_episode_window
     from gridhvac_env.days import parse_day
     from gridhvac_env.evaluation import paired_cells
 
-    agents = list(dict.fromkeys(args.agents or (FAST_AGENTS if args.fast else DEFAULT_AGENTS)))
-    if BASE_AGENT not in agents:
-        agents.insert(0, BASE_AGENT)
+    if args.challenge:
+        from gridhvac_env.baselines.challenge import LAYOUTS as CHALLENGE_LAYOUTS
+        from gridhvac_env.leaderboard.tracks import builtin_controllers
+
+        if args.fast or args.layout is not None:
+            raise ValueError("--challenge runs both layouts on the paired cells; drop --fast/--layout")
+        requested = args.agents or builtin_controllers()
+        layouts = list(CHALLENGE_LAYOUTS)
+    else:
+        requested = args.agents or (FAST_AGENTS if args.fast else DEFAULT_AGENTS)
+        layouts = ["paper" if args.fast or args.layout is None else args.layout]
+    agents = comparison_order(requested, REFERENCE_AGENTS)
     for a in agents:
         resolve_agent_class(a)                  # ValueError naming an unknown agent
     if args.fast:
         if args.day or args.days is not None or args.home_seeds is not None:
             raise ValueError("--fast runs one cell per scenario (day 07-15, home seed 0); drop "
                              "--day/--days/--home-seeds or --fast")
-        days, home_seeds, layout = [DEFAULT_DAY], [PAIRED_HOME_SEEDS[0]], "paper"
+        days, home_seeds = [DEFAULT_DAY], [PAIRED_HOME_SEEDS[0]]
     else:
-        layout = args.layout
         if args.day:
             days = list(dict.fromkeys(args.day))
             for d in days:
@@ -44,67 +54,88 @@ def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], st
                 raise ValueError(f"--days must be 1..{len(PAIRED_EVALUATION_DAYS)}, got {n}")
             days = list(PAIRED_EVALUATION_DAYS[:n])
         home_seeds = list(dict.fromkeys(PAIRED_HOME_SEEDS if args.home_seeds is None else args.home_seeds))
-    if args.minutes is not None:
-        check_episode_window(0, args.minutes)
-    env_ids = scenario_env_ids(layout, SCENARIOS)
+    if args.minutes is not None or args.start_minute:
+        check_episode_window(args.start_minute, args.minutes)
+    env_ids = [e for layout in layouts for e in scenario_env_ids(layout, SCENARIOS)]
     cells = paired_cells(env_ids, days, home_seeds, args.seed, reward=COMPARE_REWARD,
-                         episode_minutes=args.minutes)
-    return agents, days, home_seeds, layout, cells
+                         start_minute=args.start_minute, episode_minutes=args.minutes)
+    return agents, days, home_seeds, layouts, cells
 
 
-def _preflight(agents: list[str], cell) -> None:
-    """Build every agent once on a 2-minute env of the first cell (missing weights, a failing
-    constructor) so that no error waits until the base case has run."""
+def _preflight(agents: list[str], cells: list) -> None:
+    """Build every agent once on a 2-minute env of the first cell of each layout (missing
+    weights, a failing constructor) so that no error waits until the references have run."""
     from gridhvac_env.agents.registry import make_agent
     from gridhvac_env.evaluation import make_env
+    from gridhvac_env.scenarios import get_variant
 
-    kw = cell.make_kwargs() | {"episode_minutes": 2}
-    env = make_env(cell.env_id, **kw)
-    try:
-        for a in agents:
-            make_agent(a, env)
-    finally:
-        env.close()
+    firsts = {}
+    for cell in cells:
+        firsts.setdefault(get_variant(cell.env_id).layout, cell)
+    for cell in firsts.values():
+        env = make_env(cell.env_id, **(cell.make_kwargs() | {"episode_minutes": 2}))
+        try:
+            for a in agents:
+                make_agent(a, env)
+        finally:
+            env.close()
 
 
 def _run(args: argparse.Namespace) -> int:
     from gridhvac_env.baselines.compare import aggregate, format_table, run_comparison
     from gridhvac_env.outputs import OutputClaim, json_text
 
-    agents, days, home_seeds, layout, cells = _plan(args)
+    agents, days, home_seeds, layouts, cells = _plan(args)
     runner = runner_from_args(args, progress=not args.quiet)
     claim = OutputClaim(args.out, overwrite=args.overwrite).claim()    # refused before any run
+    figures = not args.no_figures
     try:
-        _preflight(agents, cells[0])
+        _preflight(agents, cells)
         t0 = time.perf_counter()
-        per_cell, first = run_comparison(agents, cells, keep_first_timeseries=not args.no_figures,
+        per_cell, first = run_comparison(agents, cells, keep_first_timeseries=figures and not args.challenge,
                                          runner=runner)
         result = aggregate(per_cell)
         n_cells = len(days) * len(home_seeds)
         result["config"] = {
-            "agents": agents, "env_ids": list(per_cell), "days": days, "home_seeds": home_seeds,
-            "seed": args.seed, "layout": layout,
-            "fast": bool(args.fast), "episode_minutes": args.minutes, "cells_per_env": n_cells,
+            "agents": agents, "references": [r for r in REFERENCE_AGENTS if r in agents],
+            "env_ids": list(per_cell), "days": days, "home_seeds": home_seeds,
+            "seed": args.seed, "layouts": layouts, "challenge": bool(args.challenge),
+            "fast": bool(args.fast), "start_minute": args.start_minute, "episode_minutes": args.minutes, "cells_per_env": n_cells,
             "reward": cells[0].reward, "wall_time_s": round(time.perf_counter() - t0, 1),
             "runner": {"mode": runner.mode, "address": runner.ray},
         }
         note = (" (--fast: one day, one home seed: no confidence interval)" if args.fast
                 else f" = {len(days)} day(s) x {len(home_seeds)} home seed(s)")
         text = format_table(result, n_cells, note)
+        shown = text
+        if args.challenge:
+            from gridhvac_env.baselines.challenge import challenge_markdown, format_challenge, verdicts
+            from gridhvac_env.leaderboard.tracks import track_of
+
+            result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents})
+            shown = format_challenge(result)
         with claim as tmp:
             (tmp / "compare.json").write_text(json_text(result, indent=1))
             (tmp / "table.txt").write_text(text.lstrip("\n") + "\n")
+            written = ["compare.json", "table.txt"]
+            if args.challenge:
+                (tmp / "challenge.txt").write_text(shown.lstrip("\n") + "\n")
+                (tmp / "challenge.md").write_text(challenge_markdown(result))
+                written += ["challenge.txt", "challenge.md"]
             n_fig = 0
-            if not args.no_figures:
-                from gridhvac_env.baselines.figures import save_comparison_figures
+            if figures:
+                from gridhvac_env.baselines import figures as fig
 
-                n_fig = len(save_comparison_figures(first, tmp / "figures", base_agent=BASE_AGENT))
+                if args.challenge:
+                    n_fig = len(fig.save_challenge_figure(result, tmp / "figures"))
+                else:
+                    n_fig = len(fig.save_comparison_figures(first, tmp / "figures", base_agent=BASE_AGENT))
     except BaseException:
         claim.abort()
         raise
-    print(text)
-    print(f"\nwrote {claim.path / 'compare.json'}, table.txt" + (f" and {n_fig} figures in "
-          f"{claim.path / 'figures'}" if not args.no_figures else ""))
+    print(shown)
+    print(f"\nwrote {claim.path / 'compare.json'}, {', '.join(written[1:])}" + (
+        f" and {n_fig} figure(s) in {claim.path / 'figures'}" if figures else ""))
     return 0
 
 
@@ -112,33 +143,46 @@ def register(sub: argparse._SubParsersAction) -> None:
     days = " ".join(PAIRED_EVALUATION_DAYS)
     p = sub.add_parser(
         "compare",
-        help="agents vs the deadband base case on paired days x home seeds, with 95 %% CIs",
+        help="agents vs the deadband and dithered references on paired days x home seeds, with "
+             "95 %% CIs; --challenge: the headline challenge",
         description=(
             "Run agents x scenarios (no-sync and sync) x paired cells (held-out days "
             f"{days} x home seeds {' '.join(map(str, PAIRED_HOME_SEEDS))}, reset seed "
-            f"{PAIRED_RESET_SEED}); every agent runs the same cells as the deadband base case. "
-            "Prints, per metric, the mean over cells and the mean paired change against the "
-            "base case on the same cell with its 95 % confidence interval (Student t over "
-            "cells): net energy, PV export, self-consumption, VFI (and its share in tap "
+            f"{PAIRED_RESET_SEED}); every agent runs the same cells as the two references, "
+            f"{' and '.join(REFERENCE_AGENTS)} (the plain and the desynchronized thermostat; "
+            "always run). Prints, per metric, the mean over cells and the mean paired change "
+            "against each reference on the same cell with its 95 % confidence interval (Student t "
+            "over cells): net energy, PV export, self-consumption, VFI (and its share in tap "
             "minutes), tap changes, over/under-voltage node and bus events, comfort above and "
             "below the band, HVAC energy, switching synchrony, the DPC objective and wall time, "
             "next to the paper's published changes. Writes OUT/compare.json ({env_id: {agent: "
-            "{metric: mean}}}, paired {env_id: {agent: {metric: {mean_pct, ci95_pct, n, "
-            "mean_diff, ci95_diff}}}}, per_cell, paper_reference, config), OUT/table.txt and "
+            "{metric: mean}}}, paired {reference: {env_id: {agent: {metric: {mean_pct, ci95_pct, "
+            "n, mean_diff, ci95_diff}}}}}, per_cell, paper_reference, config), OUT/table.txt and "
             "OUT/figures/*.png (first cell), atomically; an existing OUT needs --overwrite. "
-            "--fast: one cell per scenario (07-15, home seed 0), no CI. --ray distributes the "
-            "cells (agent x scenario x day x home seed) over a Ray cluster with the same results; "
-            "a cell that fails every attempt is named and the run exits with an error."),
+            "--fast: one cell per scenario (07-15, home seed 0), no CI. "
+            "--challenge: both scenarios x both layouts (paper, individual) x the paired cells, "
+            "every built-in agent except the oracles (or --agents); prints per scenario and "
+            "layout the VFI, tap, hot-comfort and net-energy changes vs both references and "
+            "which agents meet the targets (baselines/challenge.py); adds compare.json's "
+            "'challenge' block, OUT/challenge.txt, OUT/challenge.md and OUT/figures/challenge.png. "
+            "--ray distributes the cells (agent x scenario x day x home seed) over a Ray cluster "
+            "with the same results; a cell that fails every attempt is named and the run exits "
+            "with an error."),
     )
     p.add_argument("--agents", nargs="+", default=None,
-                   help=f"agents (built-in or module:Class); default {' '.join(DEFAULT_AGENTS)}; "
-                        "add mpc for the oracle (minutes per paper day); deadband is always added")
+                   help=f"agents (built-in or module:Class); default {' '.join(DEFAULT_AGENTS)} "
+                        "(--challenge: every built-in agent but the oracles); add mpc for the oracle "
+                        f"(minutes per paper day); the references {' and '.join(REFERENCE_AGENTS)} are "
+                        "always added")
     p.add_argument("--days", type=int, default=None,
                    help=f"first N days of {days} (default: all {len(PAIRED_EVALUATION_DAYS)})")
     p.add_argument("--day", nargs="+", default=None, help="explicit days 'MM-DD' (overrides --days)")
     p.add_argument("--home-seeds", type=int, nargs="+", default=None,
                    help=f"home (population) seeds (default: {' '.join(map(str, PAIRED_HOME_SEEDS))})")
-    p.add_argument("--layout", default="paper", choices=LAYOUTS, help="home layout (default: paper)")
+    p.add_argument("--layout", default=None, choices=LAYOUTS, help="home layout (default: paper)")
+    p.add_argument("--challenge", action="store_true",
+                   help="the headline challenge: both layouts, every built-in controller, the "
+                        "targets met or missed per agent (use with --ray; ~500 day-episodes)")
     p.add_argument("--seed", type=int, default=PAIRED_RESET_SEED,
                    help=f"reset seed of every cell (default: {PAIRED_RESET_SEED})")
     p.add_argument("--fast", action="store_true",
@@ -146,6 +190,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--minutes", type=int, default=None,
                    help="simulate only the first M minutes of each day (smoke tests; the "
                         "comparison needs whole days)")
+    p.add_argument("--start-minute", type=int, default=0,
+                   help="first minute of day simulated (default: 0; with --minutes, for smoke tests)")
     p.add_argument("--out", default="runs/compare", help="output folder (default: runs/compare)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
