@@ -21,6 +21,8 @@ import numpy as np
 from dss import DSS as _DSS_PRIME
 from dss import DSSException
 
+_DSS_PRIME.AllowChangeDir = False  # else the first NewContext() moves the process to the cwd of this import
+
 from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
 from gridhvac_env.feeder_build import (
     FeederTableError,

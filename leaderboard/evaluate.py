@@ -10,10 +10,10 @@ from typing import Any
 from gridhvac_env._version import __version__
 from gridhvac_env.evaluation import CellRunner
 from gridhvac_env.leaderboard import score as sc
-from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, metrics_hash, validate_entry
+from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, EntryError, metrics_hash, validate_entry
 from gridhvac_env.leaderboard import suite as _suite
-from gridhvac_env.leaderboard.suite import (BASELINE_AGENT, HOME_SEEDS, METRIC_KEYS, SEEDS, SUITE,
-                                            SUITE_ID, run_suite_timed)
+from gridhvac_env.leaderboard.suite import SUITE, run_suite_timed
+from gridhvac_env.leaderboard.tracks import track_of
 from gridhvac_env.outputs import OutputClaim
 
 
@@ -28,34 +28,38 @@ def env_versions(env_ids: list[str]) -> dict[str, int]:
     return out
 
 
-def suite_block(tracks: tuple[str, ...]) -> dict[str, Any]:
-    """The ``suite`` block of an entry for the selected tracks."""
-    ids = [e for t in tracks for e in SUITE[t].env_ids]
+def suite_block(layouts: tuple[str, ...]) -> dict[str, Any]:
+    """The ``suite`` block of an entry for the selected layouts (the suite's constants as they
+    are now: read at call time)."""
+    su = _suite
+    ids = [e for t in layouts for e in su.SUITE[t].env_ids]
     return {
-        "id": SUITE_ID,
-        "tracks": {t: {"env_ids": list(SUITE[t].env_ids), "days": list(SUITE[t].days)} for t in tracks},
-        "home_seeds": list(HOME_SEEDS),
-        "seeds": list(SEEDS),
-        "episode_minutes": _suite.EPISODE_MINUTES,
-        "baseline_agent": BASELINE_AGENT,
-        "metric_keys": list(METRIC_KEYS),
+        "id": su.SUITE_ID,
+        "layouts": {t: {"env_ids": list(su.SUITE[t].env_ids), "days": list(su.SUITE[t].days)} for t in layouts},
+        "home_seeds": list(su.HOME_SEEDS),
+        "seeds": list(su.SEEDS),
+        "episode_minutes": su.EPISODE_MINUTES,
+        "references": list(su.REFERENCES),
+        "metric_keys": list(su.METRIC_KEYS),
         "env_versions": env_versions(ids),
     }
 
 
-def build_entry(name: str, agent: str, rows: list[dict[str, Any]], tracks: tuple[str, ...],
-                wall_time_s: float) -> dict[str, Any]:
-    """Assemble (and validate) an entry from the suite's result rows."""
+def build_entry(name: str, agent: str, rows: list[dict[str, Any]], layouts: tuple[str, ...],
+                wall_time_s: float, track: str | None = None) -> dict[str, Any]:
+    """Assemble (and validate) an entry from the suite's result rows; `track` None = the one
+    the agent declares (:func:`~gridhvac_env.leaderboard.tracks.track_of`)."""
     entry = {
         "schema_version": SCHEMA_VERSION,
         "name": name,
         "agent": agent,
+        "track": track_of(agent) if track is None else track,
         "package_version": __version__,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "suite": suite_block(tracks),
+        "suite": suite_block(layouts),
         "results": rows,
-        "score": {**sc.track_scores(rows), "definition": sc.SCORE_DEFINITION},
-        "headline": {t: sc.headline(rows, t) for t in tracks},
+        "score": sc.score_block(rows, _suite.REFERENCES),
+        "headline": sc.headline_block(rows, layouts, _suite.REFERENCES),
         "wall_time_s": round(wall_time_s, 1),
         "metrics_hash": metrics_hash(rows),
     }
@@ -63,11 +67,27 @@ def build_entry(name: str, agent: str, rows: list[dict[str, Any]], tracks: tuple
     return entry
 
 
-def evaluate(agent: str, name: str | None = None, tracks: tuple[str, ...] = tuple(SUITE),
-             progress: bool = True, runner: CellRunner | None = None) -> dict[str, Any]:
-    """Run the suite for `agent` (through `runner`: default serially here) and return its entry."""
-    rows, seconds = run_suite_timed(agent, tracks, progress=progress, runner=runner)
-    return build_entry(name or agent, agent, rows, tracks, seconds)
+def checked_track(agent: str) -> str:
+    """The track `agent` declares, once it holds: ValueError for an unknown track or an
+    ``autonomous`` claim the autonomy probe refutes (verify's rule, run before the suite)."""
+    from gridhvac_env.leaderboard.verify import check_track
+
+    track = track_of(agent)
+    try:
+        check_track(agent, track)
+    except EntryError as exc:
+        raise ValueError(f"agent {agent!r}: {exc}") from None
+    return track
+
+
+def evaluate(agent: str, name: str | None = None, layouts: tuple[str, ...] = tuple(SUITE),
+             progress: bool = True, runner: CellRunner | None = None,
+             track: str | None = None) -> dict[str, Any]:
+    """Run the suite for `agent` (through `runner`: default serially here) and return its entry;
+    `track` None = :func:`checked_track` first."""
+    track = checked_track(agent) if track is None else track
+    rows, seconds = run_suite_timed(agent, layouts, progress=progress, runner=runner)
+    return build_entry(name or agent, agent, rows, layouts, seconds, track)
 
 
 def write_entry(entry: dict[str, Any], path: str | Path, overwrite: bool = True) -> Path:
@@ -79,16 +99,18 @@ def write_entry(entry: dict[str, Any], path: str | Path, overwrite: bool = True)
 
 
 def evaluate_to_file(agent: str, out: str | Path, *, name: str | None = None,
-                     tracks: tuple[str, ...] = tuple(SUITE), overwrite: bool = False,
+                     layouts: tuple[str, ...] = tuple(SUITE), overwrite: bool = False,
                      progress: bool = True, runner: CellRunner | None = None) -> dict[str, Any]:
     """Claim `out` first (refused at once if another run holds it, or it exists and not
-    `overwrite`; `runner` is checked before that), run the suite (through `runner`), write the
-    entry atomically; returns the entry."""
+    `overwrite`; `runner`, the layouts and the agent's track are checked before that), run the
+    suite (through `runner`), write the entry atomically; returns the entry."""
     if runner is not None:
         runner.check()
+    _suite.cells(layouts)                       # ValueError for an unknown layout
+    track = checked_track(agent)
     claim = OutputClaim(out, overwrite=overwrite, kind="file").claim()
     try:
-        entry = evaluate(agent, name=name, tracks=tracks, progress=progress, runner=runner)
+        entry = evaluate(agent, name=name, layouts=layouts, progress=progress, runner=runner, track=track)
         with claim as tmp:
             tmp.write_text(json.dumps(entry, indent=2) + "\n")
     except BaseException:

@@ -1,9 +1,11 @@
-"""`gridhvac leaderboard render`: the ranked table of the shipped entries -> leaderboard/README.md.
+"""`gridhvac leaderboard render`: the ranked tables of the shipped entries -> leaderboard/README.md.
 
-Controllers are ranked by their ``paper``-track score; built-in oracles (privileged agents
-that read the simulator, :func:`gridhvac_env.agents.registry.is_oracle`) are listed apart,
-labelled as oracles, outside the ranking. Every entry must pass verify's static checks
-(schema, suite, hash, score, headline); render never imports an entry's own code.
+One ranking per track (``autonomous``, ``coordinated``: what each agent declares), by the
+entry's ranking score (the lower of its scores vs ``deadband`` and vs ``dithered`` over all
+its cells, :func:`gridhvac_env.leaderboard.score.ranking_score`). Oracles (privileged agents
+that read the simulator, track ``oracle``) are listed apart, never ranked; so are entries that
+do not cover every layout of the suite. Every entry must pass verify's static checks (schema,
+suite, track, hash, score, headline); render never imports an entry's own code.
 """
 
 from __future__ import annotations
@@ -11,9 +13,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from gridhvac_env.agents.base import TRACKS
+from gridhvac_env.evaluation import DITHERED_AGENT
 from gridhvac_env.leaderboard.schema import MAX_ENTRY_BYTES, SCHEMA_FILE, EntryError
 from gridhvac_env.leaderboard.score import SCORE_DEFINITION
-from gridhvac_env.leaderboard.suite import SUITE, SUITE_ID
+from gridhvac_env.leaderboard.suite import BASELINE_AGENT, SUITE, SUITE_ID
+from gridhvac_env.leaderboard.tracks import ORACLE
 from gridhvac_env.leaderboard.verify import WALL_TIME_FACTOR, WALL_TIME_SLACK_S, load_entry, static_check
 
 
@@ -50,48 +55,91 @@ def _fmt(x: float | None, spec: str = "+.1f", suffix: str = "") -> str:
     return "n/a" if x is None else f"{x:{spec}}{suffix}"
 
 
-_HEAD = ("| {first} | entry | agent | score (paper) | score (individual) | net energy | VFI | "
-         "tap changes | comfort °C·h/home (base) | eval wall s | package |\n"
-         "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|\n")
+_COLUMNS = ("ranking score", "score vs deadband (paper / indiv.)", "score vs dithered (paper / indiv.)",
+            "VFI % vs deadband", "taps % vs deadband", "net energy % vs deadband",
+            "hot °C·h/home vs deadband", "eval wall s", "package")
+
+
+def _head(first: str) -> str:
+    return (f"| {first} | entry | agent | " + " | ".join(_COLUMNS) + " |\n"
+            "|---:|---|---|" + "---:|" * (len(_COLUMNS) - 1) + "---|\n")
+
+
+def _pair(e: dict[str, Any], get) -> str:
+    """``"a / b"``: a value of the paper and the individual layout (n/a where not run)."""
+    return " / ".join(get(e["headline"][t]) if t in e["headline"] else "n/a" for t in SUITE)
 
 
 def _row(first: str, e: dict[str, Any]) -> str:
-    h = e["headline"].get("paper", {})
-    return (f"| {first} | {e['name']} | `{e['agent']}` | {_fmt(e['score'].get('paper'), '.2f')} | "
-            f"{_fmt(e['score'].get('individual'), '.2f')} | {_fmt(h.get('net_energy_pct'), '+.1f', ' %')} | "
-            f"{_fmt(h.get('vfi_pct'), '+.1f', ' %')} | {_fmt(h.get('taps_pct'), '+.1f', ' %')} | "
-            f"{_fmt(h.get('comfort_deg_h'), '.2f')} ({_fmt(h.get('base_comfort_deg_h'), '.2f')}) | "
-            f"{e['wall_time_s']:.0f} | {e['package_version']} |")
+    def score(ref):
+        return lambda h: _fmt(h[ref].get("score"), "+.1f")
+
+    def change(key):
+        return lambda h: _fmt(h[BASELINE_AGENT].get(key), "+.1f")
+
+    def hot(h):
+        d = h[BASELINE_AGENT]
+        return _fmt(d["comfort_hot_deg_h"] - d["ref_comfort_hot_deg_h"], "+.3f")
+
+    cells = [_fmt(e["score"]["ranking"], "+.2f"), _pair(e, score(BASELINE_AGENT)), _pair(e, score(DITHERED_AGENT)),
+             _pair(e, change("vfi_pct")), _pair(e, change("taps_pct")), _pair(e, change("net_energy_pct")),
+             _pair(e, hot), f"{e['wall_time_s']:.0f}", e["package_version"]]
+    return f"| {first} | {e['name']} | `{e['agent']}` | " + " | ".join(cells) + " |"
+
+
+def is_complete(entry: dict[str, Any]) -> bool:
+    """Whether `entry` covers every layout of the suite (needed to be ranked)."""
+    return set(entry["suite"]["layouts"]) == set(SUITE)
+
+
+def split_entries(entries: list[dict[str, Any]]) -> tuple[dict[str, list[dict[str, Any]]], list, list]:
+    """({track: ranked entries, best first}, oracles, partial entries): oracles are the entries
+    of track ``oracle`` or of a built-in privileged agent; partial ones miss a layout."""
+    from gridhvac_env.agents.registry import is_oracle
+
+    oracles = [e for e in entries if e["track"] == ORACLE or is_oracle(e["agent"])]
+    rest = [e for e in entries if e not in oracles]
+    partial = [e for e in rest if not is_complete(e)]
+    ranked = {t: sorted((e for e in rest if e["track"] == t and is_complete(e)),
+                        key=lambda e: (-e["score"]["ranking"], e["name"])) for t in TRACKS}
+    return ranked, oracles, partial
 
 
 def split_oracles(entries: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """(controllers, oracles) by :func:`~gridhvac_env.agents.registry.is_oracle`."""
-    from gridhvac_env.agents.registry import is_oracle
-
-    oracles = [e for e in entries if is_oracle(e["agent"])]
+    """(controllers, oracles)."""
+    _, oracles, _ = split_entries(entries)
     return [e for e in entries if e not in oracles], oracles
 
 
-def ranked_table(entries: list[dict[str, Any]]) -> str:
-    """Markdown table of the controllers, ranked by the ``paper`` track score (higher is
-    better); oracles are left out (see :func:`oracle_table`)."""
-    controllers, _ = split_oracles(entries)
-    ranked = sorted(controllers, key=lambda e: -e["score"].get("paper", float("-inf")))
-    return _HEAD.format(first="rank") + "\n".join(_row(str(i), e) for i, e in enumerate(ranked, 1)) + "\n"
+def ranked_table(entries: list[dict[str, Any]], track: str) -> str:
+    """Markdown table of the complete entries of `track`, ranked by their ranking score
+    (higher is better); oracles and partial entries are left out."""
+    ranked = split_entries(entries)[0][track]
+    if not ranked:
+        return "(no entry yet)\n"
+    return _head("rank") + "\n".join(_row(str(i), e) for i, e in enumerate(ranked, 1)) + "\n"
 
 
 def oracle_table(entries: list[dict[str, Any]]) -> str:
     """Markdown table of the oracle entries (not ranked); empty string if there are none."""
-    _, oracles = split_oracles(entries)
+    _, oracles, _ = split_entries(entries)
     if not oracles:
         return ""
-    return _HEAD.format(first="oracle") + "\n".join(_row("oracle", e) for e in oracles) + "\n"
+    return _head("oracle") + "\n".join(_row("oracle", e) for e in oracles) + "\n"
+
+
+def partial_table(entries: list[dict[str, Any]]) -> str:
+    """Markdown table of the controllers' entries that miss a layout (not ranked)."""
+    _, _, partial = split_entries(entries)
+    if not partial:
+        return ""
+    return _head("track") + "\n".join(_row(e["track"], e) for e in partial) + "\n"
 
 
 def render_readme(entries: list[dict[str, Any]]) -> str:
     """The whole leaderboard/README.md text."""
-    tracks = "\n".join(
-        f"* `{t.name}`: {', '.join(f'`{i}`' for i in t.env_ids)} on day(s) {', '.join(t.days)}"
+    layouts = "\n".join(
+        f"* layout `{t.name}`: {', '.join(f'`{i}`' for i in t.env_ids)} on days {', '.join(t.days)}"
         for t in SUITE.values())
     oracles = oracle_table(entries)
     oracle_part = f"""
@@ -101,29 +149,53 @@ def render_readme(entries: list[dict[str, Any]]) -> str:
 An oracle reads the simulator (the true home models and perfect forecasts) instead of the
 observations, so it is not a controller one could deploy and is not ranked. The MPC oracle
 solves the DPC's objective exactly: it bounds what DPC can reach on *that* objective, not on
-this grid score.
+this grid score. It runs the `paper` layout only (a day of the `individual` layout would cost
+about ten minutes of search).
 """ if oracles else ""
+    partial = partial_table(entries)
+    partial_part = f"""
+## Partial entries (not ranked)
+
+{partial}
+These entries miss a layout of the suite; a ranked entry covers both.
+""" if partial else ""
     return f"""# GridHVAC leaderboard
 
 Generated by `gridhvac leaderboard render` from `leaderboard/entries/*.json`; do not edit by
 hand. Every entry here was re-run and matched by `gridhvac leaderboard verify` before it was
-merged (render itself repeats verify's static checks: schema, suite, metrics hash, score and
-headline).
+merged (render itself repeats verify's static checks: schema, suite, track, metrics hash,
+score and headline).
 
-## Ranking
+## Track `autonomous`: each home decides from its own observation
 
-{ranked_table(entries)}
-Net energy, VFI and tap changes: mean % change against the deadband base case over the
-paper-track cells (negative is better). Comfort: mean violation in °C·h per home, the base
-case's in brackets (the homes have no heating, so nights below the comfort band count for
-every controller). Eval wall s: the whole evaluation (agent and base case) on the
-submitter's machine.
-{oracle_part}
+{ranked_table(entries, TRACKS[0])}
+## Track `coordinated`: one controller per feeder load sees all its homes
+
+{ranked_table(entries, TRACKS[1])}
+Ranking score: the lower of the entry's two scores over all its cells, against the plain
+deadband thermostat (the paper's base case) and against `dithered` (the same thermostat with a
+random 0-3 min delay on every switch: desynchronized, no information). Taking the lower means
+a controller ranks above 0 only if it beats both, and neither reference's own weakness can
+carry it: `dithered` is much better than `deadband` on VFI and taps but slightly warmer and
+uses a little more energy, so a score against one of them alone would flatter some
+controllers. The two references rank by the same rule (each scores 0 against itself).
+Score columns: per layout, `paper` / `individual`. VFI, taps and net energy: mean paired %
+change against the deadband base case over the layout's cells (negative is better); hot:
+the mean extra °C·h per home-day above the comfort band against it (the side a cooling-only
+AC can change). Eval wall s: every episode of the evaluation (agent and both references)
+on the submitter's machine.
+{oracle_part}{partial_part}
 ## The suite (`{SUITE_ID}`)
 
-{tracks}
-* seeds: reset seed 0; the deadband base case is re-run on every cell.
-* score: {SCORE_DEFINITION}.
+{layouts}
+* home seeds 0 and 1, reset seed 0; the references `{BASELINE_AGENT}` and `{DITHERED_AGENT}` are
+  re-run on every cell.
+* score (against each reference): {SCORE_DEFINITION}.
+* tracks: an agent declares its own (`track = "coordinated"` on the class; the default is
+  `autonomous`); `verify` checks a built-in agent's entry against its declaration. An
+  `autonomous` agent's action for a home depends only on that home's observation and
+  `HomeInfo`; a `coordinated` one may use the observations of every home of the same feeder
+  load (`HomeInfo.load`).
 
 The evaluation days are held-out days of `gridhvac_env.days.EVALUATION_DAYS`, which no
 training command may use.
@@ -134,12 +206,14 @@ training command may use.
    as `YourAgent(homes)` from `env.agent_metadata()` that implements
    `act(observations) -> {{agent id: 0 or 1}}`, or a subclass of
    `gridhvac_env.agents.base.BatchAgent` implementing
-   `act_array(observations (n_homes, 155)) -> actions (n_homes,)`. Agents see observations
-   and `HomeInfo` only; a class with `from_env(env)` reads the simulator and is refused
-   (only the built-in oracle may).
+   `act_array(observations (n_homes, 155)) -> actions (n_homes,)`; set the class attribute
+   `track = "coordinated"` if a home's action uses other homes of its load. Agents see
+   observations and `HomeInfo` only; a class with `from_env(env)` reads the simulator and is
+   refused (only the built-in oracle may).
 2. Evaluate: `gridhvac leaderboard evaluate your_module:YourAgent --name NAME
-   --out results/NAME.json` (both tracks; `--track paper` for the ranked one only). A
-   `your_module.py` in the current directory is found the way `python -m` finds it.
+   --out results/NAME.json` (both layouts, which a ranked entry needs; `--ray` spreads the
+   cells over the cores). A `your_module.py` in the current directory is found the way
+   `python -m` finds it.
 3. Verify: `gridhvac leaderboard verify results/NAME.json --agent your_module:YourAgent`
    must exit 0.
 4. Open a pull request adding `leaderboard/entries/NAME.json` (and a pointer to your code);
@@ -164,14 +238,16 @@ are parsed, and NaN or Infinity are not numbers.
 
 1. the file: size, UTF-8, JSON;
 2. the schema (the error names the field);
-3. static checks: the `suite` block equals this package's suite for the entry's tracks,
+3. static checks: the `suite` block equals this package's suite for the entry's layouts,
    field by field (suite id, env ids and their versions, days, seeds, episode length,
-   metric keys); the results are exactly the suite's cells; `metrics_hash` matches the
+   references, metric keys); a built-in agent's `track` is its declared one; the results are
+   exactly the suite's cells; `metrics_hash` matches the
    metrics; `score` and `headline` equal what the stored metrics give; `package_version`
    is the verifying package's; the total `wall_time_s` is at least the sum of the cells'
    agent times;
-4. the re-run: every cell, agent and base case, must reproduce every stored metric
-   (relative tolerance 1e-6; the runs are deterministic);
+4. the re-run: every cell, agent and both references, must reproduce every stored metric
+   (relative tolerance 1e-6; the runs are deterministic), and the re-run agent must declare
+   the entry's track;
 5. wall times, which cannot be re-derived exactly: each cell's and the total must lie within
    a factor {WALL_TIME_FACTOR:g} (plus {WALL_TIME_SLACK_S:g} s) of the re-run's on the verifying machine.
 

@@ -8,18 +8,22 @@ metric keys, the score's tracks and headline keys); regenerate it with
 file is stale). An entry (schema version :data:`SCHEMA_VERSION`)::
 
     {
-      "schema_version": 1,
-      "name": "dpc", "agent": "dpc",            # display name, agent spec (built-in or module:Class)
+      "schema_version": 2,
+      "name": "slotted", "agent": "slotted",     # display name, agent spec (built-in or module:Class)
+      "track": "autonomous",                     # the agent's declared track, or "oracle"
       "package_version": "0.1.0", "created_utc": "2026-...Z",
-      "suite": {"id": "gridhvac-suite-v2", "tracks": {"paper": {"env_ids": [...], "days": [...]}, ...},
-                "home_seeds": [0, 1], "seeds": [0], "baseline_agent": "deadband", "metric_keys": [...],
-                "env_versions": {"GridHVAC-NoSync-v1": 0, ...}},
-      "results": [{"track", "env_id", "day", "home_seed", "seed", "metrics": {...}, "baseline_metrics": {...},
-                   "wall_time_s"}, ...],
-      "score": {"paper": float, "individual": float, "definition": "..."},
-      "headline": {"paper": {"score", "score_ci95", "net_energy_pct", "net_energy_pct_ci95", ...,
-                             "comfort_hot_deg_h", "base_comfort_hot_deg_h", "n_cells"}, ...},
-      "wall_time_s": float,                       # whole evaluation, this machine
+      "suite": {"id": "gridhvac-suite-v2", "layouts": {"paper": {"env_ids": [...], "days": [...]}, ...},
+                "home_seeds": [0, 1], "seeds": [0], "episode_minutes": null,
+                "references": ["deadband", "dithered"], "metric_keys": [...],
+                "env_versions": {"GridHVAC-NoSync-v1": 1, ...}},
+      "results": [{"layout", "env_id", "day", "home_seed", "seed", "metrics": {...},
+                   "reference_metrics": {"deadband": {...}, "dithered": {...}}, "wall_time_s"}, ...],
+      "score": {"deadband": {"paper": float, "individual": float, "all": float}, "dithered": {...},
+                "ranking": float, "definition": "..."},
+      "headline": {"paper": {"deadband": {"score", "score_ci95", "net_energy_pct", "net_energy_pct_ci95",
+                                          ..., "comfort_hot_deg_h", "ref_comfort_hot_deg_h", "n_cells"},
+                             "dithered": {...}}, ...},
+      "wall_time_s": float,                       # every episode's own time, agent and references
       "metrics_hash": "sha256:..."                # of results' metrics (canonical JSON)
     }
 
@@ -41,7 +45,7 @@ from typing import Any
 
 from gridhvac_env.leaderboard.score import SCORED_KEYS   # always finite (others may be null)
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 SCHEMA_FILE = "schema.json"
 MAX_ENTRY_BYTES: int = 1_000_000
 """Entry files larger than this are rejected before they are parsed (a full entry is ~10 kB)."""
@@ -68,14 +72,17 @@ def _canonical_number(x: float | None) -> str:
     return "null" if x is None else repr(float(x))
 
 
+def _canonical_metrics(metrics: dict[str, Any]) -> dict[str, str]:
+    return {k: _canonical_number(v) for k, v in sorted(metrics.items())}
+
+
 def metrics_hash(results: list[dict[str, Any]]) -> str:
-    """sha256 over every cell's identity, metrics and baseline metrics (canonical JSON;
-    floats by ``repr``, so one changed bit changes the hash)."""
+    """sha256 over every cell's identity, metrics and every reference's metrics (canonical
+    JSON; floats by ``repr``, so one changed bit changes the hash)."""
     payload = [
-        {"track": r["track"], "env_id": r["env_id"], "day": r["day"], "home_seed": r.get("home_seed"),
-         "seed": r["seed"],
-         "metrics": {k: _canonical_number(v) for k, v in sorted(r["metrics"].items())},
-         "baseline_metrics": {k: _canonical_number(v) for k, v in sorted(r["baseline_metrics"].items())}}
+        {"layout": r["layout"], "env_id": r["env_id"], "day": r["day"], "home_seed": r.get("home_seed"),
+         "seed": r["seed"], "metrics": _canonical_metrics(r["metrics"]),
+         "reference_metrics": {ref: _canonical_metrics(m) for ref, m in sorted(r["reference_metrics"].items())}}
         for r in results
     ]
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
@@ -85,12 +92,12 @@ def metrics_hash(results: list[dict[str, Any]]) -> str:
 # --- the schema, generated from the suite -------------------------------------------------
 
 def _headline_keys() -> list[str]:
-    """Keys of one track's headline, as :func:`score.headline` writes them."""
+    """Keys of one (layout, reference) headline, as :func:`score.headline` writes them."""
     from gridhvac_env.leaderboard.score import headline
     from gridhvac_env.leaderboard.suite import METRIC_KEYS
 
     probe = {k: 1.0 for k in METRIC_KEYS}
-    return list(headline([{"track": "t", "metrics": probe, "baseline_metrics": probe}], "t"))
+    return list(headline([{"layout": "t", "metrics": probe, "reference_metrics": {"r": probe}}], "t", "r"))
 
 
 def _agent_pattern() -> str:
@@ -108,44 +115,49 @@ def _object(properties: dict[str, Any], required: list[str] | None = None, **ext
 def entry_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of an entry, from the current suite constants."""
     from gridhvac_env.leaderboard import suite as su
+    from gridhvac_env.leaderboard.score import ALL
+    from gridhvac_env.leaderboard.tracks import ENTRY_TRACKS
 
-    tracks = list(su.SUITE)
+    layouts = list(su.SUITE)
+    refs = list(su.REFERENCES)
     env_ids = sorted({e for t in su.SUITE.values() for e in t.env_ids})
     days = sorted({d for t in su.SUITE.values() for d in t.days})
-    n_cells = len(su.cells(tuple(tracks)))
+    n_cells = len(su.cells(tuple(layouts)))
     number = {"type": "number"}
     nonneg = {"type": "number", "minimum": 0}
     metrics = _object({k: (number if k in SCORED_KEYS else {"type": ["number", "null"]})
                        for k in su.METRIC_KEYS})
-    track_spec = _object({
+    layout_spec = _object({
         "env_ids": {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"enum": env_ids}},
         "days": {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"enum": days}},
     })
     suite_block = _object({
         "id": {"type": "string", "maxLength": 64},
-        "tracks": {"type": "object", "minProperties": 1, "propertyNames": {"enum": tracks},
-                   "additionalProperties": {"$ref": "#/$defs/track"}},
+        "layouts": {"type": "object", "minProperties": 1, "propertyNames": {"enum": layouts},
+                    "additionalProperties": {"$ref": "#/$defs/layout"}},
         "home_seeds": {"type": "array", "minItems": 1, "uniqueItems": True,
                        "items": {"type": "integer"}, "maxItems": 16},
         "seeds": {"type": "array", "minItems": 1, "uniqueItems": True, "items": {"type": "integer"},
                   "maxItems": 16},
         "episode_minutes": {"type": ["integer", "null"], "minimum": 1},
-        "baseline_agent": {"type": "string", "maxLength": MAX_AGENT_CHARS, "pattern": _agent_pattern()},
+        "references": {"type": "array", "minItems": 1, "uniqueItems": True, "maxItems": 8,
+                       "items": {"type": "string", "maxLength": MAX_AGENT_CHARS, "pattern": _agent_pattern()}},
         "metric_keys": {"type": "array", "uniqueItems": True, "items": {"enum": list(su.METRIC_KEYS)}},
         "env_versions": {"type": "object", "propertyNames": {"enum": env_ids},
                          "additionalProperties": {"type": "integer", "minimum": 0}},
     })
     cell = _object({
-        "track": {"enum": tracks},
+        "layout": {"enum": layouts},
         "env_id": {"enum": env_ids},
         "day": {"enum": days},
         "home_seed": {"type": "integer"},
         "seed": {"type": "integer"},
         "metrics": {"$ref": "#/$defs/metrics"},
-        "baseline_metrics": {"$ref": "#/$defs/metrics"},
+        "reference_metrics": _object({r: {"$ref": "#/$defs/metrics"} for r in refs}),
         "wall_time_s": nonneg,
     })
     headline = _object({k: {"type": ["number", "null"]} for k in _headline_keys()})
+    ref_scores = _object({ALL: number, **{t: number for t in layouts}}, required=[ALL])
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": f"urn:gridhvac:leaderboard-entry:{SCHEMA_VERSION}",
@@ -155,13 +167,15 @@ def entry_schema() -> dict[str, Any]:
             "(gridhvac_env.leaderboard.suite); do not edit by hand. Files over "
             f"{MAX_ENTRY_BYTES} bytes are rejected before parsing; NaN and Infinity are not "
             "JSON numbers. `gridhvac leaderboard verify` also re-derives score and headline, "
-            "checks the suite block, the metrics hash and the wall times, and re-runs every cell."),
+            "checks the suite block, the track, the metrics hash and the wall times, and re-runs "
+            "every cell."),
         **_object({
             "schema_version": {"const": SCHEMA_VERSION},
             "name": {"type": "string", "minLength": 1, "maxLength": MAX_NAME_CHARS,
                      "pattern": NAME_PATTERN},
             "agent": {"type": "string", "minLength": 1, "maxLength": MAX_AGENT_CHARS,
                       "pattern": _agent_pattern()},
+            "track": {"enum": list(ENTRY_TRACKS)},
             "package_version": {"type": "string", "maxLength": 40,
                                 "pattern": r"^[0-9]+(\.[0-9]+)*[A-Za-z0-9.+-]*$"},
             "created_utc": {"type": "string",
@@ -169,15 +183,15 @@ def entry_schema() -> dict[str, Any]:
             "suite": {"$ref": "#/$defs/suite"},
             "results": {"type": "array", "minItems": 1, "maxItems": n_cells,
                         "items": {"$ref": "#/$defs/cell"}},
-            "score": _object({"definition": {"type": "string", "maxLength": 1000},
-                              **{t: number for t in tracks}}, required=["definition"]),
-            "headline": {"type": "object", "propertyNames": {"enum": tracks},
-                         "additionalProperties": {"$ref": "#/$defs/headline"}},
+            "score": _object({**{r: {"$ref": "#/$defs/reference_scores"} for r in refs},
+                              "ranking": number, "definition": {"type": "string", "maxLength": 1000}}),
+            "headline": {"type": "object", "propertyNames": {"enum": layouts},
+                         "additionalProperties": _object({r: {"$ref": "#/$defs/headline"} for r in refs})},
             "wall_time_s": nonneg,
             "metrics_hash": {"type": "string", "pattern": "^sha256:[0-9a-f]{64}$"},
         }),
-        "$defs": {"suite": suite_block, "track": track_spec, "cell": cell, "metrics": metrics,
-                  "headline": headline},
+        "$defs": {"suite": suite_block, "layout": layout_spec, "cell": cell, "metrics": metrics,
+                  "reference_scores": ref_scores, "headline": headline},
     }
 
 

@@ -1,16 +1,22 @@
 """The fixed leaderboard benchmark suite and the runner that evaluates an agent on it.
 
-Owns: which env ids, days and seeds a leaderboard entry is scored on (:data:`SUITE`,
-:data:`HOME_SEEDS`, :data:`SEEDS`), the metrics an entry stores (:data:`METRIC_KEYS`), and
+Owns: which env ids, days and seeds a leaderboard entry is scored on (:data:`SUITE`, one
+:class:`Layout` per home layout, :data:`HOME_SEEDS`, :data:`SEEDS`), the references every cell
+is also run under (:data:`REFERENCES`), the metrics an entry stores (:data:`METRIC_KEYS`), and
 :func:`run_suite`. Episodes run through the one harness, :mod:`gridhvac_env.evaluation`, as
-jobs of :func:`run_pairs` (agent and base case per cell, serially or on Ray).
+jobs of :func:`run_pairs` (agent and references per cell, serially or on Ray).
 
 The cells are those of a paired evaluation: the held-out days
 :data:`gridhvac_env.days.PAIRED_EVALUATION_DAYS` (no training command may use them) × the home
 (population) seeds :data:`gridhvac_env.evaluation.PAIRED_HOME_SEEDS`, reset seed fixed, on both
-scenarios. Each cell (track, env id, day, home seed, reset seed) is one full-day episode run
-under the agent *and* under the deadband base case, so every entry carries its own base case
-and the score never depends on a stored reference.
+scenarios, in both layouts (``paper``, ``individual``). Each cell (layout, env id, day, home
+seed, reset seed) is one full-day episode run under the agent *and* under each reference (the
+deadband base case and ``dithered``), so every entry carries its own references and the score
+never depends on a stored one.
+
+Layouts are not the leaderboard's *tracks*: a track (``autonomous``, ``coordinated``; oracles
+apart) is what the agent declares (:mod:`gridhvac_env.leaderboard.tracks`); every track is
+scored on the same cells.
 """
 
 from __future__ import annotations
@@ -20,17 +26,17 @@ from dataclasses import dataclass
 from typing import Any
 
 from gridhvac_env.days import PAIRED_EVALUATION_DAYS
-from gridhvac_env.evaluation import (BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, Cell, CellRunner,
-                                     Job, env_id_for, metric_value, run_cells)
+from gridhvac_env.evaluation import (BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, REFERENCE_AGENTS, Cell,
+                                     CellRunner, Job, env_id_for, metric_value, run_cells)
 from gridhvac_env.evaluation import run_cell as _run_cell
 
 SUITE_ID = "gridhvac-suite-v2"
-"""Bump when the suite (ids, days, seeds, metric keys, score) changes."""
+"""Bump when the suite (ids, days, seeds, references, metric keys, score) changes."""
 
 
 @dataclass(frozen=True)
-class Track:
-    """One leaderboard track: a home layout and its env ids (both scenarios)."""
+class Layout:
+    """The cells of one home layout: its env ids (both scenarios) and days."""
 
     name: str
     env_ids: tuple[str, ...]
@@ -41,12 +47,12 @@ SCENARIOS: tuple[str, ...] = ("nosync", "sync")
 SUITE_DAYS: tuple[str, ...] = PAIRED_EVALUATION_DAYS
 """Held-out days of every track."""
 
-SUITE: dict[str, Track] = {
-    layout: Track(layout, tuple(env_id_for(s, layout) for s in SCENARIOS), SUITE_DAYS)
+SUITE: dict[str, Layout] = {
+    layout: Layout(layout, tuple(env_id_for(s, layout) for s in SCENARIOS), SUITE_DAYS)
     for layout in ("paper", "individual")
 }
-"""The tracks. ``paper`` (66 building-model instances) is the ranked one; ``individual``
-(every represented home simulated, about 470) is the second track."""
+"""The layouts: ``paper`` (66 building-model instances) and ``individual`` (every represented
+home simulated, about 470). A ranked entry covers both."""
 
 HOME_SEEDS: tuple[int, ...] = PAIRED_HOME_SEEDS
 """Home (population) seeds of every track."""
@@ -59,7 +65,11 @@ EPISODE_MINUTES: int | None = None
 records it, and verify rejects an entry whose value differs from the package's."""
 
 BASELINE_AGENT = BASE_AGENT
-"""The base case every entry is scored against (the paper's)."""
+"""The base case (the paper's): the first reference."""
+
+REFERENCES: tuple[str, ...] = REFERENCE_AGENTS
+"""The references every cell is also run under and every entry is scored against: the plain
+deadband thermostat and ``dithered`` (the desynchronized one)."""
 
 METRIC_KEYS: tuple[str, ...] = (
     "net_energy_kwh", "pv_exported_kwh", "self_consumption", "vfi_mean", "vfi_tap_minutes_share",
@@ -79,21 +89,21 @@ def flatten_metrics(metrics: Mapping[str, Any]) -> dict[str, float | None]:
 
 
 CellKey = tuple[str, str, str, int, int]
-"""(track, env_id, day, home_seed, seed)."""
+"""(layout, env_id, day, home_seed, seed)."""
 
 
-def cells(tracks: tuple[str, ...] = tuple(SUITE)) -> list[CellKey]:
-    """Every (track, env_id, day, home_seed, seed) of the selected tracks, in a fixed order."""
-    unknown = [t for t in tracks if t not in SUITE]
+def cells(layouts: tuple[str, ...] = tuple(SUITE)) -> list[CellKey]:
+    """Every (layout, env_id, day, home_seed, seed) of the selected layouts, in a fixed order."""
+    unknown = [t for t in layouts if t not in SUITE]
     if unknown:
-        raise ValueError(f"unknown track(s) {unknown}; tracks: {', '.join(SUITE)}")
-    return [(t, env_id, day, home_seed, seed) for t in tracks for env_id in SUITE[t].env_ids
+        raise ValueError(f"unknown layout(s) {unknown}; layouts: {', '.join(SUITE)}")
+    return [(t, env_id, day, home_seed, seed) for t in layouts for env_id in SUITE[t].env_ids
             for day in SUITE[t].days for home_seed in HOME_SEEDS for seed in SEEDS]
 
 
 def cell_key(row: Mapping[str, Any]) -> CellKey:
     """The :data:`CellKey` of a result row of an entry."""
-    return (row["track"], row["env_id"], row["day"], row["home_seed"], row["seed"])
+    return (row["layout"], row["env_id"], row["day"], row["home_seed"], row["seed"])
 
 
 def run_cell(agent_spec: str, env_id: str, day: str, seed: int, progress: bool = False,
@@ -108,7 +118,7 @@ def run_cell(agent_spec: str, env_id: str, day: str, seed: int, progress: bool =
 def suite_cell(key: CellKey) -> Cell:
     """The harness cell of a suite cell key (with :data:`EPISODE_MINUTES` as it is now, in
     this process: a Ray worker receives the cell, not the module constant)."""
-    _track, env_id, day, home_seed, seed = key
+    _layout, env_id, day, home_seed, seed = key
     return Cell(env_id, day, home_seed, seed, episode_minutes=EPISODE_MINUTES)
 
 
@@ -120,54 +130,52 @@ def run_suite_cell(agent_spec: str, cell: Cell) -> dict[str, Any]:
 
 def run_pairs(agent_spec: str, keys: Sequence[CellKey], runner: CellRunner | None = None,
               desc: str | None = None) -> list[dict[str, Any]]:
-    """Run `agent_spec` and the base case on every suite cell of `keys` (the base case once,
-    if it is the agent) through `runner` (default serial); per key, in order: ``{"metrics",
-    "baseline_metrics", "wall_time_s", "baseline_wall_time_s"}`` (each episode's own wall
-    time, measured where it ran). Shared by evaluate and verify."""
-    jobs = []
-    for key in keys:
-        cell = suite_cell(key)
-        jobs.append(Job(agent_spec, cell))
-        if agent_spec != BASELINE_AGENT:
-            jobs.append(Job(BASELINE_AGENT, cell))
+    """Run `agent_spec` and every reference on every suite cell of `keys` (a reference that is
+    the agent runs once) through `runner` (default serial); per key, in order: ``{"metrics",
+    "reference_metrics": {reference: metrics}, "wall_time_s", "reference_wall_time_s":
+    {reference: s}}`` (each episode's own wall time, measured where it ran). Shared by
+    evaluate and verify."""
+    specs = list(dict.fromkeys([agent_spec, *REFERENCES]))
+    jobs = [Job(spec, suite_cell(key)) for key in keys for spec in specs]
     runs = iter(run_cells(run_suite_cell, jobs, runner, desc=desc or f"leaderboard {agent_spec}",
                           unit="episode"))
     out = []
     for _ in keys:
-        agent = next(runs)
-        base = agent if agent_spec == BASELINE_AGENT else next(runs)
-        out.append({"metrics": agent["metrics"], "baseline_metrics": dict(base["metrics"]),
-                    "wall_time_s": agent["wall_time_s"], "baseline_wall_time_s": base["wall_time_s"]})
+        by_spec = {spec: next(runs) for spec in specs}
+        agent = by_spec[agent_spec]
+        out.append({"metrics": agent["metrics"], "wall_time_s": agent["wall_time_s"],
+                    "reference_metrics": {r: dict(by_spec[r]["metrics"]) for r in REFERENCES},
+                    "reference_wall_time_s": {r: by_spec[r]["wall_time_s"] for r in REFERENCES}})
     return out
 
 
-def run_suite(agent_spec: str, tracks: tuple[str, ...] = tuple(SUITE), progress: bool = True,
+def run_suite(agent_spec: str, layouts: tuple[str, ...] = tuple(SUITE), progress: bool = True,
               on_cell: Callable[[dict[str, Any]], None] | None = None,
               runner: CellRunner | None = None) -> list[dict[str, Any]]:
-    """Evaluate `agent_spec` and the base case on every cell, through `runner` (default:
-    serially, with a progress bar if `progress`); returns the result rows (track, env_id, day,
-    home_seed, seed, metrics, baseline_metrics, wall_time_s); `on_cell(row)` per row, in order."""
-    return run_suite_timed(agent_spec, tracks, progress, on_cell, runner)[0]
+    """Evaluate `agent_spec` and the references on every cell, through `runner` (default:
+    serially, with a progress bar if `progress`); returns the result rows (layout, env_id, day,
+    home_seed, seed, metrics, reference_metrics, wall_time_s); `on_cell(row)` per row, in order."""
+    return run_suite_timed(agent_spec, layouts, progress, on_cell, runner)[0]
 
 
 def episode_seconds(runs: Sequence[Mapping[str, Any]], agent_spec: str) -> float:
-    """Σ of the episodes' own wall times (agent and, unless it is the agent, base case) of
+    """Σ of the episodes' own wall times (agent and every reference that is not the agent) of
     :func:`run_pairs` results: an entry's ``wall_time_s``, the same whether the cells ran one
     after the other or in parallel."""
-    base = 0.0 if agent_spec == BASELINE_AGENT else sum(r["baseline_wall_time_s"] for r in runs)
-    return sum(r["wall_time_s"] for r in runs) + base
+    refs = [r for r in REFERENCES if r != agent_spec]
+    return sum(r["wall_time_s"] + sum(r["reference_wall_time_s"][x] for x in refs) for r in runs)
 
 
-def run_suite_timed(agent_spec: str, tracks: tuple[str, ...] = tuple(SUITE), progress: bool = True,
+def run_suite_timed(agent_spec: str, layouts: tuple[str, ...] = tuple(SUITE), progress: bool = True,
                     on_cell: Callable[[dict[str, Any]], None] | None = None,
                     runner: CellRunner | None = None) -> tuple[list[dict[str, Any]], float]:
     """:func:`run_suite` and the episodes' total wall time (:func:`episode_seconds`, s)."""
-    todo = cells(tracks)
+    todo = cells(layouts)
     runs = run_pairs(agent_spec, todo, runner or CellRunner(progress=progress))
     rows = []
-    for (track, env_id, day, home_seed, seed), run in zip(todo, runs):
-        row = {"track": track, "env_id": env_id, "day": day, "home_seed": home_seed, "seed": seed,
-               "metrics": run["metrics"], "baseline_metrics": run["baseline_metrics"],
+    for (layout, env_id, day, home_seed, seed), run in zip(todo, runs):
+        row = {"layout": layout, "env_id": env_id, "day": day, "home_seed": home_seed, "seed": seed,
+               "metrics": run["metrics"], "reference_metrics": run["reference_metrics"],
                "wall_time_s": round(run["wall_time_s"], 3)}
         rows.append(row)
         if on_cell is not None:

@@ -8,15 +8,19 @@ entry that failed a static check is ever re-run):
 2. **Schema** (``leaderboard/schema.json``, with ``jsonschema``): structure, vocabulary, no
    unknown field; the error names the field.
 3. **Static** (no simulation): the ``suite`` block equals this package's suite block for the
-   entry's tracks, field by field (stale ids, days, env versions, episode length); the
-   results are exactly the suite's cells; ``metrics_hash`` matches the metrics; ``score`` and
-   ``headline`` equal what the stored metrics give; ``package_version`` is this package's;
+   entry's layouts, field by field (stale ids, days, env versions, episode length, references);
+   the results are exactly the suite's cells; ``metrics_hash`` matches the metrics; ``score``
+   and ``headline`` equal what the stored metrics give; ``package_version`` is this package's;
    ``created_utc`` is not in the future; the total ``wall_time_s`` (the sum of every episode's
-   own wall time, agent and base case, so the same whether the cells ran one after the other or
-   on Ray) is at least the sum of the cells' agent times.
-4. **Re-run**: every cell is run again, agent and base case; every stored metric must match
+   own wall time, agent and references, so the same whether the cells ran one after the other
+   or on Ray) is at least the sum of the cells' agent times; for a built-in agent, ``track`` is
+   the one it declares (``oracle`` for the MPC oracle).
+4. **Track, then re-run**: an ``autonomous`` agent must pass the autonomy probe (each probed
+   home acts the same when the agent sees only that home, over a midday half hour); then
+   every cell is run again, agent and references; every stored metric must match
    within :data:`REL_TOL` (the runs are deterministic; the tolerance only absorbs
-   floating-point noise across machines).
+   floating-point noise across machines); the re-run agent's declared track must be the
+   entry's (checked before the probe).
 5. **Wall time** (it cannot be re-derived exactly): each cell's stored agent time, and the
    entry's total, must lie within a factor :data:`WALL_TIME_FACTOR` (plus
    :data:`WALL_TIME_SLACK_S`) of the re-run's episode times on the verifying machine.
@@ -118,16 +122,21 @@ def static_check(entry: Any) -> list[str]:
     """Schema (EntryError on the first violation), then every static check; the problems."""
     from gridhvac_env._version import __version__
     from gridhvac_env.leaderboard.evaluate import suite_block
-    from gridhvac_env.leaderboard.suite import cell_key, cells
+    from gridhvac_env.agents.registry import BUILTIN_AGENTS
+    from gridhvac_env.leaderboard.suite import REFERENCES, cell_key, cells
+    from gridhvac_env.leaderboard.tracks import track_of
 
     validate_entry(entry)
-    tracks = tuple(entry["suite"]["tracks"])
+    layouts = tuple(entry["suite"]["layouts"])
     rows = entry["results"]
-    diff = _first_difference(entry["suite"], suite_block(tracks), "suite")
+    diff = _first_difference(entry["suite"], suite_block(layouts), "suite")
     if diff:
         return [diff]
     problems = []
-    want = cells(tracks)
+    if entry["agent"] in BUILTIN_AGENTS and entry["track"] != track_of(entry["agent"]):
+        problems.append(f"track: {entry['track']!r}, but {entry['agent']!r} declares "
+                        f"{track_of(entry['agent'])!r}")
+    want = cells(layouts)
     have = [cell_key(r) for r in rows]
     for i, cell in enumerate(have):
         if cell not in want:
@@ -142,31 +151,10 @@ def static_check(entry: Any) -> list[str]:
         problems.append(f"metrics_hash: stored {entry['metrics_hash'][:19]}... does not match the "
                         f"metrics ({expected[:19]}...): the metrics were edited after evaluation")
     score = entry["score"]
-    if score["definition"] != sc.SCORE_DEFINITION:
-        problems.append(f"score.definition: {score['definition']!r} is not this package's "
-                        f"({sc.SCORE_DEFINITION!r})")
-    derived = sc.track_scores(rows)
-    for name in sorted(set(score) - {"definition"} - set(derived)):
-        problems.append(f"score.{name}: the entry has no cells of track {name!r}")
-    for name, value in derived.items():
-        if name not in score:
-            problems.append(f"score.{name}: missing (the metrics give {value!r})")
-        elif not _close(score[name], value, SCORE_TOL, SCORE_TOL):
-            problems.append(f"score.{name}: stored {score[name]!r}, the metrics give {value!r}")
-    headline = entry["headline"]
-    for name in sorted(set(headline) - set(tracks)):
-        problems.append(f"headline.{name}: not a track of this entry")
-    for t in tracks:
-        want_h = sc.headline(rows, t)
-        have_h = headline.get(t)
-        if have_h is None:
-            problems.append(f"headline.{t}: missing")
-            continue
-        for key, value in want_h.items():
-            if key not in have_h:
-                problems.append(f"headline.{t}.{key}: missing (the metrics give {value!r})")
-            elif not _close(have_h[key], value, SCORE_TOL, SCORE_TOL):
-                problems.append(f"headline.{t}.{key}: stored {have_h[key]!r}, the metrics give {value!r}")
+    want_score = sc.score_block(rows, REFERENCES)
+    problems += _block_differences(score, want_score, "score")
+    want_headline = sc.headline_block(rows, layouts, REFERENCES)
+    problems += _block_differences(entry["headline"], want_headline, "headline")
     if entry["package_version"] != __version__:
         problems.append(f"package_version: entry made with {entry['package_version']!r}, this "
                         f"package is {__version__!r} (re-evaluate with this version)")
@@ -178,6 +166,27 @@ def static_check(entry: Any) -> list[str]:
         problems.append(f"wall_time_s: {entry['wall_time_s']} s is less than the sum of its cells' "
                         f"agent times ({cells_s:.1f} s), which it includes")
     return problems
+
+
+def _block_differences(have: Any, want: Any, where: str) -> list[str]:
+    """Every field of a stored score/headline block that differs from the re-derived one
+    (numbers within :data:`SCORE_TOL`, strings equal; missing and extra keys named)."""
+    if isinstance(want, dict):
+        if not isinstance(have, dict):
+            return [f"{where}: stored {have!r}, the metrics give an object"]
+        out = [f"{where}.{k}: missing (the metrics give {want[k]!r})" for k in want if k not in have]
+        out += [f"{where}.{k}: not derived from this entry's cells" for k in have if k not in want]
+        for k in want:
+            if k in have:
+                out += _block_differences(have[k], want[k], f"{where}.{k}")
+        return out
+    if isinstance(want, str) or isinstance(have, str):
+        if have != want:
+            return [f"{where}: stored {have!r} is not this package's ({want!r})"]
+        return []
+    if not _close(have, want, SCORE_TOL, SCORE_TOL):
+        return [f"{where}: stored {have!r}, the metrics give {want!r}"]
+    return []
 
 
 def compare_metrics(stored: dict[str, float], fresh: dict[str, float], where: str) -> list[str]:
@@ -214,7 +223,30 @@ def _agent_to_run(entry: dict[str, Any], agent: str | None, trust_entry_agent: b
     if spec not in BUILTIN_AGENTS and is_privileged(resolve_agent_class(spec)):
         raise EntryError("agent", f"{spec!r} has from_env(): it reads the simulator, which only "
                                   "the built-in oracle may (agents see observations and HomeInfo)")
+    from gridhvac_env.leaderboard.tracks import track_of
+
+    declared = track_of(spec)
+    if declared != entry["track"]:
+        raise EntryError("track", f"the entry says {entry['track']!r}, the agent {spec!r} declares "
+                                  f"{declared!r} (its class attribute `track`)")
+    check_track(spec, declared)
     return spec
+
+
+def check_track(spec: str, track: str) -> None:
+    """EntryError unless an ``autonomous`` agent passes the autonomy probe
+    (:func:`~gridhvac_env.leaderboard.tracks.autonomy_probe`: each home acts the same when the
+    agent sees it alone); other tracks have nothing to probe."""
+    from gridhvac_env.agents.base import AUTONOMOUS
+    from gridhvac_env.leaderboard.tracks import autonomy_probe
+
+    if track != AUTONOMOUS:
+        return
+    problems = autonomy_probe(spec)
+    if problems:
+        raise EntryError("track", f"declared {AUTONOMOUS!r}, but {len(problems)} decision(s) of the "
+                                  f"autonomy probe change when a home is seen alone (first: {problems[0]}); "
+                                  "declare track = 'coordinated' if the homes of a load decide together")
 
 
 def verify_entry(path: str | Path, agent: str | None = None, progress: bool = True,
@@ -266,8 +298,9 @@ def _rerun(entry: dict[str, Any], spec: str, report: VerifyReport, progress: boo
     for i, (row, run) in enumerate(zip(rows, runs)):
         where = f"results[{i}] ({row['env_id']} {row['day']} home_seed {row['home_seed']})"
         report.problems += compare_metrics(row["metrics"], run["metrics"], f"{where}.metrics")
-        report.problems += compare_metrics(row["baseline_metrics"], run["baseline_metrics"],
-                                           f"{where}.baseline_metrics")
+        for ref, stored in row["reference_metrics"].items():
+            report.problems += compare_metrics(stored, run["reference_metrics"][ref],
+                                               f"{where}.reference_metrics.{ref}")
         timing.append((row["wall_time_s"], run["wall_time_s"], f"results[{i}].wall_time_s"))
         report.cells_checked += 1
     total = (entry["wall_time_s"], episode_seconds(runs, spec), "wall_time_s")

@@ -159,8 +159,8 @@ def test_module_in_the_current_directory_runs_through_evaluate_and_verify(local_
     monkeypatch.setattr(suite, "EPISODE_MINUTES", 5)
     monkeypatch.setattr(suite, "HOME_SEEDS", (0,))
     env_id = suite.SUITE["paper"].env_ids[0]
-    monkeypatch.setitem(suite.SUITE, "paper", suite.Track("paper", (env_id,), suite.SUITE_DAYS[:1]))
-    assert main(["leaderboard", "evaluate", local_module, "--name", "precool", "--track", "paper",
+    monkeypatch.setitem(suite.SUITE, "paper", suite.Layout("paper", (env_id,), suite.SUITE_DAYS[:1]))
+    assert main(["leaderboard", "evaluate", local_module, "--name", "precool", "--layout", "paper",
                  "--out", "entry.json", "--quiet"]) == 0
     assert json.loads((tmp_path / "entry.json").read_text())["agent"] == local_module
     assert main(["leaderboard", "verify", "entry.json", "--agent", local_module, "--quiet"]) == 0

@@ -68,16 +68,17 @@ def test_aggregate_gives_means_and_paired_changes_with_t_intervals():
     out = aggregate(_per_cell(x, base))
     assert out[NOSYNC]["x"]["net_energy_kwh"] == pytest.approx(120.0)
     assert out[NOSYNC]["x"]["wall_time_per_day_s"] == 3.0
-    p = out["paired"][NOSYNC]["x"]["net_energy_kwh"]
+    p = out["paired"]["deadband"][NOSYNC]["x"]["net_energy_kwh"]
     pct = np.array([-10.0, -20.0, 10.0])
     half = student_t.ppf(0.975, 2) * pct.std(ddof=1) / np.sqrt(3)
     assert p["n"] == 3 and p["mean_pct"] == pytest.approx(pct.mean())
     assert p["ci95_pct"] == pytest.approx(half)
     assert p["mean_diff"] == pytest.approx((-10 - 40 + 10) / 3)
     # a zero base has no percent change: that cell is left out and n says so
-    taps = out["paired"][NOSYNC]["x"]["tap_changes_total"]
+    taps = out["paired"]["deadband"][NOSYNC]["x"]["tap_changes_total"]
     assert taps["n"] == 2 and taps["mean_pct"] == pytest.approx((0.0 - 25.0) / 2)
-    assert out["paired"][NOSYNC]["deadband"]["vfi_mean"]["mean_pct"] == 0.0
+    assert "deadband" not in out["paired"]["deadband"][NOSYNC]    # a reference is not paired with itself
+    assert list(out["paired"]) == ["deadband"]                       # only references that ran
     assert set(out["per_cell"][NOSYNC]["x"]) == {"07-15/h0/s0", "07-15/h1/s0", "07-15/h2/s0"}
     assert out["paper_reference"][NOSYNC] == PAPER_REFERENCE["nosync"]
     text = format_table(out, 3)
@@ -87,7 +88,7 @@ def test_aggregate_gives_means_and_paired_changes_with_t_intervals():
 
 def test_one_cell_has_no_confidence_interval_and_mismatched_cells_are_refused():
     out = aggregate(_per_cell([_metrics(90, 0.001, 50)], [_metrics(100, 0.002, 50)]))
-    p = out["paired"][NOSYNC]["x"]["net_energy_kwh"]
+    p = out["paired"]["deadband"][NOSYNC]["x"]["net_energy_kwh"]
     assert p["n"] == 1 and p["mean_pct"] == pytest.approx(-10.0) and np.isnan(p["ci95_pct"])
     assert "(-10.0%)" in format_table(out, 1)
     runs = _per_cell([_metrics(90, 0.001, 50)], [_metrics(100, 0.002, 50)])
@@ -102,8 +103,9 @@ def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys, cl
                  "--out", str(out), "--quiet"]) == 0
     result = json.loads((out / "compare.json").read_text())
     assert result["config"]["days"] == ["07-08", "07-15"] and result["config"]["home_seeds"] == [0, 1]
+    assert result["config"]["references"] == ["deadband", "dithered"]
     for env_id in (NOSYNC, SYNC):
-        assert set(result[env_id]) == {"deadband", ON}
+        assert set(result[env_id]) == {"deadband", "dithered", ON}        # both references always run
         cells = result["per_cell"][env_id]
         assert sorted(cells[ON]) == sorted(cells["deadband"]) == [
             "07-08/h0/s0", "07-08/h1/s0", "07-15/h0/s0", "07-15/h1/s0"]
@@ -114,21 +116,25 @@ def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys, cl
         # at least 20 minutes of control cost and one switch against a flat PV signal per home
         assert result[env_id][ON]["dpc_objective_per_home"] >= 20 * W1_CONTROL + W2_PV_TRACKING - 1e-9
         # paired statistics are those of the stored cells
-        want = paired_stats([cells[ON][c] for c in sorted(cells[ON])],
-                            [cells["deadband"][c] for c in sorted(cells[ON])], PAIRED_KEYS)
-        got = result["paired"][env_id][ON]
-        for key in ("net_energy_kwh", "vfi_mean", "synchrony.residential_step_kw_total"):
-            assert got[key]["n"] == want[key]["n"] == 4
-            assert got[key]["mean_pct"] == pytest.approx(want[key]["mean_pct"], rel=1e-12)
-            assert got[key]["ci95_pct"] == pytest.approx(want[key]["ci95_pct"], rel=1e-12)
-        assert got["hvac_energy_kwh"]["n"] == 0 and got["hvac_energy_kwh"]["mean_diff"] > 0
+        for ref in ("deadband", "dithered"):
+            want = paired_stats([cells[ON][c] for c in sorted(cells[ON])],
+                                [cells[ref][c] for c in sorted(cells[ON])], PAIRED_KEYS)
+            got = result["paired"][ref][env_id][ON]
+            for key in ("net_energy_kwh", "vfi_mean", "synchrony.residential_step_kw_total"):
+                assert got[key]["n"] == want[key]["n"] == 4
+                assert got[key]["mean_pct"] == pytest.approx(want[key]["mean_pct"], rel=1e-12)
+                assert got[key]["ci95_pct"] == pytest.approx(want[key]["ci95_pct"], rel=1e-12)
+            assert got["hvac_energy_kwh"]["n"] == 0 and got["hvac_energy_kwh"]["mean_diff"] > 0
+        assert "deadband" in result["paired"]["dithered"][env_id]
     printed = capsys.readouterr().out
     assert f"== {SYNC}: mean over 4 cell(s)" in printed and "± 95 % CI" in printed
+    assert f"-- {SYNC}: paired change vs dithered ± 95 % CI --" in printed
+    assert f"ours  ({ON} vs dithered):" in printed
     assert (out / "table.txt").read_text().strip() == printed.split("\nwrote ")[0].strip()
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
-    assert len(figures) == 14      # per scenario: 4 comparison figures, envelope, 2 S890 panels
+    assert len(figures) == 18      # per scenario: 4 comparison figures, 2 envelopes, 3 S890 panels
     for kind in ("vfi_by_bus", "tap_changes", "net_energy_by_bus", "residential_net_load",
-                 "voltage_envelope_", "s890_panel_deadband"):
+                 "s890_panel_deadband", "voltage_envelope_dithered"):
         assert sum(kind in f for f in figures) == 2, kind
     # an existing output needs --overwrite (refused before anything runs)
     cli_error(["compare", "--agents", "deadband", "--days", "1", "--minutes", "5", "--out", str(out),
@@ -136,7 +142,7 @@ def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys, cl
     assert main(["compare", "--agents", "deadband", "--days", "1", "--home-seeds", "0", "--minutes", "5",
                  "--out", str(out), "--quiet", "--no-figures", "--overwrite"]) == 0
     again = json.loads((out / "compare.json").read_text())
-    assert again["config"]["agents"] == ["deadband"] and not (out / "figures").exists()
+    assert again["config"]["agents"] == ["deadband", "dithered"] and not (out / "figures").exists()
 
 
 def test_unknown_agent_is_a_value_error_before_any_output(tmp_path, cli_error):
@@ -174,9 +180,9 @@ def test_compare_fast_with_the_shipped_agents_on_whole_days(tmp_path):
     assert main(["compare", "--fast", "--out", str(tmp_path / "c"), "--quiet", "--no-figures"]) == 0
     out = json.loads((tmp_path / "c" / "compare.json").read_text())
     for env_id in (NOSYNC, SYNC):
-        assert set(out[env_id]) == {"deadband", "dpc", "ppo"}
+        assert set(out[env_id]) == {"deadband", "dithered", "dpc", "ppo"}
         for agent in ("dpc", "ppo"):
-            p = out["paired"][env_id][agent]
+            p = out["paired"]["dithered"][env_id][agent]
             assert all(np.isfinite(p[k]["mean_pct"]) and p[k]["n"] == 1
                        for k in ("net_energy_kwh", "vfi_mean", "tap_changes_total"))
             assert out[env_id][agent]["steps"] == 1440

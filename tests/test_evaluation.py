@@ -144,6 +144,7 @@ def test_suite_v2_pairs_the_held_out_days_with_two_home_seeds():
     assert suite.SUITE["paper"].days == suite.SUITE["individual"].days == PAIRED_EVALUATION_DAYS
     assert suite.HOME_SEEDS == (0, 1) and suite.SEEDS == (0,)
     assert suite.SUITE["paper"].env_ids == (NOSYNC, ev.env_id_for("sync", "paper"))
+    assert suite.REFERENCES == ("deadband", "dithered")
     keys = suite.cells(("paper",))
     assert len(keys) == 2 * 5 * 2 and keys[0] == ("paper", NOSYNC, PAIRED_EVALUATION_DAYS[0], 0, 0)
     assert "comfort_hot_deg_h" in suite.METRIC_KEYS and "violations.over.count" in suite.METRIC_KEYS
@@ -160,7 +161,7 @@ def test_suite_run_cell_keeps_its_contract(monkeypatch):
 
 
 def test_score_uses_the_hot_side_of_comfort_only():
-    from gridhvac_env.leaderboard.score import cell_score, headline
+    from gridhvac_env.leaderboard.score import cell_score, headline, score_block
 
     base = {"net_energy_kwh": 100.0, "vfi_mean": 0.01, "tap_changes_total": 100,
             "comfort_hot_deg_h": 0.1, "comfort_cold_deg_h": 5.0}
@@ -168,14 +169,24 @@ def test_score_uses_the_hot_side_of_comfort_only():
     hotter = dict(base, comfort_hot_deg_h=0.6)
     assert cell_score(colder, base) == 0.0
     assert cell_score(hotter, base) == pytest.approx(-5.0)
-    rows = [{"track": "paper", "metrics": dict(base, net_energy_kwh=v), "baseline_metrics": base}
+    rows = [{"layout": "paper", "metrics": dict(base, net_energy_kwh=v),
+             "reference_metrics": {"deadband": base, "dithered": dict(base, comfort_hot_deg_h=0.2)}}
             for v in (90.0, 80.0, 100.0)]
-    h = headline(rows, "paper")
+    h = headline(rows, "paper", "deadband")
     pct = np.array([-10.0, -20.0, 0.0])
     assert h["net_energy_pct"] == pytest.approx(-10.0) and h["n_cells"] == 3
     assert h["net_energy_pct_ci95"] == pytest.approx(student_t.ppf(0.975, 2) * pct.std(ddof=1) / np.sqrt(3))
     assert h["score"] == pytest.approx(100.0 / 3.0 * 0.1) and h["score_ci95"] > 0
-    assert h["comfort_hot_deg_h"] == pytest.approx(0.1) and h["base_comfort_hot_deg_h"] == pytest.approx(0.1)
+    assert h["comfort_hot_deg_h"] == pytest.approx(0.1) and h["ref_comfort_hot_deg_h"] == pytest.approx(0.1)
+    # against a warmer reference the comfort term costs nothing; the ranking takes the lower score
+    block = score_block(rows, ("deadband", "dithered"))
+    assert block["deadband"]["paper"] == block["deadband"]["all"] == pytest.approx(100.0 / 3.0 * 0.1)
+    assert block["dithered"]["all"] == pytest.approx(block["deadband"]["all"])
+    colder_ref = [dict(r, reference_metrics={"deadband": base, "dithered": dict(base, net_energy_kwh=80.0)})
+                  for r in rows]
+    block = score_block(colder_ref, ("deadband", "dithered"))
+    assert block["dithered"]["all"] < block["deadband"]["all"]
+    assert block["ranking"] == block["dithered"]["all"]
 
 
 @pytest.fixture()
@@ -184,7 +195,7 @@ def tiny_suite(monkeypatch):
     from gridhvac_env.leaderboard import suite
 
     monkeypatch.setattr(suite, "EPISODE_MINUTES", 10)
-    monkeypatch.setitem(suite.SUITE, "paper", suite.Track("paper", (NOSYNC,), ("07-15",)))
+    monkeypatch.setitem(suite.SUITE, "paper", suite.Layout("paper", (NOSYNC,), ("07-15",)))
 
 
 def test_leaderboard_evaluate_deadband_end_to_end_then_verify(tiny_suite, tmp_path, capsys, cli_error):
@@ -192,12 +203,13 @@ def test_leaderboard_evaluate_deadband_end_to_end_then_verify(tiny_suite, tmp_pa
     from gridhvac_env.leaderboard.schema import metrics_hash
 
     out = tmp_path / "entries" / "deadband.json"
-    assert main(["leaderboard", "evaluate", "deadband", "--track", "paper", "--out", str(out),
+    assert main(["leaderboard", "evaluate", "deadband", "--layout", "paper", "--out", str(out),
                  "--quiet"]) == 0
     entry = json.loads(out.read_text())
     assert [(r["day"], r["home_seed"], r["seed"]) for r in entry["results"]] == [("07-15", 0, 0), ("07-15", 1, 0)]
     assert entry["suite"]["home_seeds"] == [0, 1] and entry["suite"]["id"] == "gridhvac-suite-v2"
-    assert entry["score"]["paper"] == 0.0 and entry["headline"]["paper"]["n_cells"] == 2
+    assert entry["score"]["deadband"]["paper"] == 0.0 and entry["headline"]["paper"]["deadband"]["n_cells"] == 2
+    assert entry["score"]["ranking"] == min(entry["score"]["dithered"]["all"], 0.0)
     assert entry["metrics_hash"] == metrics_hash(entry["results"])
     assert not [p for p in out.parent.iterdir() if p.name != "deadband.json"]   # no temp, no lock
     capsys.readouterr()
@@ -208,5 +220,21 @@ def test_leaderboard_evaluate_deadband_end_to_end_then_verify(tiny_suite, tmp_pa
     swapped["results"][0]["home_seed"], swapped["results"][1]["home_seed"] = 1, 0
     assert metrics_hash(swapped["results"]) != entry["metrics_hash"]
     # an existing entry needs --overwrite, refused before the suite runs
-    cli_error(["leaderboard", "evaluate", "deadband", "--track", "paper", "--out", str(out), "--quiet"],
+    cli_error(["leaderboard", "evaluate", "deadband", "--layout", "paper", "--out", str(out), "--quiet"],
               "already exists")
+
+
+def test_building_an_env_never_moves_the_working_directory(tmp_path):
+    """OpenDSS moved the process to the folder it was imported in at the first feeder built
+    (relative --out paths then landed there); the feeder now forbids it."""
+    import subprocess
+    import sys
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    code = ("import os; os.chdir('a'); import gridhvac_env.feeder; os.chdir('../b'); "
+            "from gridhvac_env.evaluation import make_env; make_env('" + NOSYNC + "', episode_minutes=2).close(); "
+            "print(os.path.basename(os.getcwd()))")
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "b"

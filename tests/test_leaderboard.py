@@ -40,12 +40,12 @@ def short_suite(monkeypatch):
     monkeypatch.setattr(suite, "EPISODE_MINUTES", 20)
     monkeypatch.setattr(suite, "HOME_SEEDS", (0,))
     env_id = suite.SUITE["paper"].env_ids[0]
-    monkeypatch.setitem(suite.SUITE, "paper", suite.Track("paper", (env_id,), suite.SUITE_DAYS[:1]))
+    monkeypatch.setitem(suite.SUITE, "paper", suite.Layout("paper", (env_id,), suite.SUITE_DAYS[:1]))
 
 
 @pytest.fixture()
 def entry_file(short_suite, tmp_path):
-    entry = evaluate(OFF, name="always-off", tracks=("paper",), progress=False)
+    entry = evaluate(OFF, name="always-off", layouts=("paper",), progress=False)
     return write_entry(entry, tmp_path / "always-off.json"), entry
 
 
@@ -63,8 +63,12 @@ def _rehash(entry):
 def test_evaluate_then_verify_round_trip_passes(entry_file):
     path, entry = entry_file
     validate_entry(entry)
-    assert entry["score"]["paper"] == pytest.approx(
-        cell_score(entry["results"][0]["metrics"], entry["results"][0]["baseline_metrics"]))
+    row = entry["results"][0]
+    for ref in ("deadband", "dithered"):
+        assert entry["score"][ref]["paper"] == entry["score"][ref]["all"] == pytest.approx(
+            cell_score(row["metrics"], row["reference_metrics"][ref]))
+    assert entry["score"]["ranking"] == min(entry["score"][r]["all"] for r in ("deadband", "dithered"))
+    assert entry["track"] == "autonomous" and entry["suite"]["references"] == ["deadband", "dithered"]
     assert entry["metrics_hash"] == metrics_hash(entry["results"])
     report = verify_entry(path, agent=OFF, progress=False)
     assert report.ok, report.problems
@@ -72,8 +76,8 @@ def test_evaluate_then_verify_round_trip_passes(entry_file):
 
 
 def test_deadband_scores_zero_against_itself(short_suite):
-    entry = evaluate("deadband", tracks=("paper",), progress=False)
-    assert entry["score"]["paper"] == 0.0
+    entry = evaluate("deadband", layouts=("paper",), progress=False)
+    assert entry["score"]["deadband"]["paper"] == 0.0
 
 
 def test_tampered_metric_is_rejected_by_the_rerun_naming_it(entry_file, tmp_path, capsys):
@@ -90,10 +94,15 @@ def test_tampered_metric_is_rejected_by_the_rerun_naming_it(entry_file, tmp_path
 
 
 def test_edited_metrics_without_rehash_fail_the_hash():
-    entry = {"results": [{"track": "paper", "env_id": "x", "day": "07-15", "seed": 0,
-                          "metrics": {"a": 1.0}, "baseline_metrics": {"a": 1.0}}]}
+    entry = {"results": [{"layout": "paper", "env_id": "x", "day": "07-15", "seed": 0,
+                          "metrics": {"a": 1.0}, "reference_metrics": {"deadband": {"a": 1.0},
+                                                                      "dithered": {"a": 1.0}}}]}
     h = metrics_hash(entry["results"])
     entry["results"][0]["metrics"]["a"] = np.nextafter(1.0, 2.0)
+    assert metrics_hash(entry["results"]) != h
+    entry["results"][0]["metrics"]["a"] = 1.0
+    assert metrics_hash(entry["results"]) == h
+    entry["results"][0]["reference_metrics"]["dithered"]["a"] = 2.0    # every reference is covered
     assert metrics_hash(entry["results"]) != h
 
 
@@ -106,14 +115,18 @@ def _bump_env_version(e):
 
 
 @pytest.mark.parametrize("edit, field", [
-    (lambda e: e["headline"]["paper"].update(taps_pct=-10.0), "headline.paper.taps_pct"),
-    (lambda e: e["headline"]["paper"].update(comfort_hot_deg_h=9.0), "headline.paper.comfort_hot_deg_h"),
-    (lambda e: e["score"].update(paper=e["score"]["paper"] + 1.0), "score.paper"),
+    (lambda e: e["headline"]["paper"]["deadband"].update(taps_pct=-10.0), "headline.paper.deadband.taps_pct"),
+    (lambda e: e["headline"]["paper"]["dithered"].update(comfort_hot_deg_h=9.0),
+     "headline.paper.dithered.comfort_hot_deg_h"),
+    (lambda e: e["score"]["deadband"].update(paper=e["score"]["deadband"]["paper"] + 1.0), "score.deadband.paper"),
+    (lambda e: e["score"].update(ranking=e["score"]["ranking"] + 1.0), "score.ranking"),
+    (lambda e: e.update(track="coordinated"), "track"),
     (lambda e: e["score"].update(definition="higher is better"), "score.definition"),
     (lambda e: e["suite"].update(id="gridhvac-suite-v0"), "suite.id"),
     (lambda e: e["suite"].update(episode_minutes=10), "suite.episode_minutes"),
     (lambda e: e["suite"].update(seeds=[0, 1]), "suite.seeds"),
-    (lambda e: e["suite"]["tracks"]["paper"].update(days=["07-26"]), "suite.tracks.paper.days"),
+    (lambda e: e["suite"]["layouts"]["paper"].update(days=["07-26"]), "suite.layouts.paper.days"),
+    (lambda e: e["suite"].update(references=["deadband"]), "suite.references"),
     (_bump_env_version, None),
     (lambda e: e.update(package_version="0.0.1"), "package_version"),
     (lambda e: e.update(created_utc="2999-01-01T00:00:00Z"), "created_utc"),
@@ -153,15 +166,18 @@ def test_edited_wall_time_is_rejected_by_the_rerun(entry_file, tmp_path):
     (lambda e: e.pop("metrics_hash"), "metrics_hash"),
     (lambda e: e.update(schema_version=99), "schema_version"),
     (lambda e: e["results"][0]["metrics"].pop("vfi_mean"), "results[0].metrics.vfi_mean"),
-    (lambda e: e["results"][0]["baseline_metrics"].update(vfi_mean="low"), "results[0].baseline_metrics.vfi_mean"),
-    (lambda e: e["results"][0].update(track="moon"), "results[0].track"),
+    (lambda e: e["results"][0]["reference_metrics"]["dithered"].update(vfi_mean="low"),
+     "results[0].reference_metrics.dithered.vfi_mean"),
+    (lambda e: e["results"][0]["reference_metrics"].pop("dithered"), "results[0].reference_metrics.dithered"),
+    (lambda e: e["results"][0].update(layout="moon"), "results[0].layout"),
+    (lambda e: e.update(track="moon"), "track"),
     (lambda e: e["results"][0].update(env_id="GridHVAC-Moon-v0"), "results[0].env_id"),
     (lambda e: e["results"][0].update(day="13-45"), "results[0].day"),
     (lambda e: e.update(agent="nosuch"), "agent"),
     (lambda e: e.update(name="x | y"), "name"),
     (lambda e: e.update(blob="x" * 1000), "blob"),
     (lambda e: e["results"][0]["metrics"].update(extra=1.0), "results[0].metrics.extra"),
-    (lambda e: e["headline"]["paper"].update(spin=1.0), "headline.paper.spin"),
+    (lambda e: e["headline"]["paper"]["deadband"].update(spin=1.0), "headline.paper.deadband.spin"),
     (lambda e: e["score"].update(moon=1.0), "score.moon"),
 ])
 def test_malformed_entry_is_rejected_with_the_field_named(entry_file, tmp_path, edit, field, capsys):
@@ -308,27 +324,50 @@ def test_a_privileged_submission_is_refused(entry_file, tmp_path):
 
 # --- render ------------------------------------------------------------------------------------
 
-def test_render_ranks_controllers_lists_oracles_apart_and_refuses_edits(entry_file, tmp_path):
+def test_render_ranks_each_track_lists_oracles_and_partial_entries_apart_and_refuses_edits(
+        entry_file, tmp_path, monkeypatch):
     path, entry = entry_file
     folder = tmp_path / "entries"
     folder.mkdir()
     write_entry(entry, folder / "a.json")
     oracle = copy.deepcopy(entry)
-    oracle["name"], oracle["agent"] = "mpc-oracle", "mpc"
+    oracle["name"], oracle["agent"], oracle["track"] = "mpc-oracle", "mpc", "oracle"
     write_entry(oracle, folder / "oracle.json")
+    coordinated = copy.deepcopy(entry)
+    coordinated["name"], coordinated["agent"], coordinated["track"] = "coord", "coordinator", "coordinated"
+    write_entry(coordinated, folder / "coord.json")
+    lying = copy.deepcopy(entry)
+    lying["name"], lying["agent"] = "liar", "coordinator"           # coordinator declares coordinated
+    write_entry(lying, folder / "liar.json")
+    with pytest.raises(ValueError, match="liar.json: track"):
+        render(out=tmp_path / "README.md", folder=folder)
+    (folder / "liar.json").unlink()
     other = copy.deepcopy(entry)
-    other["name"], other["score"]["paper"] = "better", entry["score"]["paper"] + 1.0
+    other["name"], other["score"]["ranking"] = "better", entry["score"]["ranking"] + 1.0
     write_entry(other, folder / "b.json")  # a hand-edited score must not pass render's checks
-    with pytest.raises(ValueError, match="score.paper"):
+    with pytest.raises(ValueError, match="score.ranking"):
         render(out=tmp_path / "README.md", folder=folder)
     (folder / "b.json").unlink()
+    # the entries cover the only layout of this suite: complete, so ranked
+    monkeypatch.delitem(suite.SUITE, "individual")
     text = render(out=tmp_path / "README.md", folder=folder).read_text()
-    ranking = text[text.index("## Ranking"):text.index("## Reference: oracles")]
+    auto = text[text.index("## Track `autonomous`"):text.index("## Track `coordinated`")]
+    coord = text[text.index("## Track `coordinated`"):text.index("## Reference: oracles")]
     oracles = text[text.index("## Reference: oracles"):text.index("## The suite")]
-    assert "| 1 | always-off |" in ranking and "mpc-oracle" not in ranking
+    assert "| 1 | always-off |" in auto and "mpc-oracle" not in auto and "coord" not in auto
+    assert "| 1 | coord | `coordinator` |" in coord and "always-off" not in coord
     assert "| oracle | mpc-oracle | `mpc` |" in oracles
+    ranking = f"{entry['score']['ranking']:+.2f}"
+    assert f"| always-off | `{OFF}` | {ranking} |" in auto
+    assert "lower of the entry's two scores" in text and "Partial entries" not in text
     assert "How to submit" in text and "schema.json" in text
     assert "Verifying a submission runs its code" in text and "--trust-entry-agent" in text
+    # with a second layout in the suite, an entry of one layout is partial: listed, not ranked
+    monkeypatch.setitem(suite.SUITE, "individual", suite.Layout("individual", (), ()))
+    text = render(out=tmp_path / "README.md", folder=folder).read_text()
+    assert "(no entry yet)" in text[text.index("## Track `autonomous`"):text.index("## Track `coordinated`")]
+    partial = text[text.index("## Partial entries"):text.index("## The suite")]
+    assert "| autonomous | always-off |" in partial and "| coordinated | coord |" in partial
 
 
 def test_shipped_readme_is_what_render_writes(tmp_path):

@@ -265,11 +265,11 @@ def test_leaderboard_evaluate_on_ray_matches_the_serial_entry(local_ray, tmp_pat
     entries = {}
     for name, extra in (("ray", ["--ray"]), ("serial", [])):
         out = tmp_path / f"{name}.json"
-        assert main(["leaderboard", "evaluate", RANDOM, "--track", "paper", "--out", str(out), "--quiet",
+        assert main(["leaderboard", "evaluate", RANDOM, "--layout", "paper", "--out", str(out), "--quiet",
                      *extra]) == 0
         entries[name] = json.loads(out.read_text())
-    rows = {k: [{f: r[f] for f in ("track", "env_id", "day", "home_seed", "seed", "metrics",
-                                   "baseline_metrics")} for r in e["results"]] for k, e in entries.items()}
+    rows = {k: [{f: r[f] for f in ("layout", "env_id", "day", "home_seed", "seed", "metrics",
+                                   "reference_metrics")} for r in e["results"]] for k, e in entries.items()}
     assert len(rows["ray"]) == 20 and _same(rows["ray"], rows["serial"])
     assert entries["ray"]["metrics_hash"] == entries["serial"]["metrics_hash"]
     assert _same(entries["ray"]["score"], entries["serial"]["score"])

@@ -13,12 +13,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     from gridhvac_env.cli.runner_args import runner_from_args
     from gridhvac_env.leaderboard.evaluate import evaluate_to_file
 
-    tracks = tuple(args.track) if args.track else ("paper", "individual")
+    from gridhvac_env.leaderboard.suite import SUITE
+
+    layouts = tuple(dict.fromkeys(args.layout)) if args.layout else tuple(SUITE)
     out = args.out or f"results/{args.name or args.agent}.json"
     runner = runner_from_args(args, progress=not args.quiet)
-    entry = evaluate_to_file(args.agent, out, name=args.name, tracks=tracks, overwrite=args.overwrite,
+    entry = evaluate_to_file(args.agent, out, name=args.name, layouts=layouts, overwrite=args.overwrite,
                              progress=not args.quiet, runner=runner)
-    print_json({"written": str(out), "name": entry["name"], "score": entry["score"],
+    print_json({"written": str(out), "name": entry["name"], "track": entry["track"], "score": entry["score"],
                 "headline": entry["headline"], "wall_time_s": entry["wall_time_s"],
                 "metrics_hash": entry["metrics_hash"]})
     return 0
@@ -82,25 +84,31 @@ def _schema(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("leaderboard", help="evaluate, verify and render leaderboard entries",
-                       description="The GridHVAC leaderboard: a fixed suite (both scenarios, "
-                                   "held-out days, fixed seeds, paper + individual tracks), "
-                                   "entries verified by re-running them. Submission guide and "
-                                   "entry format: leaderboard/README.md.")
+                       description="The GridHVAC leaderboard: a fixed suite (both scenarios x "
+                                   "both layouts, held-out days, fixed seeds; every cell also "
+                                   "run under the deadband and dithered references), two tracks "
+                                   "declared by the agents (autonomous, coordinated; oracles "
+                                   "apart), entries verified by re-running them. Submission "
+                                   "guide and entry format: leaderboard/README.md.")
     lsub = p.add_subparsers(dest="leaderboard_cmd", metavar="ACTION", required=True)
     fmt = argparse.ArgumentDefaultsHelpFormatter
 
     e = lsub.add_parser("evaluate", formatter_class=fmt, help="run the suite for an agent, write its entry",
-                        description="Run the fixed suite for AGENT (and the deadband base case on "
-                                    "every cell) and write a versioned entry JSON with metrics, "
-                                    "score, wall time and a metrics hash.")
+                        description="Run the fixed suite for AGENT (and the references deadband and "
+                                    "dithered on every cell) and write a versioned entry JSON with "
+                                    "the agent's declared track, metrics, scores against both "
+                                    "references, wall time and a metrics hash.")
     e.add_argument("agent", nargs="?", default="deadband", type=agent_arg,
-                   help="deadband, dpc, ppo, mpc, or 'module:Class' (a module.py in the current "
-                        "directory is found first, as with python -m)")
+                   help="a built-in agent (deadband, dithered, dpc, ppo, slotted, coordinator, mpc, ...) "
+                        "or 'module:Class' (a module.py in the current directory is found first, as "
+                        "with python -m)")
     e.add_argument("--name", default=None, help="entry name (default: the agent spec)")
     e.add_argument("--out", default=None, help="entry path (default: results/NAME.json)")
     e.add_argument("--overwrite", action="store_true", help="replace an existing entry file")
-    e.add_argument("--track", action="append", choices=("paper", "individual"),
-                   help="track(s) to run (repeatable; default: both)")
+    e.add_argument("--layout", action="append", choices=("paper", "individual"),
+                   help="layout(s) to run (repeatable; default: both, which a ranked entry needs; "
+                        "the MPC oracle runs --layout paper). The track is the agent's own "
+                        "declaration (class attribute `track`), not an option")
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     from gridhvac_env.cli.runner_args import add_runner_arguments
 
@@ -128,9 +136,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.set_defaults(func=_verify)
 
     r = lsub.add_parser("render", formatter_class=fmt, help="write leaderboard/README.md",
-                        description="Rank the controllers of leaderboard/entries by paper-track "
-                                    "score, list oracles apart, and write the README with the "
-                                    "submission guide (entries must pass verify's static checks).")
+                        description="Rank the controllers of leaderboard/entries per track "
+                                    "(autonomous, coordinated) by the lower of their scores vs "
+                                    "deadband and vs dithered, list oracles and partial entries "
+                                    "apart, and write the README with the submission guide "
+                                    "(entries must pass verify's static checks).")
     r.add_argument("--entries", default=None, help="folder of entries (default: the shipped ones)")
     r.add_argument("--out", default=None, help="README path (default: leaderboard/README.md)")
     r.set_defaults(func=_render)
