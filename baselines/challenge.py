@@ -227,7 +227,8 @@ def verdict_lines(result: Mapping[str, Any]) -> list[str]:
     for agent, v in ch["agents"].items():
         sync = "; ".join(f"{lay} {_pct(s['sync'])} sync vs {_pct(s['nosync'])} no-sync"
                          for lay, s in v["sync_taps"].items())
-        moon = "MOONSHOT met (VFI <= -40 %)" if v["moonshot"] else "moonshot missed"
+        moon = ("moonshot level (VFI <= -40 % with CI < 0 and hot met, every group): "
+                + ("reached" if v["moonshot"] else "not reached"))
         if v["meets"]:
             head = f"MEETS the challenge (every target, every group); {moon}"
         elif agent in {t.reference for t in TARGETS}:
