@@ -219,6 +219,9 @@ training command may use.
 4. Open a pull request adding `leaderboard/entries/NAME.json` (and a pointer to your code);
    the maintainers re-run `verify`, then `gridhvac leaderboard render`.
 
+The built-in agents' entries are regenerated with `python scripts/refresh_leaderboard.py --ray`
+(every controller of the registry on both layouts, the MPC oracle on `paper`; then render).
+
 ## The entry format
 
 An entry is one JSON file described by the JSON Schema
@@ -245,10 +248,13 @@ are parsed, and NaN or Infinity are not numbers.
    metrics; `score` and `headline` equal what the stored metrics give; `package_version`
    is the verifying package's; the total `wall_time_s` is at least the sum of the cells'
    agent times;
-4. the re-run: every cell, agent and both references, must reproduce every stored metric
-   (relative tolerance 1e-6; the runs are deterministic), and the re-run agent must declare
-   the entry's track;
-5. wall times, which cannot be re-derived exactly: each cell's and the total must lie within
+4. the track: the re-run agent must declare the entry's, and an `autonomous` agent must pass
+   the autonomy probe (over a midday half hour, each of 8 homes spread over the feeder acts the
+   same when the agent sees only that home's observation and `HomeInfo`; a coordinated
+   controller fails it);
+5. the re-run: every cell, agent and both references, must reproduce every stored metric
+   (relative tolerance 1e-6; the runs are deterministic);
+6. wall times, which cannot be re-derived exactly: each cell's and the total must lie within
    a factor {WALL_TIME_FACTOR:g} (plus {WALL_TIME_SLACK_S:g} s) of the re-run's on the verifying machine.
 
 ## Verifying a submission runs its code

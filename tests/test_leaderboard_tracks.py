@@ -108,6 +108,20 @@ def test_verify_checks_the_track_of_the_agent_it_re_runs(short_suite, tmp_path):
     assert not report.ok and report.problems[0].startswith("track: the entry says 'coordinated'")
 
 
+@pytest.mark.parametrize("agent, track", [("dithered", "autonomous"), ("slotted", "autonomous"),
+                                          ("coordinator", "coordinated")])
+def test_new_agents_round_trip_through_evaluate_and_verify_on_a_tiny_suite(short_suite, tmp_path, agent, track):
+    entry = evaluate(agent, layouts=("paper",), progress=False)
+    assert entry["track"] == track and len(entry["results"]) == 1
+    row = entry["results"][0]
+    if agent == "dithered":
+        assert row["metrics"] == row["reference_metrics"]["dithered"]     # run once, as itself
+        assert entry["score"]["dithered"]["all"] == 0.0
+    report = verify_entry(write_entry(entry, tmp_path / f"{agent}.json"), progress=False)
+    assert report.ok, report.problems
+    assert report.cells_checked == 1 and report.agent == agent
+
+
 # --- the coordinator's PV nameplate comes from the feeder of its loads ---------------------
 
 @pytest.mark.parametrize("scenario, feeder", [("nosync", "ieee34"), ("ieee123_nosync", "ieee123")])
