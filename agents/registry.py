@@ -31,6 +31,10 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dithered": "gridhvac_env.agents.dithered:DitheredAgent",
     "coordinator": "gridhvac_env.agents.coordinator:CoordinatorAgent",
     "slotted": "gridhvac_env.agents.slotted:SlottedAgent",
+    "dpc-phase": "gridhvac_env.agents.dpc.variant_agents:DPCPhaseAgent",
+    "dpc-prop": "gridhvac_env.agents.dpc.variant_agents:DPCPropAgent",
+    "dpc-stochastic": "gridhvac_env.agents.dpc.variant_agents:DPCStochasticAgent",
+    "dpc-grid": "gridhvac_env.agents.dpc.variant_agents:DPCGridAgent",
 }
 """Built-in agent names -> ``module:Class``."""
 

@@ -20,7 +20,8 @@ from gridhvac_env.constants import HORIZON_STEPS
 
 from gridhvac_env.agents.base import BatchAgent, HomeInfo
 from gridhvac_env.agents.dpc.spec import BOUND_OFFSET_SCALE_C, POLICY_INPUTS
-from gridhvac_env.agents.dpc.store import ArchetypeWeights, load_archetype
+from gridhvac_env.agents.dpc.store import ArchetypeWeights, load_archetype, load_variant_archetype
+from gridhvac_env.agents.dpc.variants import VARIANTS, Variant, get_variant
 
 H = HORIZON_STEPS
 OBS_COLUMNS = ob.PV_SIGNAL.stop
@@ -30,37 +31,65 @@ USED_COLUMNS = np.r_[ob.T_IN, np.arange(ob.COMFORT_LOW.start, ob.T_OUT.stop),
 """The 121 columns the policy reads (t_in, comfort bounds, t_out, pv_signal; not pv_fraction)."""
 
 
-def observation_to_policy_input(w: ArchetypeWeights) -> tuple[np.ndarray, np.ndarray]:
-    """The affine map policy_input = P @ obs[:OBS_COLUMNS] + q of one archetype.
+def policy_columns(variant: Variant = VARIANTS["default"]) -> np.ndarray:
+    """The observation columns the policy of `variant` reads, sorted."""
+    if variant.pv_input == "signal" and not variant.ac_state_input:
+        return USED_COLUMNS
+    pv = ob.PV_FRACTION if variant.pv_input == "fraction" else ob.PV_SIGNAL
+    cols = [ob.T_IN, *range(ob.COMFORT_LOW.start, ob.T_OUT.stop), *range(pv.start, pv.stop)]
+    if variant.ac_state_input:
+        cols.append(ob.AC_ON)
+    return np.array(sorted(cols))
+
+
+def observation_to_policy_input(w: ArchetypeWeights, variant: Variant = VARIANTS["default"]
+                                ) -> tuple[np.ndarray, np.ndarray]:
+    """The affine map policy_input = P @ obs[:n_cols] + q of one archetype.
 
     Undoes the observation's temperature scaling (y = (T − T_MIN_C)/(T_MAX_C − T_MIN_C)) and
-    applies the model's (see :func:`gridhvac_env.agents.dpc.models.policy_features`).
-    Returns P (POLICY_INPUTS, OBS_COLUMNS) and q (POLICY_INPUTS,), float64.
+    applies the model's (see :func:`gridhvac_env.agents.dpc.models.policy_features`); the PV
+    block reads the binary signal or the PV fraction (`variant.pv_input`) and the last input is
+    the present AC state if `variant.ac_state_input`. Returns P (policy_inputs, n_cols) and q
+    (policy_inputs,), float64; n_cols = OBS_COLUMNS, or OBS_DIM with the AC state.
     """
     g = ob.T_MAX_C - ob.T_MIN_C
     span = w.t_high_c - w.t_low_c
     offset = (ob.T_MIN_C - w.t_low_c) / span
     rel = g / BOUND_OFFSET_SCALE_C
-    p = np.zeros((POLICY_INPUTS, OBS_COLUMNS))
-    q = np.zeros(POLICY_INPUTS)
+    n_cols = ob.OBS_DIM if variant.ac_state_input else OBS_COLUMNS
+    p = np.zeros((variant.policy_inputs, n_cols))
+    q = np.zeros(variant.policy_inputs)
     p[0, ob.T_IN], q[0] = g / span, offset
     k = np.arange(H)
     for first, cols in ((1, ob.COMFORT_LOW), (1 + H, ob.COMFORT_HIGH)):
         p[first + k, cols.start + k] = rel
         p[first + k, ob.T_IN] = -rel
         q[first + k] = 0.5
-    p[1 + 2 * H + k, ob.PV_SIGNAL.start + k] = 1.0
+    pv = ob.PV_FRACTION if variant.pv_input == "fraction" else ob.PV_SIGNAL
+    p[1 + 2 * H + k, pv.start + k] = 1.0
     p[1 + 3 * H + k, ob.T_OUT.start + k] = g / span
     q[1 + 3 * H + k] = offset
+    if variant.ac_state_input:
+        p[POLICY_INPUTS, ob.AC_ON] = 1.0
     return p, q
 
 
-def fold_first_layer(w: ArchetypeWeights) -> tuple[np.ndarray, np.ndarray]:
-    """(W (OBS_COLUMNS, hidden), b (hidden,)) of the policy's first layer acting directly on
+def fold_first_layer(w: ArchetypeWeights, variant: Variant = VARIANTS["default"]) -> tuple[np.ndarray, np.ndarray]:
+    """(W (n_cols, hidden), b (hidden,)) of the policy's first layer acting directly on
     the observation vector: W = Pᵀ W0, b = b0 + q W0 (exact algebra, float64 then float32)."""
-    p, q = observation_to_policy_input(w)
+    p, q = observation_to_policy_input(w, variant)
     w0 = np.asarray(w.policy["w0"], dtype=np.float64)
     return (p.T @ w0).astype(np.float32), (np.asarray(w.policy["b0"], dtype=np.float64) + q @ w0).astype(np.float32)
+
+
+def load_variant_weights(variant: Variant, archetype: int, weights_dir: str | Path | None = None,
+                         base_weights_dir: str | Path | None = None) -> ArchetypeWeights:
+    """The weights `variant` runs for `archetype`: the default ones (from `weights_dir`, or
+    shipped), or the variant's own policy (from `weights_dir`, or ``weights/<variant>``) on the
+    NODE and classifier of `base_weights_dir` (shipped default by default)."""
+    if variant.policy_variant == "default":
+        return load_archetype(archetype, weights_dir)
+    return load_variant_archetype(variant.name, variant.policy_inputs, archetype, weights_dir, base_weights_dir)
 
 
 class DPCAgent(BatchAgent):
@@ -72,7 +101,15 @@ class DPCAgent(BatchAgent):
         The homes in environment order (``env.agent_metadata()``); each home's
         ``archetype`` selects its weights.
     weights_dir:
-        Folder of ``archetype_XX.npz`` files (default: the weights shipped in the package).
+        Folder of ``archetype_XX.npz`` files (default: the weights shipped in the package), or
+        for a variant with its own policy, of its ``policy_XX.npz`` files (default: shipped).
+    variant:
+        A name of :data:`~gridhvac_env.agents.dpc.variants.VARIANTS` whose policy to run
+        (default ``default``); the run-time variants subclass this agent
+        (:mod:`gridhvac_env.agents.dpc.variant_agents`).
+    base_weights_dir:
+        For a variant with its own policy: the NODE and classifier it was trained through
+        (default: the shipped default weights).
 
     A decision gathers the observation rows sorted by archetype (one ``take``) and the 121
     policy columns, then runs each layer as one matrix product per archetype over its
@@ -82,21 +119,27 @@ class DPCAgent(BatchAgent):
     only where z is within rounding of 0, so it equals ``mode(obs) > 0.5`` bit for bit.
     """
 
-    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None):
+    variant_name: str = "default"
+
+    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None,
+                 variant: str | None = None, base_weights_dir: str | Path | None = None):
         super().__init__(homes)
         if not self.homes:
             raise ValueError("DPCAgent needs at least one home")
+        self.variant = get_variant(self.variant_name if variant is None else variant)
         arch = np.array([h.archetype for h in self.homes], dtype=int)
         self.archetypes = np.unique(arch)                              # (G,)
-        weights = [load_archetype(int(a), weights_dir) for a in self.archetypes]
+        weights = [load_variant_weights(self.variant, int(a), weights_dir, base_weights_dir)
+                   for a in self.archetypes]
         self.weights = tuple(weights)
         n = len(self.homes)
         self._perm = np.argsort(arch, kind="stable")                   # (n,) rows by archetype
         group = np.searchsorted(self.archetypes, arch[self._perm])     # (n,) group of each row
         bounds = np.r_[0, np.flatnonzero(np.diff(group)) + 1, n]
         self._blocks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]   # per group
-        folded = [fold_first_layer(w) for w in weights]
-        self._pw = [[np.ascontiguousarray(f[0][USED_COLUMNS]) for f in folded],
+        columns = policy_columns(self.variant)
+        folded = [fold_first_layer(w, self.variant) for w in weights]
+        self._pw = [[np.ascontiguousarray(f[0][columns]) for f in folded],
                     [w.policy["w1"] for w in weights], [w.policy["w2"] for w in weights]]
         self._cw = [None, [w.classifier["w1"] for w in weights], [w.classifier["w2"] for w in weights]]
         rows = lambda per_group: np.ascontiguousarray(np.stack(per_group)[group])   # noqa: E731
@@ -104,19 +147,20 @@ class DPCAgent(BatchAgent):
                     rows([w.policy["b2"] for w in weights])]                         # (n, width)
         self._cw0 = rows([w.classifier["w0"][0] for w in weights])                  # (n, 64)
         self._cb = [rows([w.classifier[f"b{i}"] for w in weights]) for i in (0, 1, 2)]
-        self._col_runs = _contiguous_runs(USED_COLUMNS)
+        self._col_runs = _contiguous_runs(columns)
         width = [self._pb[0].shape[1], self._pb[1].shape[1], 1, self._cb[0].shape[1], self._cb[1].shape[1], 1]
         self._buf = [np.empty((n, w), dtype=np.float32) for w in width]
-        self._x = np.empty((n, USED_COLUMNS.size), dtype=np.float32)
+        self._x = np.empty((n, columns.size), dtype=np.float32)
 
     def _pre_activation(self, observations: np.ndarray) -> np.ndarray:
         """Classifier pre-activation z (n_homes, 1) float32, rows sorted by archetype."""
         obs = np.asarray(observations, dtype=np.float32)
-        if obs.ndim != 2 or obs.shape[0] != len(self.homes) or obs.shape[1] < OBS_COLUMNS:
-            raise ValueError(f"observations must be ({len(self.homes)}, >= {OBS_COLUMNS}), got {obs.shape}")
+        need = self._col_runs[-1][1]
+        if obs.ndim != 2 or obs.shape[0] != len(self.homes) or obs.shape[1] < need:
+            raise ValueError(f"observations must be ({len(self.homes)}, >= {need}), got {obs.shape}")
         rows = obs.take(self._perm, axis=0)                            # (n, obs_dim)
         x, at = self._x, 0
-        for a, b in self._col_runs:                                    # the 121 policy columns
+        for a, b in self._col_runs:                                    # the policy's columns
             x[:, at:at + b - a] = rows[:, a:b]
             at += b - a
         h1, h2, act, c1, c2, z = self._buf

@@ -12,7 +12,8 @@ parameters) is simulated per day, all archetypes of a day in one vectorized call
   (:func:`.schedule.availability_days`);
 * weather: :func:`gridhvac_env.weather.day_weather` (TMY3 Golden temperature, generated 1-min
   clouds, seeded), PV per kW from :func:`gridhvac_env.pv.pv_ac_per_kw` and the binary signal
-  of :func:`gridhvac_env.pv.pv_signal` (PV >= 80 % of the day's peak);
+  of :func:`gridhvac_env.pv.pv_signal` (PV >= 80 % of the day's peak), and the PV fraction
+  itself (clipped to 0..1, for the PV-fraction variants);
 * split 70 / 20 / 10 by day, stratified by availability (:func:`.schedule.split_days`).
 
 Everything is seeded from one integer; the same seed gives the same arrays bit for bit.
@@ -84,6 +85,7 @@ def generate_dataset(archetypes: list[int] | tuple[int, ...] | np.ndarray = ALL_
            ("t_in_c", "t_out_c", "ghi_w_m2", "comfort_low_c", "comfort_high_c", "hvac_kw")}
     ac_on = np.empty(shape, dtype=np.uint8)
     signal = np.empty(shape, dtype=np.uint8)
+    pv_fraction = np.empty(shape, dtype=np.float32)
     for d, day in enumerate(tqdm(days, desc="DPC data (days)", disable=not progress, leave=False)):
         t_out, ghi, sig, wx = day_exogenous(day, _seed(seed, 1000 + d))
         population = HomePopulation(
@@ -101,6 +103,8 @@ def generate_dataset(archetypes: list[int] | tuple[int, ...] | np.ndarray = ALL_
         out["ghi_w_m2"][:, d] = ghi[None, :]
         ac_on[:, d] = trace.ac_on.T
         signal[:, d] = sig[None, :].astype(np.uint8)
+        pv_fraction[:, d] = np.clip(pv_ac_per_kw(wx)[:n_t], 0.0, 1.0)[None, :]
     day_ids = np.array([TRAINING_DAYS.index(d) if d in TRAINING_DAYS else -1 for d in days])
     return DPCDataset(archetypes=arch, days=np.tile(day_ids, (n_a, 1)), split=split,
-                      ac_available=available, ac_on=ac_on, pv_signal=signal, seed=int(seed), **out)
+                      ac_available=available, ac_on=ac_on, pv_signal=signal, seed=int(seed),
+                      pv_fraction=pv_fraction, **out)

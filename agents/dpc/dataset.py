@@ -21,6 +21,8 @@ from gridhvac_env.agents.dpc.objective import HorizonBatch
 
 GHI_SCALE_W_M2: float = 1200.0
 """Irradiance that maps to 1 when GHI is a NODE feature (W/m²)."""
+OPTIONAL_FIELDS: tuple[str, ...] = ("pv_fraction",)
+"""Dataset fields that older NPZ files may lack."""
 TEMP_MARGIN_C: float = 2.0
 """Margin added on both sides of the training temperatures' range for the normalization (°C)."""
 
@@ -42,12 +44,15 @@ class DPCDataset:
     pv_signal: np.ndarray       # (A, D, T) uint8, PV >= 80 % of peak
     hvac_kw: np.ndarray         # (A, D, T) HVAC electric power
     seed: int
+    pv_fraction: np.ndarray | None = None  # (A, D, T) float32 PV AC output per rated kW, 0..1
+    # (None in datasets written before the PV-fraction variants; `gridhvac dpc data` writes it)
 
     def save(self, path: str | Path) -> Path:
         """Write the dataset to one compressed NPZ file and return its path."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)})
+        np.savez_compressed(path, **{f.name: np.asarray(getattr(self, f.name)) for f in fields(self)
+                                     if getattr(self, f.name) is not None})
         return path
 
     @classmethod
@@ -57,17 +62,25 @@ class DPCDataset:
         if not path.is_file():
             raise ValueError(f"no DPC dataset at {path}")
         with np.load(path) as z:
-            missing = [f.name for f in fields(cls) if f.name not in z]
+            missing = [f.name for f in fields(cls) if f.name not in z and f.name not in OPTIONAL_FIELDS]
             if missing:
                 raise ValueError(f"{path} is not a DPC dataset (missing {missing})")
-            kw = {f.name: z[f.name] for f in fields(cls)}
+            kw = {f.name: z[f.name] for f in fields(cls) if f.name in z}
         kw["seed"] = int(kw["seed"])
         return cls(**kw)
 
     def select(self, positions: list[int] | np.ndarray) -> DPCDataset:
         """The archetypes at `positions` (indices into :attr:`archetypes`)."""
-        kw = {f.name: getattr(self, f.name)[positions] for f in fields(self) if f.name != "seed"}
+        kw = {f.name: getattr(self, f.name)[positions] for f in fields(self)
+              if f.name != "seed" and getattr(self, f.name) is not None}
         return DPCDataset(seed=self.seed, **kw)
+
+    def require_pv_fraction(self) -> np.ndarray:
+        """The PV fraction (A, D, T); ValueError for a dataset written without it."""
+        if self.pv_fraction is None:
+            raise ValueError("this DPC dataset has no pv_fraction (written by an older version); "
+                             "regenerate it with `gridhvac dpc data`")
+        return self.pv_fraction
 
     def temp_scale(self) -> TempScale:
         """Per-archetype normalization from the train days' indoor and outdoor range ± margin."""
@@ -98,6 +111,16 @@ class SplitTensors:
     low: torch.Tensor
     high: torch.Tensor
     pv_signal: torch.Tensor
+    pv_fraction: torch.Tensor | None = None
+
+    def pv_input(self, pv_input: str) -> torch.Tensor:
+        """The policy's PV input (A, D, T): the binary signal or the PV fraction."""
+        if pv_input == "signal":
+            return self.pv_signal
+        if pv_input == "fraction" and self.pv_fraction is not None:
+            return self.pv_fraction
+        raise ValueError(f"no PV input {pv_input!r} in these tensors (valid: 'signal', or "
+                         "'fraction' for a dataset with pv_fraction)")
 
     @property
     def n_days(self) -> int:
@@ -128,7 +151,8 @@ def split_tensors(ds: DPCDataset, scale: TempScale, split: int) -> SplitTensors:
         t_in=t(_norm(take(ds.t_in_c), scale)), t_out=t(_norm(take(ds.t_out_c), scale)),
         ghi=t(take(ds.ghi_w_m2) / GHI_SCALE_W_M2), ac_on=t(take(ds.ac_on)),
         low=t(_norm(take(ds.comfort_low_c), scale)), high=t(_norm(take(ds.comfort_high_c), scale)),
-        pv_signal=t(take(ds.pv_signal)))
+        pv_signal=t(take(ds.pv_signal)),
+        pv_fraction=None if ds.pv_fraction is None else t(take(ds.pv_fraction)))
 
 
 def _gather(arr: torch.Tensor, day: torch.Tensor, start: torch.Tensor, length: int) -> torch.Tensor:
@@ -159,11 +183,22 @@ def node_windows(st: SplitTensors, day: torch.Tensor, start: torch.Tensor, use_g
 
 
 def policy_batch(st: SplitTensors, day: torch.Tensor, start: torch.Tensor, use_ghi: bool,
-                 horizon: int = HORIZON_STEPS) -> HorizonBatch:
-    """Closed-loop policy windows of 2·H minutes starting at (day, start), each (A, B)."""
+                 horizon: int = HORIZON_STEPS, pv_input: str = "signal") -> HorizonBatch:
+    """Closed-loop policy windows of 2·H minutes starting at (day, start), each (A, B); the
+    PV input is the binary signal or the PV fraction (`pv_input`)."""
     n = 2 * horizon
     return HorizonBatch(
         x0=_gather(st.t_in, day, start, 1)[..., 0],
         low=_gather(st.low, day, start, n), high=_gather(st.high, day, start, n),
-        pv_signal=_gather(st.pv_signal, day, start, n), t_out=_gather(st.t_out, day, start, n),
+        pv_signal=_gather(st.pv_input(pv_input), day, start, n), t_out=_gather(st.t_out, day, start, n),
         exo=_gather(st.exo(use_ghi), day, start, n))
+
+
+def with_previous_minute(batch: HorizonBatch, st: SplitTensors, day: torch.Tensor, start: torch.Tensor,
+                         pv_input: str = "signal") -> HorizonBatch:
+    """`batch` with the AC mode and the PV input of minute start − 1 (start >= 1)."""
+    if int(start.min()) < 1:
+        raise ValueError("windows need the minute before their start (start >= 1)")
+    batch.u_prev = _gather(st.ac_on, day, start - 1, 1)
+    batch.pv_prev = _gather(st.pv_input(pv_input), day, start - 1, 1)
+    return batch

@@ -19,7 +19,8 @@ import torch
 
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
 
-from gridhvac_env.agents.dpc.dataset import SplitTensors, node_windows, policy_batch, window_starts
+from gridhvac_env.agents.dpc.dataset import (SplitTensors, node_windows, policy_batch, window_starts,
+                                             with_previous_minute)
 from gridhvac_env.agents.dpc.models import StackedMLP, TempScale, node_rollout
 from gridhvac_env.agents.dpc.objective import closed_loop
 
@@ -92,17 +93,23 @@ def classifier_stats(classifier: StackedMLP, n_points: int = 10_001) -> dict[str
 
 def policy_terms(policy: StackedMLP, classifier: StackedMLP, node: StackedMLP, st: SplitTensors,
                  scale: TempScale, use_ghi: bool, stride: int = HORIZON_STEPS,
-                 horizon: int = HORIZON_STEPS, chunk: int = 512) -> dict[str, np.ndarray]:
-    """Per-model means over windows of the closed-loop objective and its terms (on the NODE)."""
+                 horizon: int = HORIZON_STEPS, chunk: int = 512, pv_input: str = "signal",
+                 ac_state: bool = False) -> dict[str, np.ndarray]:
+    """Per-model means over windows of the closed-loop objective and its terms (on the NODE);
+    `pv_input`/`ac_state` as the variant's policy reads (windows start at minute 1 or later
+    with `ac_state`, which needs the minute before)."""
     m = st.t_in.shape[0]
     low, span = scale.to_torch()
-    day, start = window_starts(st.n_days, STEPS_PER_DAY, 2 * horizon, stride)
+    day, start = window_starts(st.n_days, STEPS_PER_DAY - int(ac_state), 2 * horizon, stride)
+    start = start + int(ac_state)
     day, start = day.expand(m, -1).contiguous(), start.expand(m, -1).contiguous()
     sums = {k: torch.zeros(m, dtype=torch.float64) for k in ("loss", "control", "tracking", "violation", "violation_c_min")}
     with torch.no_grad():
         for sl in _chunks(day.shape[1], chunk):
-            ro = closed_loop(policy, classifier, node, policy_batch(st, day[:, sl], start[:, sl], use_ghi, horizon),
-                             low, span, horizon)
+            batch = policy_batch(st, day[:, sl], start[:, sl], use_ghi, horizon, pv_input)
+            if ac_state:
+                batch = with_previous_minute(batch, st, day[:, sl], start[:, sl], pv_input)
+            ro = closed_loop(policy, classifier, node, batch, low, span, horizon, ac_state=ac_state)
             sums["loss"] += ro.loss().double().sum(1)
             for k in ("control", "tracking", "violation", "violation_c_min"):
                 sums[k] += getattr(ro, k).double().sum(1)

@@ -25,7 +25,7 @@ from gridhvac_env.agents.dpc.models import (StackedMLP, make_classifier, make_no
                                             make_policy, node_rollout)
 from gridhvac_env.agents.dpc.objective import closed_loop
 
-STAGES = {"node": 1, "classifier": 2, "policy": 3, "data": 4}
+STAGES = {"node": 1, "classifier": 2, "policy": 3, "data": 4, "grid": 5}
 
 
 def stage_seed(seed: int, archetype: int, stage: str) -> int:
@@ -174,8 +174,10 @@ def fit_classifier(seeds: list[int], cfg: FitConfig | None = None, progress: boo
 def fit_policy(train: SplitTensors, val: SplitTensors, node: StackedMLP, classifier: StackedMLP,
                t_low_c: torch.Tensor, t_span_c: torch.Tensor, seeds: list[int], use_ghi: bool,
                cfg: FitConfig | None = None, progress: bool = True,
-               horizon: int = HORIZON_STEPS, straight_through: bool = False) -> FitResult:
-    """Policies end to end through the frozen classifier and NODE (closed loop, paper loss)."""
+               horizon: int = HORIZON_STEPS, straight_through: bool = False,
+               pv_input: str = "signal") -> FitResult:
+    """Policies end to end through the frozen classifier and NODE (closed loop, paper loss);
+    `pv_input` "fraction" trains on the PV fraction instead of the binary signal (``prop``)."""
     cfg = cfg or FitConfig()
     m = train.t_in.shape[0]
     model = make_policy(m, seeds)
@@ -185,7 +187,7 @@ def fit_policy(train: SplitTensors, val: SplitTensors, node: StackedMLP, classif
         p.requires_grad_(False)
 
     def loss_fn(net: StackedMLP, day: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
-        batch = policy_batch(train, day, start, use_ghi, horizon)
+        batch = policy_batch(train, day, start, use_ghi, horizon, pv_input)
         return closed_loop(net, classifier, node, batch, t_low_c, t_span_c, horizon,
                            straight_through).loss().mean(dim=1)
 
@@ -193,7 +195,7 @@ def fit_policy(train: SplitTensors, val: SplitTensors, node: StackedMLP, classif
         total = torch.zeros(m)
         with torch.no_grad():
             for sl in _chunks(vday.shape[1], 512):
-                batch = policy_batch(val, vday[:, sl], vstart[:, sl], use_ghi, horizon)
+                batch = policy_batch(val, vday[:, sl], vstart[:, sl], use_ghi, horizon, pv_input)
                 total += closed_loop(net, classifier, node, batch, t_low_c, t_span_c, horizon).loss().sum(dim=1)
         return (total / vday.shape[1]).numpy().astype(np.float64)
 

@@ -151,9 +151,10 @@ def make_classifier(n_models: int, seeds: int | Sequence[int] = 0) -> StackedMLP
     return StackedMLP(n_models, (1, *CLASSIFIER_HIDDEN, 1), "relu", "sigmoid", seeds)
 
 
-def make_policy(n_models: int, seeds: int | Sequence[int] = 0) -> StackedMLP:
-    """Policy network: :data:`POLICY_INPUTS` normalized inputs -> continuous action in (0, 1)."""
-    return StackedMLP(n_models, (POLICY_INPUTS, *POLICY_HIDDEN, 1), "relu", "sigmoid", seeds)
+def make_policy(n_models: int, seeds: int | Sequence[int] = 0, n_inputs: int = POLICY_INPUTS) -> StackedMLP:
+    """Policy network: :data:`POLICY_INPUTS` normalized inputs (a variant may add some) ->
+    continuous action in (0, 1)."""
+    return StackedMLP(n_models, (n_inputs, *POLICY_HIDDEN, 1), "relu", "sigmoid", seeds)
 
 
 def rk4_step(rhs: StackedMLP, x: torch.Tensor, exo: torch.Tensor, u: torch.Tensor) -> torch.Tensor:

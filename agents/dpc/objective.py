@@ -46,9 +46,11 @@ class HorizonBatch:
     x0: torch.Tensor         # (M, B) normalized T_in at t
     low: torch.Tensor        # (M, B, 2H) normalized comfort low
     high: torch.Tensor       # (M, B, 2H) normalized comfort high
-    pv_signal: torch.Tensor  # (M, B, 2H) 0/1
+    pv_signal: torch.Tensor  # (M, B, 2H) the policy's PV input: 0/1 signal (or PV fraction, variants)
     t_out: torch.Tensor      # (M, B, 2H) normalized outdoor temperature
     exo: torch.Tensor        # (M, B, 2H, F) NODE exogenous features (t_out first)
+    u_prev: torch.Tensor | None = None   # (M, B, 1) AC mode during minute t−1 (ac_state variants)
+    pv_prev: torch.Tensor | None = None  # (M, B, 1) PV input at t−1 (ac_state variants)
 
 
 @dataclass
@@ -70,25 +72,34 @@ class Rollout:
 
 def closed_loop(policy: StackedMLP, classifier: StackedMLP, node: StackedMLP, batch: HorizonBatch,
                 t_low_c: torch.Tensor, t_span_c: torch.Tensor,
-                horizon: int = HORIZON_STEPS, straight_through: bool = False) -> Rollout:
+                horizon: int = HORIZON_STEPS, straight_through: bool = False,
+                ac_state: bool = False) -> Rollout:
     """Run the policy for `horizon` minutes through the classifier and the NODE.
 
     t_low_c, t_span_c (M, 1, 1): the models' temperature normalization, to score violations
-    in °C.
+    in °C. With `ac_state` (the ``grid`` variant) the policy also reads the AC mode of the
+    previous minute (``batch.u_prev`` first, then its own output) and the tracking term also
+    counts the first minute's step from ``batch.u_prev`` / ``batch.pv_prev``.
     """
     if batch.low.shape[-1] < 2 * horizon:
         raise ValueError(f"horizon arrays need {2 * horizon} minutes, got {batch.low.shape[-1]}")
+    if ac_state and (batch.u_prev is None or batch.pv_prev is None):
+        raise ValueError("closed_loop(ac_state=True) needs batch.u_prev and batch.pv_prev")
     x = batch.x0.unsqueeze(-1)
+    u_last = batch.u_prev
     us, acts, xs = [], [], []
     for k in range(horizon):
         sl = slice(k, k + horizon)
         feats = policy_features(x, batch.low[:, :, sl], batch.high[:, :, sl],
                                 batch.pv_signal[:, :, sl], batch.t_out[:, :, sl], t_span_c)
+        if ac_state:
+            feats = torch.cat([feats, u_last], dim=-1)
         a = policy(feats)
         u = classifier(a)
         if straight_through:
             u = u + (a - a.detach())
         x = rk4_step(node, x, batch.exo[:, :, k, :], u)
+        u_last = u
         acts.append(a)
         us.append(u)
         xs.append(x)
@@ -99,7 +110,11 @@ def closed_loop(policy: StackedMLP, classifier: StackedMLP, node: StackedMLP, ba
     high_c = t_low_c + t_span_c * batch.high[:, :, 1:horizon + 1]
     v = torch.relu(y_c - high_c) + torch.relu(low_c - y_c)
     pv = batch.pv_signal[:, :, :horizon]
-    d = pv_tracking_error(u[:, :, 1:], u[:, :, :-1], pv[:, :, 1:], pv[:, :, :-1])
+    if ac_state:
+        u_ext, pv_ext = torch.cat([batch.u_prev, u], dim=-1), torch.cat([batch.pv_prev, pv], dim=-1)
+        d = pv_tracking_error(u_ext[:, :, 1:], u_ext[:, :, :-1], pv_ext[:, :, 1:], pv_ext[:, :, :-1])
+    else:
+        d = pv_tracking_error(u[:, :, 1:], u[:, :, :-1], pv[:, :, 1:], pv[:, :, :-1])
     return Rollout(u=u, action=torch.cat(acts, dim=-1), x=x_all, control=u.sum(-1),
                    tracking=(d * d).sum(-1), violation=comfort_penalty(v, "squared").sum(-1),
                    violation_c_min=v.sum(-1))

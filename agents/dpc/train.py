@@ -45,6 +45,19 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--straight-through", action="store_true",
                    help="add an identity path to the classifier's gradient in policy training "
                         "(default: the frozen classifier's own gradient, as in the paper)")
+    p.add_argument("--variant", default="default", metavar="NAME",
+                   help="DPC variant (issue 11): default (the paper's DPC, the shipped `dpc`), phase and "
+                        "stochastic (run-time changes: records that they run the default policy), prop "
+                        "(policy on the PV fraction) or grid (policies of a load trained jointly with a loss "
+                        "on its aggregate step); prop and grid reuse the base NODE and classifier and train "
+                        "only the policy, into agents/dpc/weights/NAME unless --out")
+    p.add_argument("--base", type=Path, default=None, metavar="DIR",
+                   help="variants: folder of the default weights whose NODE and classifier are reused "
+                        "(default: the shipped ones)")
+    p.add_argument("--aggregate-weight", type=float, default=None, metavar="W",
+                   help="--variant grid: weight of the load's aggregate step term (default 5, = W2)")
+    p.add_argument("--peak-weight", type=float, default=None, metavar="W",
+                   help="--variant grid: weight of the load's largest step in the window (default 5)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
 
@@ -52,6 +65,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
 def command_line(args: argparse.Namespace) -> str:
     """The `gridhvac train dpc ...` line that reproduces `args` (options left at default omitted)."""
     parts = ["gridhvac", "train", "dpc"]
+    variant = getattr(args, "variant", "default")
+    if variant != "default":
+        parts += ["--variant", variant]
     if args.archetypes is not None:
         parts += ["--archetypes", *map(str, args.archetypes)]
     if args.seed != 0:
@@ -66,6 +82,11 @@ def command_line(args: argparse.Namespace) -> str:
         parts.append("--ghi" if args.use_ghi else "--no-ghi")
     if args.straight_through:
         parts.append("--straight-through")
+    for flag, value in (("--base", getattr(args, "base", None)),
+                        ("--aggregate-weight", getattr(args, "aggregate_weight", None)),
+                        ("--peak-weight", getattr(args, "peak_weight", None))):
+        if value is not None:
+            parts += [flag, str(value)]
     return shlex.join(parts)
 
 
@@ -83,13 +104,27 @@ def train_from_args(args: argparse.Namespace) -> int:
     from gridhvac_env.agents.dpc.pipeline import TrainSettings, train_dpc
     from gridhvac_env.agents.dpc.store import shipped_weights_dir, write_weights_readme
 
+    from gridhvac_env.agents.dpc.variants import get_variant
+
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    variant = get_variant(getattr(args, "variant", "default"))
+    arch = check_archetypes(ALL_ARCHETYPES if args.archetypes is None else args.archetypes)
+    progress = not args.no_progress
+    if variant.name != "default":
+        from gridhvac_env.agents.dpc.variant_train import check_variant_args, train_variant
+
+        check_variant_args(args, variant, USE_GHI_DEFAULT)
+        torch.set_num_threads(args.threads)
+        print(json_text(train_variant(args, variant, command_line(args), arch, progress)), end="")
+        return 0
+    extra = [f for f, v in (("--base", getattr(args, "base", None)), ("--aggregate-weight", getattr(args, "aggregate_weight", None)),
+                            ("--peak-weight", getattr(args, "peak_weight", None))) if v is not None]
+    if extra:
+        raise ValueError(f"{', '.join(extra)} apply only to a --variant other than default")
     torch.set_num_threads(args.threads)
     started = dt.datetime.now(dt.timezone.utc)
     t0 = time.perf_counter()
-    arch = check_archetypes(ALL_ARCHETYPES if args.archetypes is None else args.archetypes)
-    progress = not args.no_progress
     if args.data is not None:
         ds = DPCDataset.load(args.data)
         have = {int(a): i for i, a in enumerate(ds.archetypes)}
