@@ -157,14 +157,26 @@ class LoadLoss:
     max_step: torch.Tensor     # max_k |e_k| (typical home switches), not weighted
 
 
+def aggregate_steps(u: torch.Tensor, weight: torch.Tensor, ac_kw: torch.Tensor, pv_kw: torch.Tensor,
+                    p_ref_kw: torch.Tensor, per_archetype: int) -> torch.Tensor:
+    """e (L, K): the load's AC step minus its PV step per minute, in typical-home switches.
+
+    u, ac_kw (A, L·r, K + 1): AC mode and kW while on, minutes t − 1 ... t + K − 1; weight
+    (A, L·r); pv_kw (L, K + 1); p_ref_kw (L,); home (a, b) is in load b // per_archetype.
+    """
+    a_n, b, k1 = u.shape
+    n_l = b // per_archetype
+    power = (weight[:, :, None] * ac_kw * u).view(a_n, n_l, per_archetype, k1).sum(dim=(0, 2))   # (L, K + 1)
+    return (torch.diff(power, dim=-1) - torch.diff(pv_kw, dim=-1)) / p_ref_kw[:, None]
+
+
 def load_loss(policy: StackedMLP, classifier: StackedMLP, node: StackedMLP, lb: LoadBatch,
               t_low_c: torch.Tensor, t_span_c: torch.Tensor, cfg: GridConfig) -> LoadLoss:
     """The grid loss of every load of `lb` (see module docstring)."""
     ro = closed_loop(policy, classifier, node, lb.horizon, t_low_c, t_span_c, H, ac_state=True)
     a_n, r, n_l = lb.weight.shape[0], lb.per_archetype, lb.n_loads
     u = torch.cat([lb.horizon.u_prev, ro.u], dim=-1)                         # (A, B, H + 1)
-    power = (lb.weight[:, :, None] * lb.ac_kw * u).view(a_n, n_l, r, H + 1).sum(dim=(0, 2))   # (L, H + 1)
-    e = (torch.diff(power, dim=-1) - torch.diff(lb.pv_kw, dim=-1)) / lb.p_ref_kw[:, None]     # (L, H)
+    e = aggregate_steps(u, lb.weight, lb.ac_kw, lb.pv_kw, lb.p_ref_kw, r)    # (L, H)
     n_homes = a_n * r
     homes = ro.loss().view(a_n, n_l, r).sum(dim=(0, 2)) / n_homes
     agg = cfg.w_aggregate * (e * e).sum(-1) / n_homes

@@ -87,11 +87,32 @@ def agent_class(name: str) -> type:
 
 
 def agent_fingerprint(spec: str) -> str:
-    """sha256 (12 hex) of the spec and of the source of the module defining its class."""
-    name, _ = parse_spec(spec)
+    """sha256 (12 hex) of the spec, of the source of the module defining its class and, for a
+    DPC agent, of the weights files it loads (a retrained policy invalidates cached cells)."""
+    name, kwargs = parse_spec(spec)
     cls = agent_class(name)
     source = inspect.getsource(importlib.import_module(cls.__module__))
-    return hashlib.sha256((spec + "\n" + source).encode()).hexdigest()[:12]
+    h = hashlib.sha256((spec + "\n" + source).encode())
+    for path in dpc_weight_files(cls, kwargs):
+        h.update(path.name.encode() + path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def dpc_weight_files(cls: type, kwargs: dict[str, Any]) -> list[Path]:
+    """The NPZ files a DPC agent class would load (none for other agents)."""
+    from gridhvac_env.agents.dpc.agent import DPCAgent
+    from gridhvac_env.agents.dpc.store import shipped_weights_dir, variant_weights_dir
+    from gridhvac_env.agents.dpc.variants import get_variant
+
+    if not (isinstance(cls, type) and issubclass(cls, DPCAgent)):
+        return []
+    variant = get_variant(kwargs.get("variant") or cls.variant_name)
+    files = sorted(Path(kwargs.get("base_weights_dir") or shipped_weights_dir()).glob("archetype_*.npz"))
+    if variant.policy_variant != "default":
+        files += sorted(Path(kwargs.get("weights_dir") or variant_weights_dir(variant.name)).glob("policy_*.npz"))
+    elif kwargs.get("weights_dir"):
+        files = sorted(Path(kwargs["weights_dir"]).glob("archetype_*.npz"))
+    return files
 
 
 def build_agent(spec: str, env: Any) -> Any:
