@@ -2,24 +2,32 @@
 
 Owns the thin PettingZoo -> SB3 ``VecEnv`` adapter (:class:`SharedPolicyVecEnv`: each home is
 one "sub-environment" of the vector, all stepped together by one env step), the trainer
-behind ``gridhvac train ppo`` and :class:`PPOAgent`, which loads the shipped model
-(``agents/ppo_model/ppo_gridhvac.zip`` + ``ppo_gridhvac.json``, the model card).
+behind ``gridhvac train ppo`` and the agents that load the shipped models:
 
-What it learns from: the per-home observation of :mod:`gridhvac_env.observation` (155
-values in [0, 1]) and the environment's default per-home reward ``linear_comfort`` (minus the
-paper's objective of the minute with the PV fraction and linear comfort,
-:mod:`gridhvac_env.rewards`; the shipped model's card calls it by its v0 name ``dpc``), on the
-``paper`` layout of the
-no-sync scenario, one full day per episode drawn from the training days of
-:mod:`gridhvac_env.days` (never an evaluation day).
+* :class:`PPOAgent` (``ppo``): ``agents/ppo_model/ppo_gridhvac.zip`` + ``ppo_gridhvac.json``
+  (the model card), trained on the environment's default per-home reward ``linear_comfort``
+  (minus the paper's objective of the minute with the PV fraction and linear comfort,
+  :mod:`gridhvac_env.rewards`; its card calls it by its v0 name ``dpc``) on the ``paper``
+  layout of the no-sync scenario;
+* :class:`PPOGridAgent` (``ppo-grid``): ``agents/ppo_grid_model/``, trained on the grid reward
+  ``load_step`` (each home charged for its share of its load's one-minute net-power step), the
+  RL reference of issue 11 (docs/controllers.md, section PPO); its card names the layout.
+
+Both learn from the per-home observation of :mod:`gridhvac_env.observation` (155 values in
+[0, 1]) on whole days drawn from the training days of :mod:`gridhvac_env.days` (never an
+evaluation day). Either acts greedily (the policy's most likely action) or, with
+``sample=True``, draws each home's action from the policy with the home's own random stream
+(seeded per ``reset``).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import platform
 import shlex
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -38,11 +46,17 @@ TRAIN_HELP = ("train the shared-parameter PPO policy on the training days (write
               "zip and its JSON card)")
 
 
-def shipped_model_dir() -> Path:
-    """Folder of the shipped PPO model and card."""
+DEFAULT_MODEL_DIR = "ppo_model"
+GRID_MODEL_DIR = "ppo_grid_model"
+DRAW_BLOCK_MIN = 1440
+"""Uniform draws per home made at a time by a sampling agent (one day of minutes)."""
+
+
+def shipped_model_dir(name: str = DEFAULT_MODEL_DIR) -> Path:
+    """Folder of a shipped PPO model and card (``ppo_model`` or ``ppo_grid_model``)."""
     from gridhvac_env.paths import agents_dir
 
-    return agents_dir() / "ppo_model"
+    return agents_dir() / name
 
 
 # --- PettingZoo -> SB3 VecEnv ------------------------------------------------------------
@@ -184,32 +198,88 @@ def __getattr__(name: str):
 # --- the agent ---------------------------------------------------------------------------
 
 class PPOAgent(BatchAgent):
-    """The trained shared PPO policy for any set of homes (deterministic: argmax action).
+    """The trained shared PPO policy for any set of homes.
 
-    ``model_path``: a model zip written by ``gridhvac train ppo`` (default: the shipped one).
+    ``model_path``: a model zip written by ``gridhvac train ppo`` (default: the shipped
+    ``ppo_model``). ``sample``: False = greedy (the most likely action of each home), True =
+    each home's action drawn from the policy's probabilities with its own stream, seeded by
+    ``(reset seed, crc32(agent id))`` (the same seed gives the same actions bit for bit, and a
+    home's draws do not depend on the other homes).
     """
 
-    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], model_path: str | Path | None = None):
+    MODEL_DIR = DEFAULT_MODEL_DIR
+    SAMPLE = False
+
+    def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], model_path: str | Path | None = None,
+                 sample: bool | None = None):
         super().__init__(homes)
         from stable_baselines3 import PPO
 
-        path = Path(model_path) if model_path is not None else shipped_model_dir() / MODEL_FILE
+        path = Path(model_path) if model_path is not None else shipped_model_dir(self.MODEL_DIR) / MODEL_FILE
         if not path.is_file():
             raise ValueError(f"PPO model not found: {path} (train one with `gridhvac train ppo`)")
+        sample = self.SAMPLE if sample is None else sample
+        if not isinstance(sample, (bool, np.bool_)):
+            raise ValueError(f"sample must be True or False, got {sample!r}")
+        self.sample = bool(sample)
         self.model_path = path
         self.model = PPO.load(str(path), device="cpu")
         shape = self.model.observation_space.shape
         if shape != (OBS_DIM,):
             raise ValueError(f"PPO model {path} expects observations of shape {shape}, not ({OBS_DIM},)")
+        self.reset(0)
 
-    def act_array(self, observations: np.ndarray) -> np.ndarray:
-        """Greedy actions (n,) of the shared policy. Runs torch on one thread for the call: a
-        (n, 155) forward pass took ~1 ms on one thread and ~55 ms on two busy cores."""
+    def reset(self, seed: int | None = None) -> None:
+        """New episode: reseed every home's stream (None -> 0); greedy agents ignore it."""
+        from gridhvac_env.agents.dithered import home_stream_seed
+
+        seed = 0 if seed is None else int(seed)
+        self._rngs = [np.random.default_rng(home_stream_seed(seed, a)) for a in self.agent_ids] \
+            if self.sample else []
+        self._uniform = np.empty((len(self.agent_ids), 0))     # (n, drawn) uniforms in [0, 1)
+        self._used = 0
+
+    def _next_uniforms(self) -> np.ndarray:
+        """(n,) the next uniform of every home's stream."""
+        if self._used == self._uniform.shape[1]:
+            self._uniform = np.stack([g.random(DRAW_BLOCK_MIN) for g in self._rngs]) if self._rngs \
+                else np.empty((0, DRAW_BLOCK_MIN))
+            self._used = 0
+        u = self._uniform[:, self._used]
+        self._used += 1
+        return u
+
+    def probabilities_on(self, observations: np.ndarray) -> np.ndarray:
+        """(n,) float64: the policy's probability of "AC on" for each row of `observations`."""
         import torch
 
+        obs = self._check_obs(observations)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            with torch.no_grad():
+                probs = self.model.policy.get_distribution(torch.as_tensor(obs)).distribution.probs
+        finally:
+            torch.set_num_threads(threads)
+        return probs[:, 1].numpy().astype(np.float64)
+
+    def _check_obs(self, observations: np.ndarray) -> np.ndarray:
         obs = np.asarray(observations, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
             raise ValueError(f"observations must have shape (n_agents, {OBS_DIM}), got {obs.shape}")
+        return obs
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        """Actions (n,) of the shared policy, greedy or sampled. Runs torch on one thread for
+        the call: a (n, 155) forward pass took ~1 ms on one thread and ~55 ms on two busy cores."""
+        import torch
+
+        if self.sample:
+            p_on = self.probabilities_on(observations)
+            if len(p_on) != len(self.agent_ids):
+                raise ValueError(f"sampling needs one row per home ({len(self.agent_ids)}), got {len(p_on)}")
+            return (self._next_uniforms() < p_on).astype(np.int64)
+        obs = self._check_obs(observations)
         threads = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
@@ -218,6 +288,14 @@ class PPOAgent(BatchAgent):
         finally:
             torch.set_num_threads(threads)
         return actions.numpy().astype(np.int64).reshape(-1)
+
+
+class PPOGridAgent(PPOAgent):
+    """``ppo-grid``: the shared PPO policy trained on the ``load_step`` grid reward (shipped in
+    ``agents/ppo_grid_model``); same options as :class:`PPOAgent`."""
+
+    MODEL_DIR = GRID_MODEL_DIR
+    SAMPLE = False
 
 
 # --- training ----------------------------------------------------------------------------
@@ -272,6 +350,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     import stable_baselines3
     from stable_baselines3 import PPO
 
+    from gridhvac_env._version import __version__
     from gridhvac_env.envs.parallel import GridHVACParallelEnv
     from gridhvac_env.outputs import to_jsonable
 
@@ -324,14 +403,28 @@ def train_from_args(args: argparse.Namespace) -> int:
         "hyperparameters": {"n_steps": args.n_steps, "batch_size": batch, "n_epochs": 5,
                             "learning_rate": args.learning_rate, "gamma": args.gamma, "gae_lambda": 0.95,
                             "ent_coef": args.ent_coef, "net_arch": [64, 64], "torch_threads": args.threads},
-        "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
+        "versions": {"gridhvac_env": __version__, "source": _source_revision(),
+                     "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
                      "python": platform.python_version()},
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs (wall time is the machine's: "
+                   "compare only runs on one machine)",
     }
     (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
     print(json.dumps(to_jsonable({k: v for k, v in card.items() if k != "final_reward"} | {
         "final_reward": {k: v for k, v in card["final_reward"].items() if k != "episode_mean_returns_per_home"}}),
         indent=2))
     return 0
+
+
+def _source_revision() -> str | None:
+    """``git describe --always --dirty`` of the package's source tree, or None outside git."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"],
+                             cwd=Path(__file__).resolve().parent, capture_output=True, text=True,
+                             timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (out.stdout.strip() or None) if out.returncode == 0 else None
 
 
 def load_card(model_dir: str | Path | None = None) -> dict[str, Any]:

@@ -27,6 +27,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "deadband": "gridhvac_env.agents.deadband:DeadbandAgent",
     "dpc": "gridhvac_env.agents.dpc.agent:DPCAgent",
     "ppo": "gridhvac_env.agents.ppo:PPOAgent",
+    "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
     "mpc": "gridhvac_env.agents.mpc:MPCAgent",
     "dithered": "gridhvac_env.agents.dithered:DitheredAgent",
     "coordinator": "gridhvac_env.agents.coordinator:CoordinatorAgent",

@@ -38,7 +38,7 @@ from gridhvac_env.days import DEFAULT_DAY, parse_day
 from gridhvac_env.feeder import Feeder, FeederError, FeederTables
 from gridhvac_env.forecast import NoisyForecast
 from gridhvac_env.homes import HomePopulation
-from gridhvac_env.metrics import comfort_distance_c
+from gridhvac_env.metrics import comfort_distance_c, pv_by_load
 from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, check_forecast, data_options_dict
 from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
@@ -128,7 +128,8 @@ class CoSimulation:
         self.rewards = np.zeros(n)                                        # (n,)
         self.comfort_violation_c = np.zeros(n)                            # (n,)
         self.overridden = np.zeros(n, dtype=bool)                         # (n,)
-        self.reward_inputs = RewardInputs(*(np.zeros(n) for _ in range(7)), np.ones(n))
+        self.reward_inputs = RewardInputs(*(np.zeros(n) for _ in range(7)), np.ones(n),
+                                          load_net_step_kw=np.zeros(n), home_ac_step_kw=np.zeros(n))
         self.reward_mean = 0.0
         self._t_span = ob.T_MAX_C - ob.T_MIN_C       # same arithmetic as observation.py
         self._v_span = ob.V_MAX_PU - ob.V_MIN_PU
@@ -197,8 +198,9 @@ class CoSimulation:
             obs_exo = noisy_exogenous_block(d, self.tables, fc, self.options.pv_timing)
         # The regulators settle (static solve) on the homes' load of the start minute (what
         # the start minute would send with the AC states at reset; the homes are not advanced).
+        hvac_kw0 = None
         if self.homes.retry_safe:
-            feeder_kw0 = self.homes.step(home_day, state, ac_on, m0)[2]
+            _, hvac_kw0, feeder_kw0 = self.homes.step(home_day, state, ac_on, m0)
         else:       # a model whose step advances it: the load of the AC states at reset, directly
             feeder_kw0 = self.homes.start_feeder_kw(home_day, state, ac_on, m0)
         res0 = np.bincount(self.load_index, weights=feeder_kw0, minlength=self.n_loads)
@@ -225,6 +227,11 @@ class CoSimulation:
         self.rewards = np.zeros(n)
         self.reward_mean = 0.0
         self.reward_inputs.ac_on = self.ac_on.astype(np.float64)
+        # net kW of each load (residential - PV) and weighted AC kW of each home at the last
+        # solve, for the step fields of RewardInputs (None: a model without the AC kW at reset)
+        self._pv_load_kw = pv_by_load(d.pv_kw, self.tables.pv_load_index, self.n_loads)  # (T + H, n_loads)
+        self._net_kw_prev = res0 - self._pv_load_kw[m0]                   # (n_loads,)
+        self._ac_kw_prev = None if hvac_kw0 is None else hvac_kw0 * self.weight  # (n,)
         record.tap_positions[0] = self.feeder.tap_positions()
         # Static observation fields: the comfort band is constant over the day.
         self.obs[:, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, None]
@@ -328,6 +335,12 @@ class CoSimulation:
         ri.pv_signal_prev = self._pvs_home[:, prev]
         ri.comfort_violation_c = viol
         ri.v_bus_pu = self.v_home_pu
+        net_kw = residential_kw - self._pv_load_kw[m]                     # (n_loads,)
+        ri.load_net_step_kw = (net_kw - self._net_kw_prev).take(self.load_index)
+        ac_kw = hvac_kw * self.weight                                      # (n,)
+        ac_kw_prev = self._ac_kw_prev if self._ac_kw_prev is not None else ac_kw * ac_prev
+        ri.home_ac_step_kw = ac_kw - ac_kw_prev
+        self._net_kw_prev, self._ac_kw_prev = net_kw, ac_kw
         rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
         if rewards.shape != applied.shape:   # a scalar (checked at reset)
             rewards = np.full(self.n_homes, float(rewards))

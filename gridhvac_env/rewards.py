@@ -23,6 +23,13 @@ name of :data:`REWARDS` or any callable with that signature as the environments'
 - ``linear_comfort_pv_signal``: the same with the binary PV signal (v0: ``dpc_binary``).
 - ``grid``: ``linear_comfort`` minus ``W_VOLTAGE * |v - 1| / (ANSI_HIGH_PU - 1)`` (1 at an
   ANSI limit) of the home's bus voltage.
+- ``load_step``: the objective with linear comfort whose PV-tracking term is lifted from the
+  home to its feeder load: minus ``W1 * u + W_COMFORT * v + W_LOAD_STEP * s`` with ``s``
+  (:func:`load_step_share`) what the home's own switch added to the square of its load's
+  one-minute net-power step (residential minus PV kW), per kW of the switch, over
+  :data:`P_REF_KW`. Each home is charged for the step it *causes* given what the others and the
+  PV did (a difference reward): following a PV drop pays only while the load's step is not yet
+  cancelled, and joining a herd costs what the herd costs. What trained ``ppo-grid``.
 """
 
 from __future__ import annotations
@@ -37,6 +44,13 @@ from gridhvac_env.constants import ANSI_HIGH_PU, W1_CONTROL, W2_PV_TRACKING, W_C
 
 W_VOLTAGE: float = 1.0
 """Weight of the normalized bus-voltage deviation in the ``grid`` reward (per minute)."""
+
+W_LOAD_STEP: float = W2_PV_TRACKING
+"""Weight of the load-step share in the ``load_step`` reward: a lone switch costs what the
+paper's PV-tracking term charges it under steady PV (W2)."""
+
+P_REF_KW: float = 3.0
+"""Reference AC power (kW, about one home's AC electrical power) of the load-step share."""
 
 COMFORT_FORMS: tuple[str, ...] = ("squared", "linear")
 """Comfort forms of :func:`dpc_objective`: penalty on v² or on v (v in °C)."""
@@ -104,6 +118,10 @@ class RewardInputs:
     pv_signal_prev: np.ndarray       # (n,) the minute before
     comfort_violation_c: np.ndarray  # (n,) °C outside [low, high] at the end of the minute
     v_bus_pu: np.ndarray             # (n,) voltage of the home's load after the solve, p.u.
+    load_net_step_kw: np.ndarray | None = None  # (n,) change over the minute of the home's
+    #   load's net power (residential - PV kW, as OpenDSS receives them), kW
+    home_ac_step_kw: np.ndarray | None = None   # (n,) change over the minute of the home's AC
+    #   power on the feeder (electrical kW x weight), kW
 
 
 RewardFn = Callable[[RewardInputs], np.ndarray]
@@ -142,11 +160,32 @@ def grid_reward(inputs: RewardInputs) -> np.ndarray:
     return -(objective_of(inputs, pv="fraction", comfort="linear") + W_VOLTAGE * deviation)
 
 
+def load_step_share(inputs: RewardInputs) -> np.ndarray:
+    """(n,) what each home's switch added to its load's squared net step, per kW of the switch,
+    over P_REF_KW: ``du * (2 * dL - dh) / P_REF_KW`` = ``(dL**2 - (dL - dh)**2) / (|dh| * P_REF_KW)``
+    with du = u - u_prev (0 without a switch), dL the load's net step and dh the home's AC step
+    (kW). A lone switch scores ``|dh| / P_REF_KW`` (about 1 for one home); one that cancels
+    an opposite step of the load (others' switches, PV) scores below 0."""
+    if inputs.load_net_step_kw is None or inputs.home_ac_step_kw is None:
+        raise ValueError("reward 'load_step' needs RewardInputs.load_net_step_kw and "
+                         "home_ac_step_kw (the environment fills them)")
+    du = inputs.ac_on - inputs.ac_on_prev
+    return du * (2.0 * inputs.load_net_step_kw - inputs.home_ac_step_kw) / P_REF_KW
+
+
+def load_step_reward(inputs: RewardInputs) -> np.ndarray:
+    """Minus (W1 * u + W_COMFORT * v + W_LOAD_STEP * load_step_share): linear comfort, no
+    per-home PV tracking; the load's net step stands for it."""
+    cost = W1_CONTROL * inputs.ac_on + W_COMFORT * inputs.comfort_violation_c
+    return -(cost + W_LOAD_STEP * load_step_share(inputs))
+
+
 REWARDS: dict[str, RewardFn] = {
     "linear_comfort": linear_comfort_reward,
     "linear_comfort_pv_signal": linear_comfort_pv_signal_reward,
     "dpc_objective": dpc_objective_reward,
     "grid": grid_reward,
+    "load_step": load_step_reward,
 }
 """Built-in reward functions by name."""
 
