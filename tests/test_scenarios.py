@@ -104,7 +104,8 @@ def test_make_agent_builds_deadband_and_module_class_specs():
     assert isinstance(agent, DeadbandAgent) and agent.agent_ids == tuple(env.possible_agents)
     same = make_agent("gridhvac_env.agents.deadband:DeadbandAgent", gym.make(DEFAULT_ENV_ID, episode_minutes=2))
     assert isinstance(same, DeadbandAgent)
-    assert set(BUILTIN_AGENTS) == {"deadband", "dpc", "ppo", "mpc", "dithered", "coordinator", "slotted"}
+    assert set(BUILTIN_AGENTS) == {"deadband", "dpc", "ppo", "ppo-grid", "mpc", "dithered", "coordinator",
+                                  "slotted"}
 
 
 class _OracleAgent(BatchAgent):
