@@ -29,6 +29,13 @@ from gridhvac_env.torchfeeder.network import MINUTES_PER_DAY, Network, extract_n
 
 DEFAULT_TOL_PU = 1e-6
 DEFAULT_MAX_ITERATIONS = 100
+SOLVERS: tuple[str, ...] = ("chord", "anderson")
+"""The power-flow iterations (``powerflow.solve``): chord (fixed-Jacobian Newton, the default)
+or the plain fixed point with Anderson acceleration (phase 1)."""
+CHORD_REFRESH_STEPS = 15
+"""`step` rebuilds the chord preconditioner at least this often (minutes) ..."""
+CHORD_REFRESH_ITERATIONS = 4
+"""... and after a step whose first solve needed more iterations than this."""
 
 
 def _tensor(values, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
@@ -78,14 +85,18 @@ class BatchedFeeder:
     runs the power-flow iteration through ``torch.compile`` (faster steps after a one-off
     compilation; the results agree with the eager ones to rounding); `regulator_delay_s` maps
     regulator bank names (regulators.csv `bank`) to the RegControl time delay (s), as the OpenDSS `Feeder`'s
-    option of that name (None: the tables' delays).
+    option of that name (None: the tables' delays); `solver` one of `SOLVERS` (the chord
+    preconditioner is rebuilt from the batch's mean state at reset, every `CHORD_REFRESH_STEPS`
+    steps and after a slow solve).
     """
 
     def __init__(self, name: str = "ieee34", batch_size: int = 1, *, dtype: torch.dtype = torch.float64,
                  device: torch.device | str = "cpu", tol_pu: float = DEFAULT_TOL_PU,
                  max_iterations: int = DEFAULT_MAX_ITERATIONS, max_control_iter: int = DEFAULT_MAX_CONTROL_ITER,
                  network: Network | None = None, compile: bool = False,
-                 regulator_delay_s: Mapping[str, float] | None = None):
+                 regulator_delay_s: Mapping[str, float] | None = None, solver: str = "chord"):
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(SOLVERS)}")
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if dtype not in (torch.float64, torch.float32):
@@ -100,6 +111,10 @@ class BatchedFeeder:
         self.dtype, self.device = dtype, torch.device(device)
         self.cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
         self.tol_pu, self.max_iterations, self.max_control_iter = float(tol_pu), int(max_iterations), int(max_control_iter)
+        self.solver = solver
+        self._chord: torch.Tensor | None = None     # the chord preconditioner in use (solver "chord")
+        self._chord_age = 0
+        self._last_iterations = 0
         self.node_names: tuple[str, ...] = net.node_names
         self.regulator_elements: tuple[str, ...] = net.regulators.names
         """OpenDSS RegControl names, `regulator_names` order."""
@@ -166,11 +181,12 @@ class BatchedFeeder:
         """(v, j) with the feeders `rows` (None = all) solved (warm start from v); new tensors."""
         try:
             if rows is None:
-                v, j, _ = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu, max_iter=self.max_iterations,
-                                   kernels=self._kernels)
+                v, j, self._last_iterations = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu,
+                                                       max_iter=self.max_iterations, kernels=self._kernels,
+                                                       chord=self._chord)
                 return v, j
             v_new, j_new, _ = pf.solve(self.ops, y_nom[rows], m[rows], v[rows], tol_pu=self.tol_pu,
-                                       max_iter=self.max_iterations, kernels=self._kernels)
+                                       max_iter=self.max_iterations, kernels=self._kernels, chord=self._chord)
         except pf.PowerFlowError as exc:
             raise TorchFeederError(str(exc), step) from exc
         return v.index_copy(0, rows, v_new), j.index_copy(0, rows, j_new)
@@ -222,6 +238,8 @@ class BatchedFeeder:
         j = torch.zeros(self.batch_size, 2 * self.ops.nb, dtype=self.dtype, device=self.device)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
+            self._chord = pf.chord_matrix(self.ops, y_nom, v, m) if self.solver == "chord" else None
+            self._chord_age = 0
             v, j, m, taps = self._control_loop(minute, y_nom, s, v, j, m, taps, static=True,
                                                max_iter=RESET_MAX_CONTROL_ITER, step=None)
         s.clear_queue()                                   # TIME mode from here on
@@ -239,10 +257,19 @@ class BatchedFeeder:
         minute = torch.full((self.batch_size,), self.step_count * STEP_MINUTES, dtype=torch.long,
                             device=self.device)
         s = self._reg.clone()                        # the rest is replaced, never written in place
+        chord_before = (self._chord, self._chord_age, self._last_iterations)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
-            v, j, m, taps = self._control_loop(minute, y_nom, s, self._v, self._j, self._m, self._taps,
-                                               static=False, max_iter=self.max_control_iter, step=self.step_count)
+            if self.solver == "chord" and (self._chord is None or self._chord_age >= CHORD_REFRESH_STEPS
+                                           or self._last_iterations > CHORD_REFRESH_ITERATIONS):
+                self._chord, self._chord_age = pf.chord_matrix(self.ops, y_nom, self._v, self._m), 0
+            try:
+                v, j, m, taps = self._control_loop(minute, y_nom, s, self._v, self._j, self._m, self._taps,
+                                                   static=False, max_iter=self.max_control_iter, step=self.step_count)
+            except TorchFeederError:
+                self._chord, self._chord_age, self._last_iterations = chord_before
+                raise
+        self._chord_age += 1
         self._reg, self._v, self._j, self._m, self._taps, self._y_nom = s, v, j, m, taps, y_nom
         self.step_count += 1
         self._read = _Readings()
@@ -319,5 +346,6 @@ class BatchedFeeder:
         y_nom = self.y_nom(res, pv, minute)
         if v0 is None:
             v0 = pf.no_load_state(self.ops, m)
-        x, c, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations)
+        chord = pf.chord_matrix(self.ops, y_nom.detach(), v0.detach(), m) if self.solver == "chord" else None
+        x, c, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations, chord=chord)
         return pf.node_voltages(self.ops, c, m)

@@ -237,14 +237,49 @@ def compiled_kernels() -> Kernels:
 
 
 ANDERSON_DEPTH = 2
+CHORD_FD_STEP_PU = 1e-3
+"""Finite-difference step (p.u.) of the load currents' derivative in :func:`chord_matrix`."""
+CHORD_SLOW_RATIO = 0.5
+"""A row whose residual shrank by less than this factor takes a plain step next (safeguard)."""
+
+
+def chord_matrix(ops: Operators, y_nom: torch.Tensor, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """(2nx, 2nx) row-form ``(I - J)^-1``, J the Jacobian of the iteration map at the batch's mean
+    state (mean injections `y_nom`, state `x`, tap matrices `m`): the preconditioner of the
+    chord (fixed-Jacobian Newton) iteration ``x <- x + (F(x) - x) P``.
+
+    The load currents of a pair depend only on that pair's voltage, so their 2x2 derivative
+    blocks come from four evaluations (every pair's real, then imaginary, part moved by
+    +-`CHORD_FD_STEP_PU` at once); the linear part's matrix from the unit pair currents. The
+    inverse is taken in float64. Not differentiated (a constant of the iteration)."""
+    with torch.no_grad():
+        nx, nb = ops.nx, ops.nb
+        y1, x1, m1 = y_nom.mean(0, keepdim=True), x.mean(0, keepdim=True), m.mean(0, keepdim=True)
+        h = CHORD_FD_STEP_PU
+        step = torch.zeros(4, 2 * nx, dtype=x.dtype, device=x.device)
+        step[0, :nb], step[1, :nb], step[2, nx:nx + nb], step[3, nx:nx + nb] = h, -h, h, -h
+        c = pair_currents(ops.branches, y1.expand(4, -1), x1 + step, nx)          # (4, 2nb)
+        d_re, d_im = (c[0] - c[1]) / (2 * h), (c[2] - c[3]) / (2 * h)             # (2nb,) each
+        p = torch.arange(nb, device=x.device)
+        dc = torch.zeros(2 * nx, 2 * nb, dtype=x.dtype, device=x.device)         # dc = dx @ dc
+        dc[p, p], dc[p, nb + p] = d_re[:nb], d_re[nb:]
+        dc[nx + p, p], dc[nx + p, nb + p] = d_im[:nb], d_im[nb:]
+        eye = torch.eye(2 * nb, dtype=x.dtype, device=x.device)
+        lin = linear_part(ops, eye, m1.expand(2 * nb, -1, -1)) - linear_part(ops, eye[:1] * 0, m1)   # (2nb, 2nx)
+        jac = (dc @ lin).double()
+        inv = torch.linalg.inv(torch.eye(2 * nx, dtype=torch.float64, device=x.device) - jac)
+        return inv.to(x.dtype)
 
 
 def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor, *,
-          tol_pu: float = 1e-6, max_iter: int = 100, kernels: Kernels = EAGER) -> tuple[torch.Tensor, torch.Tensor, int]:
+          tol_pu: float = 1e-6, max_iter: int = 100, kernels: Kernels = EAGER,
+          chord: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, int]:
     """Iterate from state x0 until the fixed-point residual ``|F(x) - x|`` is ``<= tol_pu`` p.u.
-    on every pair and regulator-node voltage, with Anderson acceleration of depth
-    `ANDERSON_DEPTH` (the iteration map's dominant eigenvalues are real and negative here; this
-    saves a quarter of the iterations).
+    on every pair and regulator-node voltage. With `chord` (a :func:`chord_matrix`) the step is
+    the chord iteration ``x + (F(x) - x) P`` (a row whose residual shrank by less than
+    `CHORD_SLOW_RATIO` takes the plain step ``F(x)`` instead); without, the plain step with
+    Anderson acceleration of depth `ANDERSON_DEPTH` (the iteration map's dominant eigenvalues
+    are real and negative here; this saves a quarter of the iterations).
 
     Returns (x, c, iterations): x = F(x_last), the pair currents c that produced it (so that
     `node_voltages(ops, c, m)` is consistent with x) and the iterations done (max over the
@@ -257,7 +292,7 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
     c_out = torch.empty(bsz, 2 * ops.nb, dtype=x0.dtype, device=x0.device)
     rows = None                                         # indices of the rows in work (None: all)
     x, y, mm = x0, y_nom, m
-    r_prev = g_prev = None
+    r_prev = g_prev = err_prev = None
     dr: list[torch.Tensor] = []
     dg: list[torch.Tensor] = []
     it, err, live = 0, None, None
@@ -271,12 +306,18 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
         if n_live and not bool(torch.isfinite(err[live]).all()):
             bad = (rows if rows is not None else torch.arange(bsz, device=x0.device))[~torch.isfinite(err)]
             raise PowerFlowError(bad.tolist(), it, float("nan"))
-        if ANDERSON_DEPTH and r_prev is not None:
+        if chord is not None:
+            x = torch.addmm(x, r, chord)
+            if err_prev is not None:
+                x = torch.where((err > CHORD_SLOW_RATIO * err_prev).unsqueeze(1), g, x)
+            err_prev = err
+        elif ANDERSON_DEPTH and r_prev is not None:
             dr, dg = (dr + [r - r_prev])[-ANDERSON_DEPTH:], (dg + [g - g_prev])[-ANDERSON_DEPTH:]
             x = g - anderson(r, dr, dg)
         else:
             x = g
-        r_prev, g_prev = r, g
+        if chord is None:
+            r_prev, g_prev = r, g
         if n_live == 0 or 2 * n_live <= live.shape[0]:  # write the rows out; continue with the live
             x_out = g if rows is None else x_out.index_copy(0, rows, g)
             c_out = c if rows is None else c_out.index_copy(0, rows, c)
@@ -284,8 +325,12 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
                 return x_out, c_out, it
             keep = torch.nonzero(live).squeeze(1)
             rows = keep if rows is None else rows[keep]
-            x, y, mm, r_prev, g_prev = x[keep], y[keep], mm[keep], r_prev[keep], g_prev[keep]
-            dr, dg = [t[keep] for t in dr], [t[keep] for t in dg]
+            x, y, mm = x[keep], y[keep], mm[keep]
+            if chord is None:
+                r_prev, g_prev = r_prev[keep], g_prev[keep]
+                dr, dg = [t[keep] for t in dr], [t[keep] for t in dg]
+            else:
+                err_prev = err_prev[keep]
             live = live[keep]
     bad = rows if rows is not None else torch.arange(bsz)
     raise PowerFlowError(bad[live].tolist(), it, float(err.max()))
