@@ -166,6 +166,26 @@ REMOVED_ENV_IDS: dict[str, str] = {
 }
 """v0 id -> the v1 id that replaces it (v1 changed the metrics; v0 is not registered)."""
 
+# --- batched ids (issue 14): the same rows on B torch feeders (gridhvac_env.envs.batched) -----
+TORCH_FEEDERS: tuple[str, ...] = ("ieee34",)
+"""Feeders the torch feeder models (its ``extract_network`` refuses IEEE 123's regulators)."""
+BATCHED_ENV_VARIANTS: tuple[EnvVariant, ...] = tuple(
+    EnvVariant(f"GridHVAC-Batched-{v.env_id.removeprefix('GridHVAC-')}", v.scenario, v.layout)
+    for v in ENV_VARIANTS if SCENARIOS[v.scenario].feeder in TORCH_FEEDERS
+)
+"""``GridHVAC-Batched-<id>``: the rows of :data:`ENV_VARIANTS` whose feeder is in
+:data:`TORCH_FEEDERS` (``gym.make`` gives one env, ``gym.make_vec(..., num_envs=B)`` B at once)."""
+BATCHED_ENV_IDS: tuple[str, ...] = tuple(v.env_id for v in BATCHED_ENV_VARIANTS)
+
+
+def batched_env_id(scenario: str = "nosync", layout: str = "paper") -> str:
+    """The batched id of `scenario` × `layout` (ValueError naming the valid pairs)."""
+    for v in BATCHED_ENV_VARIANTS:
+        if (v.scenario, v.layout) == (scenario, layout):
+            return v.env_id
+    pairs = ", ".join(f"{v.scenario}/{v.layout}" for v in BATCHED_ENV_VARIANTS)
+    raise ValueError(f"no batched env for scenario {scenario!r} in layout {layout!r}; valid: {pairs}")
+
 
 def env_id(scenario: str = "nosync", layout: str = "paper") -> str:
     """The registered id of `scenario` × `layout` (ValueError naming the valid ones)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium
 from gymnasium.envs.registration import WrapperSpec
 
-from gridhvac_env.scenarios import ENV_VARIANTS
+from gridhvac_env.scenarios import BATCHED_ENV_VARIANTS, ENV_VARIANTS
 
 ENTRY_POINT = "gridhvac_env.envs.gym:GridHVACEnv"
 CHECKER = WrapperSpec(name="ResetSafeEnvChecker",
@@ -31,4 +31,27 @@ def register_envs() -> None:
             kwargs={"scenario": variant.scenario, "layout": variant.layout},
             disable_env_checker=True,
             additional_wrappers=(CHECKER,),
+        )
+    register_batched_envs()
+
+
+# --- batched ids (issue 14) ------------------------------------------------------------------
+BATCHED_ENTRY_POINT = "gridhvac_env.envs.batched.env:BatchedGridHVACEnv"
+BATCHED_VECTOR_ENTRY_POINT = "gridhvac_env.envs.batched.env:BatchedGridHVACVectorEnv"
+
+
+def register_batched_envs() -> None:
+    """Register every id of :data:`gridhvac_env.scenarios.BATCHED_ENV_VARIANTS` (idempotent):
+    ``gym.make(id)`` gives one env on the torch feeder, ``gym.make_vec(id, num_envs=B)`` the
+    Gymnasium ``VectorEnv`` of B (its vector entry point). No wrapper is added (``make_vec``
+    refuses additional wrappers on a vector entry point); the tests run Gymnasium's checks."""
+    for variant in BATCHED_ENV_VARIANTS:
+        if variant.env_id in gymnasium.registry:
+            continue
+        gymnasium.register(
+            id=variant.env_id,
+            entry_point=BATCHED_ENTRY_POINT,
+            vector_entry_point=BATCHED_VECTOR_ENTRY_POINT,
+            kwargs={"scenario": variant.scenario, "layout": variant.layout},
+            disable_env_checker=True,
         )

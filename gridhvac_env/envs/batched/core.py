@@ -1,0 +1,436 @@
+"""B co-simulations in lockstep over arrays: ``(B, n)`` homes on B torch feeders (issue 14).
+
+:class:`BatchedCoSimulation` is the batched counterpart of :class:`gridhvac_env.core.CoSimulation`:
+B sub-environments of one scenario row (each with its own day, home seed and reset generator)
+advance one minute at a time together, every quantity a ``(B, ...)`` array and the feeders one
+:class:`~gridhvac_env.torchfeeder.BatchedFeeder` step::
+
+    requested AC (B, n) -> CompressorLockout.apply -> EtpHomes.step on the B x n homes flattened
+    -> residential kW (B, n_loads) -> BatchedFeeder.step (B feeders) -> load voltages (B, n_loads)
+    -> rewards (the env's reward function on (B, n) RewardInputs) and observations (B, n, 155)
+
+The physics is the OpenDSS env's, reused rather than rewritten: the lockout is
+``CompressorLockout.apply``, the thermal step is ``EtpHomes.step`` of the sub-envs' homes laid
+side by side (one ``(B * n,)`` population) on a day whose per-minute selection rows are gathered
+from each sub-env's :class:`~gridhvac_env.homes.ThermalDay`, the observation columns are
+``observation.normalize_*`` and the day's precomputed exogenous block, rewards are
+:mod:`gridhvac_env.rewards`' functions and the metrics :func:`gridhvac_env.envs.episode.episode_metrics_of`
+on a per-sub-env view. Only the feeder differs: the torch power flow with OpenDSS's load models
+and RegControl logic (docs/torch_feeder.md). Sub-env ``i`` is therefore the OpenDSS env with the same
+kwargs reset with the same generator, but for the feeder's 1e-5 p.u.-level differences.
+
+All sub-envs start at ``start_minute`` and run ``episode_minutes`` steps, so they are always at the
+same minute and end together (a reset resets all of them).
+
+The record keeps per minute what cannot be recomputed (node voltages, taps, the applied AC
+states, overrides, mean rewards); the homes' temperatures, HVAC kW and the residential kW of a
+sub-env are recomputed for its metrics by replaying ``EtpHomes.step`` with its applied AC states
+(the same arithmetic, so the same bits). Memory per sub-env-day: about 0.9 MB (float32 voltages).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium.error import ResetNeeded
+
+from gridhvac_env import observation as ob
+from gridhvac_env.core import EpisodeRecord
+from gridhvac_env.daysource import OBS_EXOGENOUS
+from gridhvac_env.feeder import Feeder, FeederError
+from gridhvac_env.homes import EtpHomes, HomeParams, HomePopulation, ThermalDay
+from gridhvac_env.metrics import comfort_distance_c
+from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
+from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, data_options_dict
+from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout
+from gridhvac_env.torchfeeder import BatchedFeeder, TorchFeederError
+from gridhvac_env.types import DayData, DaySource
+
+_EXO_WIDTH = OBS_EXOGENOUS.stop - OBS_EXOGENOUS.start
+
+
+def concat_populations(pops: Sequence[HomePopulation]) -> HomePopulation:
+    """The homes of `pops` side by side, one population (sub-env b's homes at b*n .. (b+1)*n)."""
+    p0 = pops[0]
+    if len(pops) == 1:
+        return p0
+    cat = np.concatenate
+    params = HomeParams(**{f.name: cat([getattr(p.params, f.name) for p in pops]) for f in fields(HomeParams)})
+    return HomePopulation(names=tuple(n for p in pops for n in p.names),
+                          load_index=cat([p.load_index for p in pops]), weight=cat([p.weight for p in pops]),
+                          archetype=cat([p.archetype for p in pops]), params=params,
+                          setpoint_c=cat([p.setpoint_c for p in pops]), deadband_c=cat([p.deadband_c for p in pops]))
+
+
+class _GatheredRows:
+    """``rows[minute]`` -> (4, B * n): every sub-env's ThermalDay selection rows of that minute
+    (``sel_on`` or ``sel_off``), sub-env b's homes at b*n .. (b+1)*n."""
+
+    def __init__(self, tables: list[np.ndarray], combo: np.ndarray):
+        self.tables, self.combo = tables, combo           # K arrays (T + H, 4, n); (B,) int
+
+    def __getitem__(self, minute: int) -> np.ndarray:
+        if len(self.tables) == 1:
+            rows = self.tables[0][minute]                                           # (4, n)
+            return np.broadcast_to(rows[:, None, :], (4, len(self.combo), rows.shape[1])).reshape(4, -1)
+        rows = np.stack([t[minute] for t in self.tables], axis=1)                    # (4, K, n)
+        return rows.take(self.combo, axis=1).reshape(4, -1)                        # (4, B * n)
+
+
+@dataclass(frozen=True)
+class _BatchDay:
+    """What ``EtpHomes.step`` reads of a ThermalDay (``sel_on[m]``, ``sel_off[m]``), for all
+    sub-envs at once."""
+
+    sel_on: _GatheredRows
+    sel_off: _GatheredRows
+
+
+@dataclass
+class BatchedRecord:
+    """Per-minute arrays of the B episodes so far, time-major (row k = k-th step)."""
+
+    minute: np.ndarray             # (T,) int minute of day
+    node_v_pu: np.ndarray          # (T, B, n_nodes) node voltages after the solve, p.u. (feeder dtype)
+    tap_positions: np.ndarray      # (T + 1, B, R) int8, row 0 = after reset
+    ac_on: np.ndarray              # (T, B, n) bool applied AC state
+    overridden: np.ndarray         # (T, B, n) bool: the lockout overrode the request
+    reward_mean: np.ndarray        # (T, B) mean reward over each sub-env's homes
+
+    @classmethod
+    def allocate(cls, steps: int, batch: int, n_nodes: int, n_regs: int, n_homes: int,
+                 v_dtype: np.dtype) -> BatchedRecord:
+        # np.zeros: pages are committed as the day is written, not up front
+        return cls(minute=np.zeros(steps, np.int64), node_v_pu=np.zeros((steps, batch, n_nodes), v_dtype),
+                   tap_positions=np.zeros((steps + 1, batch, n_regs), np.int8),
+                   ac_on=np.zeros((steps, batch, n_homes), bool), overridden=np.zeros((steps, batch, n_homes), bool),
+                   reward_mean=np.zeros((steps, batch)))
+
+
+class BatchedCoSimulation:
+    """B sub-environments of one scenario row stepped together (see the module docstring).
+
+    Parts (built by :func:`compose_batched`): `feeder` (a BatchedFeeder of B feeders),
+    `reference` (the OpenDSS Feeder of the row, for names and metadata only: never stepped),
+    `populations` (B, one per sub-env; the same object where sub-envs share a home seed),
+    `homes` and `days` (an EtpHomes and a DaySource per distinct population, keyed by
+    ``id(population)``), `configs` (B validated EnvConfig, differing only in ``day`` and
+    ``home_seed``); `record` keeps what :meth:`sub_env` needs for metrics.
+    """
+
+    def __init__(self, feeder: BatchedFeeder, reference: Feeder, populations: Sequence[HomePopulation],
+                 homes: dict[int, EtpHomes], days: dict[int, DaySource], configs: Sequence[EnvConfig],
+                 *, record: bool = True) -> None:
+        b = len(configs)
+        if feeder.batch_size != b or len(populations) != b:
+            raise ValueError(f"{b} configurations need {b} feeders and populations, got "
+                             f"{feeder.batch_size} and {len(populations)}")
+        self.batch_size = b
+        self.configs = tuple(configs)
+        self.config = c0 = configs[0]
+        self.scenario: Scenario = c0.scenario_row
+        self.layout: str = c0.layout
+        self.start_minute, self.episode_minutes = c0.start_minute, c0.episode_minutes
+        self.reward_fn: RewardFn = resolve_reward(c0.reward)
+        self.options: DataOptions = c0.data_options()
+        self.feeder, self.reference = feeder, reference
+        self.tables = reference.tables
+        self.populations = tuple(populations)
+        self.homes_by_pop, self.days_by_pop = homes, days
+        self.keep_record = bool(record)
+        p0 = populations[0]
+        if any(not np.array_equal(p.load_index, p0.load_index) or not np.array_equal(p.weight, p0.weight)
+               for p in populations):
+            raise ValueError("the sub-envs' populations must have the same homes per load and weights")
+        self.n_homes = n = p0.n
+        self.n_loads = len(self.tables.load_names)
+        self.load_index = np.asarray(p0.load_index, dtype=np.int64)                 # (n,)
+        self.weight = np.asarray(p0.weight, dtype=np.float64)                       # (n,)
+        self._flat_load = (np.arange(b)[:, None] * self.n_loads + self.load_index).reshape(-1)   # (B * n,)
+        self.comfort_low_c = np.stack([p.comfort_low_c for p in populations])       # (B, n) °C
+        self.comfort_high_c = np.stack([p.comfort_high_c for p in populations])     # (B, n) °C
+        self.homes = EtpHomes(concat_populations(populations))                      # B * n homes
+        self.lockout = CompressorLockout()
+        self.obs = np.zeros((b, n, ob.OBS_DIM), dtype=np.float32)                   # (B, n, 155)
+        self.rewards = np.zeros((b, n))
+        self.reward_mean = np.zeros(b)
+        self.comfort_violation_c = np.zeros((b, n))
+        self.overridden = np.zeros((b, n), dtype=bool)
+        self.reward_inputs = RewardInputs(*(np.zeros((b, n)) for _ in range(7)), np.ones((b, n)))
+        self.days_now: tuple[str, ...] = tuple(c.days[0] for c in configs)
+        self.record: BatchedRecord | None = None
+        self._combos: list[tuple[int, str]] | None = None
+        self._prepared: dict[tuple[int, str], tuple[DayData, ThermalDay]] = {}
+        self.steps_done = 0
+        self.minute = self.start_minute
+        self._v_dtype = np.float32 if feeder.dtype == torch.float32 else np.float64
+
+    # -- episode -----------------------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        """True while an episode started by a successful :meth:`reset` is under way."""
+        return self._combos is not None
+
+    @property
+    def done(self) -> bool:
+        """True once the episode's last minute was simulated."""
+        return self.steps_done >= self.episode_minutes
+
+    @property
+    def data_options(self) -> dict[str, Any]:
+        """The episode's data options, as ``CoSimulation.data_options`` (JSON-ready)."""
+        out = data_options_dict(self.options)
+        out["regulator_delay_s"] = dict(self.reference.regulator_delay_s)
+        return out
+
+    def reset(self, rngs: Sequence[np.random.Generator], days: Sequence[str]) -> None:
+        """Start B episodes: sub-env b on ``days[b]`` with its initial home state drawn from
+        ``rngs[b]`` (as ``CoSimulation.reset`` draws it). All or nothing: the days' data and
+        initial states are built first; a failure of the feeders' reset ends the episodes."""
+        b, m0 = self.batch_size, self.start_minute
+        if len(rngs) != b or len(days) != b:
+            raise ValueError(f"reset needs {b} generators and days, got {len(rngs)} and {len(days)}")
+        keys = [(id(p), d) for p, d in zip(self.populations, days)]
+        uniq = list(dict.fromkeys(keys))
+        combo = np.array([uniq.index(k) for k in keys], dtype=np.int64)             # (B,)
+        old = self._prepared
+        prepared: dict[tuple[int, str], tuple[DayData, ThermalDay]] = {}
+        for key in uniq:
+            if key in old:
+                prepared[key] = old[key]
+                continue
+            pop_id, day = key
+            data = self.days_by_pop[pop_id].day_data(day)
+            pop = next(p for p in self.populations if id(p) == pop_id)
+            prepared[key] = (data, self.homes_by_pop[pop_id].precompute_day(data, pop.weight))
+        datas = [prepared[k][0] for k in uniq]
+        thermal = [prepared[k][1] for k in uniq]
+        day_view = _BatchDay(_GatheredRows([t.sel_on for t in thermal], combo),
+                             _GatheredRows([t.sel_off for t in thermal], combo))
+        states, acs = [], []
+        for i, (rng, key) in enumerate(zip(rngs, keys)):
+            state, ac = self.homes_by_pop[key[0]].initial_state(prepared[key][1], int(rng.integers(2**63)), m0)
+            states.append(state)
+            acs.append(ac)
+        state = tuple(np.concatenate([s[j] for s in states]) for j in range(len(states[0])))   # (B * n,) each
+        ac_on = np.concatenate(acs)                                                 # (B * n,)
+        feeder_kw0 = self.homes.step(day_view, state, ac_on, m0)[2]
+        res0 = self._residential_kw(feeder_kw0)
+        pv_kw = self._pv_table(datas, combo)
+        self._check_reward_fn()
+        record = (BatchedRecord.allocate(self.episode_minutes, b, len(self.reference.node_names),
+                                         len(self.reference.regulator_names), self.n_homes, self._v_dtype)
+                  if self.keep_record else None)
+        self._combos = None                       # the feeders are about to change: no episode
+        try:
+            self.feeder.reset(res0, pv_kw(m0), start_minute=m0)
+        except TorchFeederError as exc:
+            raise FeederError(f"{exc.cause} (reset of the batched feeders)") from exc
+        # -- commit --
+        n = self.n_homes
+        self._prepared = prepared
+        self._datas, self._thermal, self._combo, self._day_view, self._pv_kw = datas, thermal, combo, day_view, pv_kw
+        self.days_now = tuple(days)
+        self.home_state = state
+        self.ac_on = ac_on.reshape(b, n)
+        self.initial_state = tuple(s.reshape(b, n).copy() for s in state)
+        self.initial_ac_on = self.ac_on.copy()
+        self.minutes_in_state = np.full((b, n), NO_LOCKOUT_MIN, dtype=np.int64)
+        self._v_load_pu = self.feeder.load_voltages_pu().double().cpu().numpy()   # (B, n_loads)
+        self.steps_done, self.minute = 0, m0
+        self.comfort_violation_c = np.zeros((b, n))
+        self.overridden = np.zeros((b, n), dtype=bool)
+        self.rewards = np.zeros((b, n))
+        self.reward_mean = np.zeros(b)
+        self.reward_inputs.ac_on = self.ac_on.astype(np.float64)
+        self.record = record
+        if record is not None:
+            record.tap_positions[0] = self.feeder.tap_positions().cpu().numpy()
+        self.obs[:, :, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, :, None]
+        self.obs[:, :, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, :, None]
+        # per-home rows into the day's group tables, stacked over the K distinct (population, day)
+        offsets = np.cumsum([0] + [d.obs_exogenous.shape[1] for d in datas])
+        self._exo_index = (offsets[combo][:, None] + np.stack([datas[k].obs_group_index for k in combo])).reshape(-1)
+        self._pvf = [d.pv_fraction_home_major for d in datas]
+        self._write_observation()
+        self._combos = uniq
+
+    def _pv_table(self, datas: list[DayData], combo: np.ndarray):
+        """minute -> (B, n_pv) PV kW of every sub-env's day."""
+        if len(datas) == 1:
+            return lambda m: np.repeat(datas[0].pv_kw[m][None, :], len(combo), axis=0)
+        return lambda m: np.stack([d.pv_kw[m] for d in datas]).take(combo, axis=0)
+
+    def _residential_kw(self, feeder_kw: np.ndarray) -> np.ndarray:
+        """(B, n_loads) kW per feeder load: each sub-env's ``np.bincount`` (same order of sums)."""
+        b = self.batch_size
+        return np.bincount(self._flat_load, weights=feeder_kw, minlength=b * self.n_loads).reshape(b, self.n_loads)
+
+    def _check_reward_fn(self) -> None:
+        try:
+            out = np.asarray(self.reward_fn(self.reward_inputs), dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"reward function {self.reward_fn!r} failed on RewardInputs: {exc}") from exc
+        if out.shape not in ((), (self.batch_size, self.n_homes)):
+            raise ValueError(f"reward function returned shape {out.shape}; the batched env passes "
+                             f"(num_envs, n_homes) = {(self.batch_size, self.n_homes)} arrays and expects "
+                             "that shape or a scalar")
+
+    def locked(self) -> np.ndarray:
+        """(B, n) bool: the lockout would override a change of AC state right now."""
+        return self.lockout.locked(self.ac_on, self.minutes_in_state)
+
+    def _write_observation(self) -> None:
+        m, obs = self.minute, self.obs
+        obs[:, :, ob.T_IN] = ob.normalize_temperature(self.home_state[0].reshape(self.batch_size, -1))
+        exo = np.concatenate([d.obs_exogenous[m] for d in self._datas]) if len(self._datas) > 1 \
+            else self._datas[0].obs_exogenous[m]                                   # (sum G, 91)
+        obs[:, :, OBS_EXOGENOUS] = exo.take(self._exo_index, axis=0).reshape(self.batch_size, self.n_homes, _EXO_WIDTH)
+        obs[:, :, ob.AC_ON] = self.ac_on
+        obs[:, :, ob.LOCKED] = self.locked()
+        obs[:, :, ob.V_BUS] = ob.normalize_voltage(self._v_load_pu).take(self.load_index, axis=1)
+
+    def _pv_fraction(self, m: int) -> np.ndarray:
+        """(B, n) the homes' PV fraction at minute m."""
+        if len(self._pvf) == 1:
+            return np.broadcast_to(self._pvf[0][:, m], (self.batch_size, self.n_homes))
+        return np.stack([p[:, m] for p in self._pvf]).take(self._combo, axis=0)
+
+    def step(self, requested_on: np.ndarray) -> None:
+        """One minute of every sub-env with the requested AC states (B, n) bool. On a feeder
+        failure (:class:`FeederError`) nothing changed: the step can be retried or the env reset."""
+        if not self.ready:
+            raise ResetNeeded("no episode: call reset() (successfully) before step()")
+        b, n = self.batch_size, self.n_homes
+        m, k = self.minute, self.steps_done
+        ac_prev = self.ac_on
+        requested = np.asarray(requested_on, dtype=bool).reshape(b, n)
+        applied, overridden, minutes_in_state = self.lockout.apply(requested, ac_prev, self.minutes_in_state)
+        state, hvac_kw, feeder_kw = self.homes.step(self._day_view, self.home_state, applied.reshape(-1), m)
+        residential_kw = self._residential_kw(feeder_kw)
+        try:
+            self.feeder.step(residential_kw, self._pv_kw(m))
+        except TorchFeederError as exc:
+            raise FeederError(f"{exc.cause} (day {self.days_now[0] if len(set(self.days_now)) == 1 else 'per sub-env'}, "
+                              f"episode step {k}; the homes were not advanced)", step=m) from exc
+        # commit
+        self.home_state = state
+        t_air = state[0].reshape(b, n)
+        self.ac_on, self.minutes_in_state, self.overridden = applied, minutes_in_state, overridden
+        self.comfort_violation_c = viol = comfort_distance_c(t_air, self.comfort_low_c, self.comfort_high_c)
+        self._v_load_pu = self.feeder.load_voltages_pu().double().cpu().numpy()    # (B, n_loads)
+        ri = self.reward_inputs
+        ri.ac_on_prev = ri.ac_on
+        ri.ac_on = applied.astype(np.float64)
+        prev = m - 1 if m > 0 else 0
+        ri.pv_fraction, ri.pv_fraction_prev = self._pv_fraction(m), self._pv_fraction(prev)
+        ri.pv_signal = self._pv_signal(m)
+        ri.pv_signal_prev = self._pv_signal(prev)
+        ri.comfort_violation_c = viol
+        ri.v_bus_pu = self._v_load_pu.take(self.load_index, axis=1)
+        rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
+        if rewards.shape != (b, n):
+            rewards = np.full((b, n), float(rewards))
+        self.rewards = rewards
+        self.reward_mean = np.add.reduce(rewards, axis=1) / n
+        rec = self.record
+        if rec is not None:
+            rec.minute[k] = m
+            rec.node_v_pu[k] = self.feeder.voltages_pu().cpu().numpy()
+            rec.tap_positions[k + 1] = self.feeder.tap_positions().cpu().numpy()
+            rec.ac_on[k] = applied
+            rec.overridden[k] = overridden
+            rec.reward_mean[k] = self.reward_mean
+        self.steps_done, self.minute = k + 1, m + 1
+        self._write_observation()
+
+    def _pv_signal(self, m: int) -> np.ndarray:
+        """(B, n) the homes' PV signal (0/1) at minute m."""
+        if len(self._datas) == 1:
+            return np.broadcast_to(self._datas[0].pv_signal_home_major[:, m], (self.batch_size, self.n_homes))
+        return np.stack([d.pv_signal_home_major[:, m] for d in self._datas]).take(self._combo, axis=0)
+
+    # -- one sub-env, as the OpenDSS env's core -------------------------------------------------
+    def sub_env(self, index: int) -> SubEnvView:
+        """Sub-env `index` as a read-only :class:`SubEnvView` of its episode so far (the homes
+        replayed), for :func:`gridhvac_env.envs.episode.episode_metrics_of` / ``timeseries_of``."""
+        if not self.ready:
+            raise ResetNeeded("call reset() (successfully) first")
+        if self.record is None:
+            raise ValueError("this batched env was made with record=False: no per-minute record, no metrics")
+        if not 0 <= int(index) < self.batch_size:
+            raise ValueError(f"sub-env index must be in [0, {self.batch_size - 1}], got {index}")
+        return SubEnvView(self, int(index))
+
+
+class SubEnvView:
+    """Sub-env `index` of a :class:`BatchedCoSimulation` with the attributes of a
+    ``CoSimulation`` that ``envs.episode`` reads (record, feeder, tables, day data, homes, ...).
+    The homes' trajectory is replayed from the initial state and the applied AC states."""
+
+    def __init__(self, core: BatchedCoSimulation, index: int):
+        i, k = index, core.steps_done
+        rec = core.record
+        pop = core.populations[i]
+        key = (id(pop), core.days_now[i])
+        data, thermal = core._prepared[key]
+        homes = core.homes_by_pop[id(pop)]
+        self.steps_done, self.n_homes, self.n_loads = k, pop.n, core.n_loads
+        self.feeder, self.tables, self.data = core.reference, core.tables, data
+        self.population, self.scenario, self.layout, self.day = pop, core.scenario, core.layout, core.days_now[i]
+        self.comfort_low_c, self.comfort_high_c = core.comfort_low_c[i], core.comfort_high_c[i]
+        self.weight, self.load_index = core.weight, core.load_index
+        self.initial_ac_on = core.initial_ac_on[i]
+        self.data_options = core.data_options
+        out = EpisodeRecord.allocate(k, len(core.reference.node_names), core.n_loads,
+                                     len(core.reference.regulator_names), len(core.reference.capacitor_names), pop.n)
+        out.minute[:] = rec.minute[:k]
+        out.node_v_pu[:] = rec.node_v_pu[:k, i]
+        out.tap_positions[:] = rec.tap_positions[:k + 1, i]
+        out.capacitor_states[:] = core.feeder.capacitor_states()[i].cpu().numpy()
+        out.ac_on[:] = rec.ac_on[:k, i]
+        out.overridden[:] = rec.overridden[:k, i]
+        out.reward_mean[:] = rec.reward_mean[:k, i]
+        state = tuple(s[i] for s in core.initial_state)
+        for j in range(k):                   # the homes again, minute by minute (same arithmetic)
+            state, hvac_kw, feeder_kw = homes.step(thermal, state, out.ac_on[j], int(out.minute[j]))
+            out.t_air_c[j], out.hvac_kw[j] = state[0], hvac_kw
+            out.residential_kw[j] = np.bincount(core.load_index, weights=feeder_kw, minlength=core.n_loads)
+        self.record = out
+
+
+def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype = torch.float32,
+                    device: torch.device | str = "cpu", record: bool = True, compile: bool = False,
+                    network=None) -> BatchedCoSimulation:
+    """The parts of B sub-envs (one scenario row; `configs` differ only in day and home seed)
+    and their :class:`BatchedCoSimulation`. The feeder is the row's, read from OpenDSS once
+    into a :class:`~gridhvac_env.torchfeeder.BatchedFeeder` of B feeders (`network`: a
+    prebuilt ``extract_network`` result of it, to share one)."""
+    from gridhvac_env.compose import make_day_source, make_home_model, make_population_of
+    from gridhvac_env.feeders import feeder_spec
+    from gridhvac_env.torchfeeder import extract_network
+
+    c0 = configs[0]
+    delays = c0.data_options().regulator_delay_s
+    delays = None if delays is None else dict(delays)
+    reference = Feeder(feeder_spec(c0.scenario_row.feeder), regulator_delay_s=delays)
+    net = network if network is not None else extract_network(reference)
+    feeder = BatchedFeeder(network=net, batch_size=len(configs), dtype=dtype, device=device, compile=compile,
+                           regulator_delay_s=delays)
+    pops: dict[Any, HomePopulation] = {}
+    per_env = []
+    for config in configs:
+        seed = config.scenario_row.home_seed if config.home_seed is None else config.home_seed
+        if seed not in pops:
+            pops[seed] = make_population_of(config, reference)
+        per_env.append(pops[seed])
+    homes, days = {}, {}
+    for seed, pop in pops.items():
+        config = next(c for c, p in zip(configs, per_env) if p is pop)
+        homes[id(pop)] = make_home_model(config.home_model_name, pop)
+        days[id(pop)] = make_day_source(config, reference, pop)
+    return BatchedCoSimulation(feeder, reference, per_env, homes, days, configs, record=record)
