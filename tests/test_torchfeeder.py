@@ -242,11 +242,12 @@ def test_bench_batched_reports_ratio_keys():
 
     from gridhvac_env.benchmarks import batched
 
-    args = argparse.Namespace(batch_sizes=[1, 4], threads=[1], dtype=["float32"], steps=3,
-                              start_minute=960, seed=0, compile=False)
+    args = argparse.Namespace(batch_sizes=[1, 2], threads=[1], dtype=["float32"], steps=2, start_minute=960,
+                              seed=0, scenario="nosync", compile=False, feeder=True)
     out = batched.run(args)
-    assert set(out["steps_per_s"]) == {"1", "4"} and out["opendss_feeder_steps_per_s"] > 0
-    assert set(out["ratio_vs_opendss"]) == {"1", "4"} and "float32/threads=1" in out["by_variant"]
+    assert set(out["steps_per_s"]) == {"1", "2"} and out["opendss_env_steps_per_s"] > 0
+    assert set(out["ratio_vs_opendss"]) == {"1", "2"} and "float32/threads=1" in out["by_variant"]
+    assert out["feeder"]["opendss_feeder_steps_per_s"] > 0 and out["device"] == "cpu"
 
 
 # --- slow: the base-case day, float32, delays, compile ------------------------------------------

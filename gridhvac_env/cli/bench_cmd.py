@@ -12,7 +12,7 @@ _BENCHES = {
     "homes": "thermal + AC + thermostat home-steps per second (470 and 5000 homes)",
     "env": "a simulated day per layout, and one env step vs the bare OpenDSS step",
     "dpc": "batched DPC decision for all homes vs one MILP MPC decision (HiGHS)",
-    "batched": "torch feeder-steps/s at B = 1, 64, 1024 vs the OpenDSS Feeder.step in the same run",
+    "batched": "env-steps/s of the batched env (B torch feeders) at B = 1, 64, 1024 vs the OpenDSS env, same run",
 }
 
 

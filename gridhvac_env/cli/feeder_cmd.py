@@ -8,6 +8,8 @@ from gridhvac_env.cli._common import print_json
 
 
 def _validate(args: argparse.Namespace) -> int:
+    if args.backend == "torch":
+        return _validate_torch(args)
     from gridhvac_env.feeder_validate import passed, validate
 
     result = validate(args.feeder)
@@ -15,6 +17,23 @@ def _validate(args: argparse.Namespace) -> int:
         result = {k: v for k, v in result.items() if k != "nodes"}
     print_json(result)
     return 0 if passed(result) else 1
+
+
+def _validate_torch(args: argparse.Namespace) -> int:
+    from gridhvac_env.scenarios import TORCH_FEEDERS
+
+    if args.feeder not in TORCH_FEEDERS:
+        raise ValueError(f"--backend torch models {', '.join(TORCH_FEEDERS)}, not {args.feeder}")
+    if args.snapshots < 1:
+        raise ValueError(f"--snapshots must be >= 1, got {args.snapshots}")
+    import torch
+
+    from gridhvac_env.torchfeeder.validate import validate
+
+    result = validate(args.feeder, n_snapshots=args.snapshots, seed=args.seed,
+                      dtype={"float64": torch.float64, "float32": torch.float32}[args.dtype])
+    print_json(result)
+    return 0 if result["meets_bounds"] else 1
 
 
 def _day(args: argparse.Namespace) -> int:
@@ -61,6 +80,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("feeder", nargs="?", default="ieee34", choices=names, help="feeder name (default: ieee34)")
     v.add_argument("--json", action="store_true", help="print JSON (the only output format)")
     v.add_argument("--summary", action="store_true", help="leave out the per-node list")
+    v.add_argument("--backend", choices=("opendss", "torch"), default="opendss",
+                   help="opendss (default): the check above; torch: the batched torch feeder against the OpenDSS "
+                        "feeder (random snapshots, and the deadband base-case day with OpenDSS's taps and with its "
+                        "own regulators): max_abs_err_pu_vs_opendss (bound 1e-4), tap_agreement_fraction "
+                        "(>= 0.99), tap_changes_total_err_pct per regulator (<= 2); a minute or two")
+    v.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                   help="dtype of the torch feeder (--backend torch; default float64)")
+    v.add_argument("--snapshots", type=int, default=20,
+                   help="random snapshots compared (--backend torch; default 20)")
+    v.add_argument("--seed", type=int, default=0,
+                   help="seed of the snapshots and of the base-case day (--backend torch; default 0)")
     v.set_defaults(func=_validate)
 
     d = fsub.add_parser(

@@ -34,8 +34,42 @@ SOLVERS: tuple[str, ...] = ("chord", "anderson")
 or the plain fixed point with Anderson acceleration (phase 1)."""
 CHORD_REFRESH_STEPS = 15
 """`step` rebuilds the chord preconditioner at least this often (minutes) ..."""
-CHORD_REFRESH_ITERATIONS = 4
+CHORD_REFRESH_ITERATIONS = 6
 """... and after a step whose first solve needed more iterations than this."""
+WOODBURY_CACHE_SIZE = 4096
+"""Tap vectors whose Woodbury matrix `BatchedFeeder` keeps (emptied when full)."""
+
+
+class WoodburyCache:
+    """``powerflow.woodbury`` per tap vector, memoized: the B feeders of a batch mostly share a
+    few hundred tap vectors, and a tap vector's matrix never changes. Keys are the tap vectors
+    as integers (sorted tensor, `torch.searchsorted`); no Python loop over feeders."""
+
+    def __init__(self, ops: pf.Operators, size: int = WOODBURY_CACHE_SIZE):
+        self.ops, self.size = ops, int(size)
+        n_taps = ops.yprim_by_tap.shape[1]
+        nr = ops.yprim_by_tap.shape[0]
+        self._radix = torch.tensor([n_taps] * nr, dtype=torch.int64, device=ops.a_x.device).cumprod(0) // n_taps
+        self._keys = torch.empty(0, dtype=torch.int64, device=ops.a_x.device)
+        self._values = torch.empty(0, 2 * ops.np_, ops.np_, dtype=ops.a_x.dtype, device=ops.a_x.device)
+
+    def __call__(self, taps: torch.Tensor) -> torch.Tensor:
+        """(N, 2nP, nP) as ``powerflow.woodbury(ops, taps)`` for taps (N, R)."""
+        keys = ((taps - self.ops.tap_min) * self._radix).sum(1)                        # (N,)
+        uniq, inverse = torch.unique(keys, return_inverse=True)
+        pos = torch.searchsorted(self._keys, uniq).clamp(max=max(len(self._keys) - 1, 0))
+        hit = (self._keys[pos] == uniq) if len(self._keys) else torch.zeros_like(uniq, dtype=torch.bool)
+        if not bool(hit.all()):
+            miss = ~hit
+            first = torch.zeros_like(uniq).scatter_(0, inverse, torch.arange(len(keys), device=keys.device))
+            new = pf.woodbury(self.ops, taps[first[miss]])
+            if len(self._keys) + int(miss.sum()) > self.size:
+                self._keys, self._values = self._keys[:0], self._values[:0]
+            keys_all = torch.cat([self._keys, uniq[miss]])
+            order = torch.argsort(keys_all)
+            self._keys, self._values = keys_all[order], torch.cat([self._values, new])[order]
+            pos = torch.searchsorted(self._keys, uniq)
+        return self._values[pos[inverse]]
 
 
 def _tensor(values, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
@@ -128,6 +162,7 @@ class BatchedFeeder:
         # seconds on CPU; dynamic batch size, so sub-batches reuse it).
         self._kernels = pf.compiled_kernels() if compile else pf.EAGER
         self.params = rc.RegParams.from_regulators(net.regulators, self.device)
+        self._woodbury = WoodburyCache(self.ops)
         self._build_injection_maps()
         self.reset()
 
@@ -148,6 +183,8 @@ class BatchedFeeder:
             if default is None:
                 raise ValueError(f"{what} is required")
             return torch.full((self.batch_size, n), default, dtype=self.dtype, device=self.device)
+        if isinstance(values, np.ndarray) and not values.flags.writeable:
+            values = np.array(values)          # torch refuses to wrap read-only memory
         arr = torch.as_tensor(values, dtype=self.dtype, device=self.device)
         if arr.shape == (n,):
             arr = arr.expand(self.batch_size, n)
@@ -209,7 +246,7 @@ class BatchedFeeder:
             moved = (new_taps != taps).any(dim=1)
             if bool(moved.any()):
                 idx = torch.nonzero(moved).flatten()
-                m = m.index_copy(0, idx, pf.woodbury(self.ops, new_taps[idx]))
+                m = m.index_copy(0, idx, self._woodbury(new_taps[idx]))
                 taps = new_taps
             if not bool(ran.any()):
                 return v, j, m, taps
@@ -233,7 +270,7 @@ class BatchedFeeder:
         minute = torch.full((self.batch_size,), int(start_minute), dtype=torch.long, device=self.device)
         s = rc.RegState.neutral(self.batch_size, self.params)
         taps = s.taps(self.params)
-        m = pf.woodbury(self.ops, taps)
+        m = self._woodbury(taps)
         v = pf.no_load_state(self.ops, m)
         j = torch.zeros(self.batch_size, 2 * self.ops.nb, dtype=self.dtype, device=self.device)
         with torch.no_grad():
@@ -329,7 +366,7 @@ class BatchedFeeder:
         s = rc.RegState.neutral(self.batch_size, self.params)
         s.set_taps(t, self.params)
         self._reg, self._taps = s, s.taps(self.params)
-        self._m = pf.woodbury(self.ops, self._taps)
+        self._m = self._woodbury(self._taps)
 
     # --- differentiable, control-free ---------------------------------------------------------------
     def solve_voltages(self, residential_kw: torch.Tensor, pv_kw: torch.Tensor, minute, taps,

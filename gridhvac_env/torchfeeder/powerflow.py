@@ -220,12 +220,35 @@ def anderson(r: torch.Tensor, dr: list[torch.Tensor], dg: list[torch.Tensor]) ->
     return g1.unsqueeze(1) * dg[0] + g2.unsqueeze(1) * dg[1]
 
 
+ANDERSON_DEPTH = 2
+CHORD_FD_STEP_PU = 1e-3
+"""Finite-difference step (p.u.) of the load currents' derivative in :func:`chord_matrix`."""
+CHORD_SLOW_RATIO = 0.5
+"""A row whose residual shrank by less than this factor takes a plain step next (safeguard)."""
+
+
+def chord_evaluation(ops: Operators, y_nom: torch.Tensor, x: torch.Tensor, m: torch.Tensor,
+                     chord: torch.Tensor, err_prev: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One chord iteration from x (B, 2nx): (the next x, g = F(x), the pair currents c that gave
+    it, the residual |F(x) - x| (B,) p.u.). The next x is ``x + (g - x) P``, or ``g`` for a
+    row whose residual shrank by less than `CHORD_SLOW_RATIO` since `err_prev` (B,)."""
+    c = pair_currents(ops.branches, y_nom, x, ops.nx)
+    g = linear_part(ops, c, m)
+    r = g - x
+    err = change_pu(r)
+    x_next = torch.where((err > CHORD_SLOW_RATIO * err_prev).unsqueeze(1), g, torch.addmm(x, r, chord))
+    return x_next, g, c, err
+
+
 @dataclass(frozen=True)
 class Kernels:
-    """The elementwise parts of an iteration, eager or fused by ``torch.compile`` (the GEMMs
-    stay eager: inductor's versions of these small GEMMs are slower than MKL's)."""
+    """The parts of an iteration, eager or fused by ``torch.compile``: the load currents (the
+    Anderson iteration) and one whole chord evaluation (currents, linear part, residual, step;
+    the GEMMs become calls to the BLAS inside the fused code)."""
 
     currents: Callable = pair_currents
+    chord_evaluation: Callable = chord_evaluation
 
 
 EAGER = Kernels()
@@ -233,14 +256,8 @@ EAGER = Kernels()
 
 def compiled_kernels() -> Kernels:
     """`Kernels` through ``torch.compile`` (dynamic batch size; compiled at first use)."""
-    return Kernels(currents=torch.compile(pair_currents, dynamic=True))
-
-
-ANDERSON_DEPTH = 2
-CHORD_FD_STEP_PU = 1e-3
-"""Finite-difference step (p.u.) of the load currents' derivative in :func:`chord_matrix`."""
-CHORD_SLOW_RATIO = 0.5
-"""A row whose residual shrank by less than this factor takes a plain step next (safeguard)."""
+    return Kernels(currents=torch.compile(pair_currents, dynamic=True),
+                   chord_evaluation=torch.compile(chord_evaluation, dynamic=True))
 
 
 def chord_matrix(ops: Operators, y_nom: torch.Tensor, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -296,27 +313,29 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
     dr: list[torch.Tensor] = []
     dg: list[torch.Tensor] = []
     it, err, live = 0, None, None
+    if chord is not None:
+        err_prev = torch.full((bsz,), float("inf"), dtype=x0.dtype, device=x0.device)
     for it in range(1, max_iter + 1):
-        c = kernels.currents(ops.branches, y, x, ops.nx)
-        g = linear_part(ops, c, mm)
-        r = g - x
-        err = change_pu(r)
+        if chord is not None:
+            x_next, g, c, err = kernels.chord_evaluation(ops, y, x, mm, chord, err_prev)
+        else:
+            c = kernels.currents(ops.branches, y, x, ops.nx)
+            g = linear_part(ops, c, mm)
+            r = g - x
+            err = change_pu(r)
         live = ~(err <= tol_pu)                         # NaN (a diverged row) counts as live
         n_live = int(live.sum())
         if n_live and not bool(torch.isfinite(err[live]).all()):
             bad = (rows if rows is not None else torch.arange(bsz, device=x0.device))[~torch.isfinite(err)]
             raise PowerFlowError(bad.tolist(), it, float("nan"))
         if chord is not None:
-            x = torch.addmm(x, r, chord)
-            if err_prev is not None:
-                x = torch.where((err > CHORD_SLOW_RATIO * err_prev).unsqueeze(1), g, x)
-            err_prev = err
+            x, err_prev = x_next, err
         elif ANDERSON_DEPTH and r_prev is not None:
             dr, dg = (dr + [r - r_prev])[-ANDERSON_DEPTH:], (dg + [g - g_prev])[-ANDERSON_DEPTH:]
             x = g - anderson(r, dr, dg)
+            r_prev, g_prev = r, g
         else:
             x = g
-        if chord is None:
             r_prev, g_prev = r, g
         if n_live == 0 or 2 * n_live <= live.shape[0]:  # write the rows out; continue with the live
             x_out = g if rows is None else x_out.index_copy(0, rows, g)

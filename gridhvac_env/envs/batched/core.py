@@ -156,6 +156,10 @@ class BatchedCoSimulation:
         self.homes = EtpHomes(concat_populations(populations))                      # B * n homes
         self.lockout = CompressorLockout()
         self.obs = np.zeros((b, n, ob.OBS_DIM), dtype=np.float32)                   # (B, n, 155)
+        self._obs_tail = np.zeros((b, n, 3), dtype=np.float32)
+        assert (ob.LOCKED, ob.V_BUS) == (ob.AC_ON + 1, ob.AC_ON + 2)
+        self.episode = 0                  # counts successful resets (observation buffers' static part)
+        self._obs_episode = -1
         self.rewards = np.zeros((b, n))
         self.reward_mean = np.zeros(b)
         self.comfort_violation_c = np.zeros((b, n))
@@ -250,13 +254,10 @@ class BatchedCoSimulation:
         self.record = record
         if record is not None:
             record.tap_positions[0] = self.feeder.tap_positions().cpu().numpy()
-        self.obs[:, :, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, :, None]
-        self.obs[:, :, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, :, None]
-        # per-home rows into the day's group tables, stacked over the K distinct (population, day)
-        offsets = np.cumsum([0] + [d.obs_exogenous.shape[1] for d in datas])
-        self._exo_index = (offsets[combo][:, None] + np.stack([datas[k].obs_group_index for k in combo])).reshape(-1)
+        self._combo_envs = [np.flatnonzero(combo == k) for k in range(len(uniq))]   # sub-envs of each day
         self._pvf = [d.pv_fraction_home_major for d in datas]
-        self._write_observation()
+        self._pvs = [d.pv_signal_home_major for d in datas]
+        self.episode += 1
         self._combos = uniq
 
     def _pv_table(self, datas: list[DayData], combo: np.ndarray):
@@ -284,21 +285,39 @@ class BatchedCoSimulation:
         """(B, n) bool: the lockout would override a change of AC state right now."""
         return self.lockout.locked(self.ac_on, self.minutes_in_state)
 
-    def _write_observation(self) -> None:
-        m, obs = self.minute, self.obs
-        obs[:, :, ob.T_IN] = ob.normalize_temperature(self.home_state[0].reshape(self.batch_size, -1))
-        exo = np.concatenate([d.obs_exogenous[m] for d in self._datas]) if len(self._datas) > 1 \
-            else self._datas[0].obs_exogenous[m]                                   # (sum G, 91)
-        obs[:, :, OBS_EXOGENOUS] = exo.take(self._exo_index, axis=0).reshape(self.batch_size, self.n_homes, _EXO_WIDTH)
-        obs[:, :, ob.AC_ON] = self.ac_on
-        obs[:, :, ob.LOCKED] = self.locked()
-        obs[:, :, ob.V_BUS] = ob.normalize_voltage(self._v_load_pu).take(self.load_index, axis=1)
+    def write_observation(self, out: np.ndarray | None = None, *, static: bool | None = None) -> np.ndarray:
+        """The observation now, written into `out` (B, n, 155) float32 (default: ``self.obs``) and
+        returned; `static` also writes the episode's constant columns (the comfort band), which a
+        buffer written since the last reset already holds (None: for ``self.obs``, when it has
+        not been written since the reset). As ``CoSimulation._write_observation``, column by
+        column, with ``observation.normalize_*``."""
+        if out is None:
+            out = self.obs
+            if static is None:
+                static = self._obs_episode != self.episode
+            self._obs_episode = self.episode
+        elif static is None:
+            raise ValueError("write_observation(out) needs static=True or False")
+        b, n, m = self.batch_size, self.n_homes, self.minute
+        if static:
+            out[:, :, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, :, None]
+            out[:, :, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, :, None]
+        out[:, :, ob.T_IN] = ob.normalize_temperature(self.home_state[0].reshape(b, n))
+        for envs, data in zip(self._combo_envs, self._datas):      # one day's rows per pass (K <= B)
+            block = data.obs_exogenous[m].take(data.obs_group_index, axis=0)            # (n, 91)
+            out[envs if len(envs) < b else slice(None), :, OBS_EXOGENOUS] = block
+        tail = self._obs_tail                      # AC_ON, LOCKED, V_BUS: one pass over `out`
+        tail[:, :, 0] = self.ac_on
+        tail[:, :, 1] = self.locked()
+        tail[:, :, 2] = ob.normalize_voltage(self._v_load_pu).take(self.load_index, axis=1)
+        out[:, :, ob.AC_ON:ob.V_BUS + 1] = tail
+        return out
 
-    def _pv_fraction(self, m: int) -> np.ndarray:
-        """(B, n) the homes' PV fraction at minute m."""
-        if len(self._pvf) == 1:
-            return np.broadcast_to(self._pvf[0][:, m], (self.batch_size, self.n_homes))
-        return np.stack([p[:, m] for p in self._pvf]).take(self._combo, axis=0)
+    def _per_day(self, home_major: list[np.ndarray], m: int) -> np.ndarray:
+        """(B, n) column m of each sub-env's day's (n, T + H) home-major table."""
+        if len(home_major) == 1:
+            return np.broadcast_to(home_major[0][:, m], (self.batch_size, self.n_homes))
+        return np.stack([t[:, m] for t in home_major]).take(self._combo, axis=0)
 
     def step(self, requested_on: np.ndarray) -> None:
         """One minute of every sub-env with the requested AC states (B, n) bool. On a feeder
@@ -327,9 +346,8 @@ class BatchedCoSimulation:
         ri.ac_on_prev = ri.ac_on
         ri.ac_on = applied.astype(np.float64)
         prev = m - 1 if m > 0 else 0
-        ri.pv_fraction, ri.pv_fraction_prev = self._pv_fraction(m), self._pv_fraction(prev)
-        ri.pv_signal = self._pv_signal(m)
-        ri.pv_signal_prev = self._pv_signal(prev)
+        ri.pv_fraction, ri.pv_fraction_prev = self._per_day(self._pvf, m), self._per_day(self._pvf, prev)
+        ri.pv_signal, ri.pv_signal_prev = self._per_day(self._pvs, m), self._per_day(self._pvs, prev)
         ri.comfort_violation_c = viol
         ri.v_bus_pu = self._v_load_pu.take(self.load_index, axis=1)
         rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
@@ -346,13 +364,6 @@ class BatchedCoSimulation:
             rec.overridden[k] = overridden
             rec.reward_mean[k] = self.reward_mean
         self.steps_done, self.minute = k + 1, m + 1
-        self._write_observation()
-
-    def _pv_signal(self, m: int) -> np.ndarray:
-        """(B, n) the homes' PV signal (0/1) at minute m."""
-        if len(self._datas) == 1:
-            return np.broadcast_to(self._datas[0].pv_signal_home_major[:, m], (self.batch_size, self.n_homes))
-        return np.stack([d.pv_signal_home_major[:, m] for d in self._datas]).take(self._combo, axis=0)
 
     # -- one sub-env, as the OpenDSS env's core -------------------------------------------------
     def sub_env(self, index: int) -> SubEnvView:
@@ -403,6 +414,11 @@ class SubEnvView:
         self.record = out
 
 
+_NETWORKS: dict[str, Any] = {}
+"""``extract_network`` per feeder name, read once per process (the network is immutable; the
+regulator delays are applied by the BatchedFeeder)."""
+
+
 def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype = torch.float32,
                     device: torch.device | str = "cpu", record: bool = True, compile: bool = False,
                     network=None) -> BatchedCoSimulation:
@@ -418,7 +434,11 @@ def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype = torch.
     delays = c0.data_options().regulator_delay_s
     delays = None if delays is None else dict(delays)
     reference = Feeder(feeder_spec(c0.scenario_row.feeder), regulator_delay_s=delays)
-    net = network if network is not None else extract_network(reference)
+    if network is None:
+        if reference.name not in _NETWORKS:
+            _NETWORKS[reference.name] = extract_network(reference)
+        network = _NETWORKS[reference.name]
+    net = network
     feeder = BatchedFeeder(network=net, batch_size=len(configs), dtype=dtype, device=device, compile=compile,
                            regulator_delay_s=delays)
     pops: dict[Any, HomePopulation] = {}

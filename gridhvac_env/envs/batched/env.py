@@ -16,6 +16,7 @@ reset with ``s + i``, on the torch feeder.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -40,6 +41,31 @@ DTYPES: dict[str, torch.dtype] = {"float32": torch.float32, "float64": torch.flo
 BATCHED_KWARGS: tuple[str, ...] = ("num_envs", "days", "home_seeds", "dtype", "device", "autoreset_mode",
                                    "record", "copy", "compile", "info_metrics")
 """The batched env's own keyword arguments (the others are EnvConfig's)."""
+
+
+class ObservationBuffers:
+    """Observation arrays for ``copy=True`` without a 40 MB allocation per step: a buffer handed
+    out before is written again only once nothing but this pool refers to it (the caller
+    dropped it and every view of it; ``sys.getrefcount``), else a new one is made. Each buffer
+    remembers the episode whose constant columns it holds. At most `keep` buffers are kept."""
+
+    def __init__(self, shape: tuple[int, ...], keep: int = 4):
+        self.shape, self.keep = shape, keep
+        self._bufs: list[np.ndarray] = []
+        self._episode: list[int] = []
+
+    def acquire(self, episode: int) -> tuple[np.ndarray, bool]:
+        """(a buffer nobody else holds, whether its constant columns must be written)."""
+        for i in range(len(self._bufs)):
+            if sys.getrefcount(self._bufs[i]) == 2:          # the list's reference and the argument
+                stale = self._episode[i] != episode
+                self._episode[i] = episode
+                return self._bufs[i], stale
+        buf = np.empty(self.shape, dtype=np.float32)
+        if len(self._bufs) < self.keep:
+            self._bufs.append(buf)
+            self._episode.append(episode)
+        return buf, True
 
 
 def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
@@ -142,6 +168,7 @@ class BatchedGridHVACVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator] | None = None
         self._autoreset_pending = False
         self._true = np.ones(b, dtype=bool)
+        self._buffers = ObservationBuffers(self.observation_space.shape)
 
     # -- reset / step -------------------------------------------------------------------------
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
@@ -181,6 +208,7 @@ class BatchedGridHVACVectorEnv(VectorEnv):
         if truncated and self.autoreset_mode == AutoresetMode.SAME_STEP:
             final = np.empty(b, dtype=object)
             final[:] = list(obs if self.copy else obs.copy())
+            del obs
             final_info = info
             obs, info = self.reset()
             info.update({"final_obs": final, "_final_obs": self._true, "final_info": final_info,
@@ -190,7 +218,10 @@ class BatchedGridHVACVectorEnv(VectorEnv):
         return obs, core.reward_mean.copy(), np.zeros(b, bool), truncations, info
 
     def _obs(self) -> np.ndarray:
-        return self.core.obs.copy() if self.copy else self.core.obs
+        if not self.copy:
+            return self.core.write_observation()
+        buf, stale = self._buffers.acquire(self.core.episode)
+        return self.core.write_observation(buf, static=stale)
 
     def _sub_seeds(self, seed) -> list[int] | None:
         if seed is None:
