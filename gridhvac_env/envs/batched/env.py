@@ -124,7 +124,8 @@ class BatchedGridHVACVectorEnv(VectorEnv):
       terminated; every sub-env truncated after ``episode_minutes`` steps (all at once: they share
       the start minute and length).
     * infos: ``day`` (object array), ``minute``, ``step``, ``n_overridden`` ``(num_envs,)`` and
-      ``comfort_violation_c``, ``overridden`` ``(num_envs, n_homes)``, each with its ``_key`` mask;
+      ``comfort_violation_c``, ``overridden``, ``home_reward`` (every home's own reward, whose
+      mean is the sub-env's reward) ``(num_envs, n_homes)``, each with its ``_key`` mask;
       with ``info_metrics=True`` also ``metrics`` (per-sub-env dicts) on the last step (off by
       default: a thousand metric dicts take seconds); ``metrics()`` gives them on demand.
     * autoreset (``autoreset_mode``): ``"NextStep"`` (default, Gymnasium's: the step after the
@@ -274,7 +275,8 @@ class BatchedGridHVACVectorEnv(VectorEnv):
                 "step": np.full(self.num_envs, c.steps_done), "_step": t,
                 "comfort_violation_c": c.comfort_violation_c, "_comfort_violation_c": t,
                 "overridden": c.overridden, "_overridden": t,
-                "n_overridden": np.count_nonzero(c.overridden, axis=1), "_n_overridden": t}
+                "n_overridden": np.count_nonzero(c.overridden, axis=1), "_n_overridden": t,
+                "home_reward": c.rewards, "_home_reward": t}
 
     # -- the OpenDSS env's API, per sub-env ---------------------------------------------------------
     def _metrics_array(self) -> np.ndarray:
@@ -340,7 +342,7 @@ class BatchedGridHVACEnv(gymnasium.Env):
 
     @staticmethod
     def _unbatch(info: dict[str, Any]) -> dict[str, Any]:
-        out = {k: v[0] for k, v in info.items() if not k.startswith("_")}
+        out = {k: v[0] for k, v in info.items() if not k.startswith("_") and k != "home_reward"}
         for key in ("minute", "step", "n_overridden"):
             out[key] = int(out[key])
         return out
