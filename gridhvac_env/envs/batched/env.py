@@ -334,7 +334,10 @@ class BatchedGridHVACEnv(gymnasium.Env):
         return obs[0], self._unbatch(info)
 
     def step(self, action):
-        obs, reward, _, truncated, info = self.vec.step(np.asarray(action)[None] if np.ndim(action) == 1 else action)
+        if np.shape(action) != (self.n_agents,):
+            raise ValueError(f"action must have shape ({self.n_agents},) (one 0/1 per home), got shape "
+                             f"{np.shape(action)}")
+        obs, reward, _, truncated, info = self.vec.step(np.asarray(action)[None])
         info = self._unbatch(info)
         if truncated[0] and self.vec.core.record is not None:
             info["metrics"] = self.metrics()
