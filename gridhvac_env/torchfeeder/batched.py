@@ -29,6 +29,47 @@ from gridhvac_env.torchfeeder.network import MINUTES_PER_DAY, Network, extract_n
 
 DEFAULT_TOL_PU = 1e-6
 DEFAULT_MAX_ITERATIONS = 100
+SOLVERS: tuple[str, ...] = ("chord", "anderson")
+"""The power-flow iterations (``powerflow.solve``): chord (fixed-Jacobian Newton, the default)
+or the plain fixed point with Anderson acceleration (phase 1)."""
+CHORD_REFRESH_STEPS = 15
+"""`step` rebuilds the chord preconditioner at least this often (minutes) ..."""
+CHORD_REFRESH_ITERATIONS = 6
+"""... and after a step whose first solve needed more iterations than this."""
+WOODBURY_CACHE_SIZE = 4096
+"""Tap vectors whose Woodbury matrix `BatchedFeeder` keeps (emptied when full)."""
+
+
+class WoodburyCache:
+    """``powerflow.woodbury`` per tap vector, memoized: the B feeders of a batch mostly share a
+    few hundred tap vectors, and a tap vector's matrix never changes. Keys are the tap vectors
+    as integers (sorted tensor, `torch.searchsorted`); no Python loop over feeders."""
+
+    def __init__(self, ops: pf.Operators, size: int = WOODBURY_CACHE_SIZE):
+        self.ops, self.size = ops, int(size)
+        n_taps = ops.yprim_by_tap.shape[1]
+        nr = ops.yprim_by_tap.shape[0]
+        self._radix = torch.tensor([n_taps] * nr, dtype=torch.int64, device=ops.a_x.device).cumprod(0) // n_taps
+        self._keys = torch.empty(0, dtype=torch.int64, device=ops.a_x.device)
+        self._values = torch.empty(0, 2 * ops.np_, ops.np_, dtype=ops.a_x.dtype, device=ops.a_x.device)
+
+    def __call__(self, taps: torch.Tensor) -> torch.Tensor:
+        """(N, 2nP, nP) as ``powerflow.woodbury(ops, taps)`` for taps (N, R)."""
+        keys = ((taps - self.ops.tap_min) * self._radix).sum(1)                        # (N,)
+        uniq, inverse = torch.unique(keys, return_inverse=True)
+        pos = torch.searchsorted(self._keys, uniq).clamp(max=max(len(self._keys) - 1, 0))
+        hit = (self._keys[pos] == uniq) if len(self._keys) else torch.zeros_like(uniq, dtype=torch.bool)
+        if not bool(hit.all()):
+            miss = ~hit
+            first = torch.zeros_like(uniq).scatter_(0, inverse, torch.arange(len(keys), device=keys.device))
+            new = pf.woodbury(self.ops, taps[first[miss]])
+            if len(self._keys) + int(miss.sum()) > self.size:
+                self._keys, self._values = self._keys[:0], self._values[:0]
+            keys_all = torch.cat([self._keys, uniq[miss]])
+            order = torch.argsort(keys_all)
+            self._keys, self._values = keys_all[order], torch.cat([self._values, new])[order]
+            pos = torch.searchsorted(self._keys, uniq)
+        return self._values[pos[inverse]]
 
 
 def _tensor(values, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
@@ -78,14 +119,18 @@ class BatchedFeeder:
     runs the power-flow iteration through ``torch.compile`` (faster steps after a one-off
     compilation; the results agree with the eager ones to rounding); `regulator_delay_s` maps
     regulator bank names (regulators.csv `bank`) to the RegControl time delay (s), as the OpenDSS `Feeder`'s
-    option of that name (None: the tables' delays).
+    option of that name (None: the tables' delays); `solver` one of `SOLVERS` (the chord
+    preconditioner is rebuilt from the batch's mean state at reset, every `CHORD_REFRESH_STEPS`
+    steps and after a slow solve).
     """
 
     def __init__(self, name: str = "ieee34", batch_size: int = 1, *, dtype: torch.dtype = torch.float64,
                  device: torch.device | str = "cpu", tol_pu: float = DEFAULT_TOL_PU,
                  max_iterations: int = DEFAULT_MAX_ITERATIONS, max_control_iter: int = DEFAULT_MAX_CONTROL_ITER,
                  network: Network | None = None, compile: bool = False,
-                 regulator_delay_s: Mapping[str, float] | None = None):
+                 regulator_delay_s: Mapping[str, float] | None = None, solver: str = "chord"):
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(SOLVERS)}")
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if dtype not in (torch.float64, torch.float32):
@@ -100,6 +145,10 @@ class BatchedFeeder:
         self.dtype, self.device = dtype, torch.device(device)
         self.cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
         self.tol_pu, self.max_iterations, self.max_control_iter = float(tol_pu), int(max_iterations), int(max_control_iter)
+        self.solver = solver
+        self._chord: torch.Tensor | None = None     # the chord preconditioner in use (solver "chord")
+        self._chord_age = 0
+        self._last_iterations = 0
         self.node_names: tuple[str, ...] = net.node_names
         self.regulator_elements: tuple[str, ...] = net.regulators.names
         """OpenDSS RegControl names, `regulator_names` order."""
@@ -113,6 +162,7 @@ class BatchedFeeder:
         # seconds on CPU; dynamic batch size, so sub-batches reuse it).
         self._kernels = pf.compiled_kernels() if compile else pf.EAGER
         self.params = rc.RegParams.from_regulators(net.regulators, self.device)
+        self._woodbury = WoodburyCache(self.ops)
         self._build_injection_maps()
         self.reset()
 
@@ -133,6 +183,8 @@ class BatchedFeeder:
             if default is None:
                 raise ValueError(f"{what} is required")
             return torch.full((self.batch_size, n), default, dtype=self.dtype, device=self.device)
+        if isinstance(values, np.ndarray) and not values.flags.writeable:
+            values = np.array(values)          # torch refuses to wrap read-only memory
         arr = torch.as_tensor(values, dtype=self.dtype, device=self.device)
         if arr.shape == (n,):
             arr = arr.expand(self.batch_size, n)
@@ -166,11 +218,12 @@ class BatchedFeeder:
         """(v, j) with the feeders `rows` (None = all) solved (warm start from v); new tensors."""
         try:
             if rows is None:
-                v, j, _ = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu, max_iter=self.max_iterations,
-                                   kernels=self._kernels)
+                v, j, self._last_iterations = pf.solve(self.ops, y_nom, m, v, tol_pu=self.tol_pu,
+                                                       max_iter=self.max_iterations, kernels=self._kernels,
+                                                       chord=self._chord)
                 return v, j
             v_new, j_new, _ = pf.solve(self.ops, y_nom[rows], m[rows], v[rows], tol_pu=self.tol_pu,
-                                       max_iter=self.max_iterations, kernels=self._kernels)
+                                       max_iter=self.max_iterations, kernels=self._kernels, chord=self._chord)
         except pf.PowerFlowError as exc:
             raise TorchFeederError(str(exc), step) from exc
         return v.index_copy(0, rows, v_new), j.index_copy(0, rows, j_new)
@@ -193,7 +246,7 @@ class BatchedFeeder:
             moved = (new_taps != taps).any(dim=1)
             if bool(moved.any()):
                 idx = torch.nonzero(moved).flatten()
-                m = m.index_copy(0, idx, pf.woodbury(self.ops, new_taps[idx]))
+                m = m.index_copy(0, idx, self._woodbury(new_taps[idx]))
                 taps = new_taps
             if not bool(ran.any()):
                 return v, j, m, taps
@@ -217,11 +270,13 @@ class BatchedFeeder:
         minute = torch.full((self.batch_size,), int(start_minute), dtype=torch.long, device=self.device)
         s = rc.RegState.neutral(self.batch_size, self.params)
         taps = s.taps(self.params)
-        m = pf.woodbury(self.ops, taps)
+        m = self._woodbury(taps)
         v = pf.no_load_state(self.ops, m)
         j = torch.zeros(self.batch_size, 2 * self.ops.nb, dtype=self.dtype, device=self.device)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
+            self._chord = pf.chord_matrix(self.ops, y_nom, v, m) if self.solver == "chord" else None
+            self._chord_age = 0
             v, j, m, taps = self._control_loop(minute, y_nom, s, v, j, m, taps, static=True,
                                                max_iter=RESET_MAX_CONTROL_ITER, step=None)
         s.clear_queue()                                   # TIME mode from here on
@@ -239,10 +294,19 @@ class BatchedFeeder:
         minute = torch.full((self.batch_size,), self.step_count * STEP_MINUTES, dtype=torch.long,
                             device=self.device)
         s = self._reg.clone()                        # the rest is replaced, never written in place
+        chord_before = (self._chord, self._chord_age, self._last_iterations)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
-            v, j, m, taps = self._control_loop(minute, y_nom, s, self._v, self._j, self._m, self._taps,
-                                               static=False, max_iter=self.max_control_iter, step=self.step_count)
+            if self.solver == "chord" and (self._chord is None or self._chord_age >= CHORD_REFRESH_STEPS
+                                           or self._last_iterations > CHORD_REFRESH_ITERATIONS):
+                self._chord, self._chord_age = pf.chord_matrix(self.ops, y_nom, self._v, self._m), 0
+            try:
+                v, j, m, taps = self._control_loop(minute, y_nom, s, self._v, self._j, self._m, self._taps,
+                                                   static=False, max_iter=self.max_control_iter, step=self.step_count)
+            except TorchFeederError:
+                self._chord, self._chord_age, self._last_iterations = chord_before
+                raise
+        self._chord_age += 1
         self._reg, self._v, self._j, self._m, self._taps, self._y_nom = s, v, j, m, taps, y_nom
         self.step_count += 1
         self._read = _Readings()
@@ -302,7 +366,7 @@ class BatchedFeeder:
         s = rc.RegState.neutral(self.batch_size, self.params)
         s.set_taps(t, self.params)
         self._reg, self._taps = s, s.taps(self.params)
-        self._m = pf.woodbury(self.ops, self._taps)
+        self._m = self._woodbury(self._taps)
 
     # --- differentiable, control-free ---------------------------------------------------------------
     def solve_voltages(self, residential_kw: torch.Tensor, pv_kw: torch.Tensor, minute, taps,
@@ -319,5 +383,6 @@ class BatchedFeeder:
         y_nom = self.y_nom(res, pv, minute)
         if v0 is None:
             v0 = pf.no_load_state(self.ops, m)
-        x, c, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations)
+        chord = pf.chord_matrix(self.ops, y_nom.detach(), v0.detach(), m) if self.solver == "chord" else None
+        x, c, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations, chord=chord)
         return pf.node_voltages(self.ops, c, m)
