@@ -27,7 +27,6 @@ BUILTIN_AGENTS: dict[str, str] = {
     "deadband": "gridhvac_env.agents.deadband:DeadbandAgent",
     "dpc": "gridhvac_env.agents.dpc.agent:DPCAgent",
     "ppo": "gridhvac_env.agents.ppo:PPOAgent",
-    "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
     "mpc": "gridhvac_env.agents.mpc:MPCAgent",
     "dithered": "gridhvac_env.agents.dithered:DitheredAgent",
     "coordinator": "gridhvac_env.agents.coordinator:CoordinatorAgent",
@@ -36,6 +35,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dpc-prop": "gridhvac_env.agents.dpc.variant_agents:DPCPropAgent",
     "dpc-stochastic": "gridhvac_env.agents.dpc.variant_agents:DPCStochasticAgent",
     "dpc-grid": "gridhvac_env.agents.dpc.variant_agents:DPCGridAgent",
+    "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
 }
 """Built-in agent names -> ``module:Class``."""
 

@@ -11,7 +11,7 @@ import pytest
 
 import gridhvac_env  # noqa: F401 - registers the ids
 from _env_fingerprint import CONFIGS, FIXTURE, fingerprint
-from gridhvac_env.scenarios import ENV_IDS, ENV_VERSION, REMOVED_ENV_IDS, get_variant
+from gridhvac_env.scenarios import BATCHED_ENV_IDS, ENV_IDS, ENV_VERSION, REMOVED_ENV_IDS, get_variant
 
 STORED = json.loads(FIXTURE.read_text(encoding="utf-8"))
 
@@ -47,7 +47,7 @@ def test_v0_ids_are_removed_with_an_error_naming_the_v1_id(old, new):
 
 
 def test_every_registered_id_is_of_the_current_version():
-    assert all(i.endswith(f"-v{ENV_VERSION}") for i in ENV_IDS) and ENV_VERSION == 1
+    assert all(i.endswith(f"-v{ENV_VERSION}") for i in ENV_IDS + BATCHED_ENV_IDS) and ENV_VERSION == 1
     ours = sorted(i for i in gym.registry if i.startswith("GridHVAC-"))
-    assert ours == sorted(ENV_IDS)
+    assert ours == sorted(ENV_IDS + BATCHED_ENV_IDS)
     assert {"GridHVAC-Spread-v1", "GridHVAC-Spread-Individual-v1"} <= set(ENV_IDS)
