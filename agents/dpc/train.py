@@ -47,7 +47,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: the frozen classifier's own gradient, as in the paper)")
     p.add_argument("--variant", default="default", metavar="NAME",
                    help="DPC variant: the paper's DPC (the shipped `dpc`, when omitted), phase and "
-                        "stochastic (run-time changes: records that they run the default policy), prop "
+                        "stochastic (run-time changes: records that they run the `dpc` policy), prop "
                         "(policy on the PV fraction) or grid (policies of a load trained jointly with a loss "
                         "on its aggregate step); prop and grid reuse the base NODE and classifier and train "
                         "only the policy, into agents/dpc/weights/NAME unless --out")
