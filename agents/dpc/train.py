@@ -52,7 +52,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "on its aggregate step); prop and grid reuse the base NODE and classifier and train "
                         "only the policy, into agents/dpc/weights/NAME unless --out")
     p.add_argument("--base", type=Path, default=None, metavar="DIR",
-                   help="variants: folder of the default weights whose NODE and classifier are reused "
+                   help="variants: folder of the `dpc` weights whose NODE and classifier are reused "
                         "(default: the shipped ones)")
     p.add_argument("--aggregate-weight", type=float, default=None, metavar="W",
                    help="--variant grid: weight of the load's aggregate step term (default 5, = W2)")
