@@ -12,7 +12,7 @@ from gridhvac_env.evaluation import CellRunner
 from gridhvac_env.leaderboard import score as sc
 from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, EntryError, metrics_hash, validate_entry
 from gridhvac_env.leaderboard import suite as _suite
-from gridhvac_env.leaderboard.suite import SUITE, run_suite_timed
+from gridhvac_env.leaderboard.suite import SUITE, ReferenceRuns, run_suite_timed
 from gridhvac_env.leaderboard.tracks import track_of
 from gridhvac_env.outputs import OutputClaim
 
@@ -82,11 +82,13 @@ def checked_track(agent: str) -> str:
 
 def evaluate(agent: str, name: str | None = None, layouts: tuple[str, ...] = tuple(SUITE),
              progress: bool = True, runner: CellRunner | None = None,
-             track: str | None = None) -> dict[str, Any]:
+             track: str | None = None, reference_runs: ReferenceRuns | None = None) -> dict[str, Any]:
     """Run the suite for `agent` (through `runner`: default serially here) and return its entry;
-    `track` None = :func:`checked_track` first."""
+    `track` None = :func:`checked_track` first; `reference_runs`: reference episodes shared
+    between entries (:func:`~gridhvac_env.leaderboard.suite.run_pairs`)."""
     track = checked_track(agent) if track is None else track
-    rows, seconds = run_suite_timed(agent, layouts, progress=progress, runner=runner)
+    rows, seconds = run_suite_timed(agent, layouts, progress=progress, runner=runner,
+                                    reference_runs=reference_runs)
     return build_entry(name or agent, agent, rows, layouts, seconds, track)
 
 
@@ -100,7 +102,8 @@ def write_entry(entry: dict[str, Any], path: str | Path, overwrite: bool = True)
 
 def evaluate_to_file(agent: str, out: str | Path, *, name: str | None = None,
                      layouts: tuple[str, ...] = tuple(SUITE), overwrite: bool = False,
-                     progress: bool = True, runner: CellRunner | None = None) -> dict[str, Any]:
+                     progress: bool = True, runner: CellRunner | None = None,
+                     reference_runs: ReferenceRuns | None = None) -> dict[str, Any]:
     """Claim `out` first (refused at once if another run holds it, or it exists and not
     `overwrite`; `runner`, the layouts and the agent's track are checked before that), run the
     suite (through `runner`), write the entry atomically; returns the entry."""
@@ -110,7 +113,8 @@ def evaluate_to_file(agent: str, out: str | Path, *, name: str | None = None,
     track = checked_track(agent)
     claim = OutputClaim(out, overwrite=overwrite, kind="file").claim()
     try:
-        entry = evaluate(agent, name=name, layouts=layouts, progress=progress, runner=runner, track=track)
+        entry = evaluate(agent, name=name, layouts=layouts, progress=progress, runner=runner, track=track,
+                         reference_runs=reference_runs)
         with claim as tmp:
             tmp.write_text(json.dumps(entry, indent=2) + "\n")
     except BaseException:

@@ -128,20 +128,34 @@ def run_suite_cell(agent_spec: str, cell: Cell) -> dict[str, Any]:
     return {"metrics": flatten_metrics(result["metrics"]), "wall_time_s": result["wall_time_s"]}
 
 
+ReferenceRuns = dict[tuple[str, CellKey], dict[str, Any]]
+"""(reference spec, cell key) -> its run (``{"metrics", "wall_time_s"}``): what one process
+shares between the entries it evaluates (the reference runs do not depend on the agent)."""
+
+
 def run_pairs(agent_spec: str, keys: Sequence[CellKey], runner: CellRunner | None = None,
-              desc: str | None = None) -> list[dict[str, Any]]:
+              desc: str | None = None, reference_runs: ReferenceRuns | None = None) -> list[dict[str, Any]]:
     """Run `agent_spec` and every reference on every suite cell of `keys` (a reference that is
     the agent runs once) through `runner` (default serial); per key, in order: ``{"metrics",
     "reference_metrics": {reference: metrics}, "wall_time_s", "reference_wall_time_s":
     {reference: s}}`` (each episode's own wall time, measured where it ran). Shared by
-    evaluate and verify."""
+    evaluate and verify. With `reference_runs` (a dict the caller keeps), a reference's episode
+    (as a reference or as the agent) found there is not run again and every one run here is
+    added to it: the runs
+    are deterministic, so a refresh of several entries runs each reference cell once (verify
+    never passes one: it re-runs everything)."""
     specs = list(dict.fromkeys([agent_spec, *REFERENCES]))
-    jobs = [Job(spec, suite_cell(key)) for key in keys for spec in specs]
-    runs = iter(run_cells(run_suite_cell, jobs, runner, desc=desc or f"leaderboard {agent_spec}",
-                          unit="episode"))
+    known = {} if reference_runs is None else reference_runs
+    todo = [(spec, key) for key in keys for spec in specs
+            if spec not in REFERENCES or (spec, key) not in known]
+    jobs = [Job(spec, suite_cell(key)) for spec, key in todo]
+    done = dict(zip(todo, run_cells(run_suite_cell, jobs, runner, desc=desc or f"leaderboard {agent_spec}",
+                                    unit="episode")))
+    if reference_runs is not None:
+        reference_runs.update({k: v for k, v in done.items() if k[0] in REFERENCES})
     out = []
-    for _ in keys:
-        by_spec = {spec: next(runs) for spec in specs}
+    for key in keys:
+        by_spec = {spec: done[(spec, key)] if (spec, key) in done else known[(spec, key)] for spec in specs}
         agent = by_spec[agent_spec]
         out.append({"metrics": agent["metrics"], "wall_time_s": agent["wall_time_s"],
                     "reference_metrics": {r: dict(by_spec[r]["metrics"]) for r in REFERENCES},
@@ -168,10 +182,12 @@ def episode_seconds(runs: Sequence[Mapping[str, Any]], agent_spec: str) -> float
 
 def run_suite_timed(agent_spec: str, layouts: tuple[str, ...] = tuple(SUITE), progress: bool = True,
                     on_cell: Callable[[dict[str, Any]], None] | None = None,
-                    runner: CellRunner | None = None) -> tuple[list[dict[str, Any]], float]:
-    """:func:`run_suite` and the episodes' total wall time (:func:`episode_seconds`, s)."""
+                    runner: CellRunner | None = None,
+                    reference_runs: ReferenceRuns | None = None) -> tuple[list[dict[str, Any]], float]:
+    """:func:`run_suite` and the episodes' total wall time (:func:`episode_seconds`, s);
+    `reference_runs` as in :func:`run_pairs`."""
     todo = cells(layouts)
-    runs = run_pairs(agent_spec, todo, runner or CellRunner(progress=progress))
+    runs = run_pairs(agent_spec, todo, runner or CellRunner(progress=progress), reference_runs=reference_runs)
     rows = []
     for (layout, env_id, day, home_seed, seed), run in zip(todo, runs):
         row = {"layout": layout, "env_id": env_id, "day": day, "home_seed": home_seed, "seed": seed,

@@ -70,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit("refresh_leaderboard: --no-oracles and --oracles-only exclude each other")
         todo = plan(args.agents, oracles=not args.no_oracles, controllers=not args.oracles_only)
         runner = CellRunner(ray=args.ray, ray_cpus=args.ray_cpus, progress=not args.quiet).check()
+        reference_runs: dict = {}        # each reference cell runs once for all the entries
         for agent, name, layouts in todo:
             path = folder / f"{name}.json"
             if args.skip_existing and path.is_file():
@@ -81,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
                     pass
             t0 = time.perf_counter()
             entry = evaluate_to_file(agent, path, name=name, layouts=layouts, overwrite=True,
-                                     progress=not args.quiet, runner=runner)
+                                     progress=not args.quiet, runner=runner, reference_runs=reference_runs)
             print(f"wrote {path}: track {entry['track']}, ranking score {entry['score']['ranking']:+.2f}, "
                   f"{len(entry['results'])} cells, {time.perf_counter() - t0:.0f} s here "
                   f"(episodes {entry['wall_time_s']:.0f} s)", flush=True)

@@ -162,3 +162,16 @@ def test_shipped_entry_of_a_new_agent_verifies(name):
     report = verify_entry(path, progress=False)
     assert report.ok, report.problems[:5]
     assert report.cells_checked == len(suite.cells())
+
+
+def test_reference_runs_shared_between_entries_give_the_same_entry(short_suite, tmp_path):
+    shared: dict = {}
+    evaluate("dithered", layouts=("paper",), progress=False, reference_runs=shared)
+    assert {spec for spec, _key in shared} == set(suite.REFERENCES) and len(shared) == 2
+    reused = evaluate("slotted", layouts=("paper",), progress=False, reference_runs=shared)
+    fresh = evaluate("slotted", layouts=("paper",), progress=False)
+    strip = [{k: v for k, v in row.items() if k != "wall_time_s"} for row in reused["results"]]
+    assert strip == [{k: v for k, v in row.items() if k != "wall_time_s"} for row in fresh["results"]]
+    assert reused["score"] == fresh["score"] and len(shared) == 2       # nothing new to share
+    report = verify_entry(write_entry(reused, tmp_path / "slotted.json"), progress=False)
+    assert report.ok, report.problems
