@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gridhvac_env.agents.registry import BUILTIN_AGENTS
 from gridhvac_env.rewards import DEFAULT_REWARD, REWARDS
 from gridhvac_env.scenarios import DEFAULT_ENV_ID, ENV_IDS, get_variant
 
@@ -32,7 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--env", default=DEFAULT_ENV_ID, choices=ENV_IDS,
                    help=f"registered env id (default: {DEFAULT_ENV_ID})")
     p.add_argument("--agent", default="deadband",
-                   help="controller: deadband (default), dpc, ppo, mpc, or 'package.module:Class'")
+                   help=f"controller: a built-in one ({', '.join(BUILTIN_AGENTS)}; deadband when "
+                        "omitted) or 'package.module:Class'")
     p.add_argument("--out", default=None,
                    help="output folder (default: runs/<scenario>[-individual]-<agent>)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
