@@ -28,7 +28,10 @@ COOL_DAY = "07-08"     # 16.0 °C
 
 
 class RandomAgent(BatchAgent):
-    """Seeded random on/off: a cheap agent whose actions differ from minute to minute."""
+    """Seeded random on/off: a cheap agent whose actions differ from minute to minute (one
+    stream for all homes, so a home's draw depends on the others: not autonomous)."""
+
+    track = "coordinated"
 
     def reset(self, seed=None):
         self.rng = np.random.default_rng(seed)
@@ -231,9 +234,9 @@ def test_compare_fast_on_ray_writes_the_serial_compare_json(local_ray, tmp_path)
     ja, jb = (json.loads((p / "compare.json").read_text()) for p in (a, b))
     assert ja["config"]["runner"] == {"mode": "ray", "address": "local"}
     assert _same(_without_wall_times(ja), _without_wall_times(jb))
-    assert set(ja[NOSYNC]) == {"deadband", "dpc", "ppo"} and ja[NOSYNC]["dpc"]["steps"] == 1440
+    assert set(ja[NOSYNC]) == {"deadband", "dithered", "dpc", "ppo"} and ja[NOSYNC]["dpc"]["steps"] == 1440
     events = [json.loads(line) for line in (tmp_path / "a.jsonl").read_text().splitlines()]
-    assert sum(e["event"] == "cell_finished" for e in events) == 6
+    assert sum(e["event"] == "cell_finished" for e in events) == 8      # 4 agents x 2 scenarios
 
 
 @pytest.mark.slow
@@ -265,8 +268,8 @@ def test_leaderboard_evaluate_on_ray_matches_the_serial_entry(local_ray, tmp_pat
     entries = {}
     for name, extra in (("ray", ["--ray"]), ("serial", [])):
         out = tmp_path / f"{name}.json"
-        assert main(["leaderboard", "evaluate", RANDOM, "--layout", "paper", "--out", str(out), "--quiet",
-                     *extra]) == 0
+        assert main(["leaderboard", "evaluate", RANDOM, "--name", "random", "--layout", "paper",
+                     "--out", str(out), "--quiet", *extra]) == 0
         entries[name] = json.loads(out.read_text())
     rows = {k: [{f: r[f] for f in ("layout", "env_id", "day", "home_seed", "seed", "metrics",
                                    "reference_metrics")} for r in e["results"]] for k, e in entries.items()}
