@@ -141,9 +141,8 @@ def run_pairs(agent_spec: str, keys: Sequence[CellKey], runner: CellRunner | Non
     {reference: s}}`` (each episode's own wall time, measured where it ran). Shared by
     evaluate and verify. With `reference_runs` (a dict the caller keeps), a reference's episode
     (as a reference or as the agent) found there is not run again and every one run here is
-    added to it: the runs
-    are deterministic, so a refresh of several entries runs each reference cell once (verify
-    never passes one: it re-runs everything)."""
+    added to it: the runs are deterministic, so a refresh of several entries runs each
+    reference cell once (verify never passes one: it re-runs everything)."""
     specs = list(dict.fromkeys([agent_spec, *REFERENCES]))
     known = {} if reference_runs is None else reference_runs
     todo = [(spec, key) for key in keys for spec in specs
