@@ -190,10 +190,12 @@ class CoSimulation:
     @property
     def reward_inputs(self) -> RewardInputs:
         """The :class:`RewardInputs` of the last simulated minute (after a reset: ``ac_on``
-        the state at reset). A custom reward is called on this object each step; for the
-        built-in ones it is filled when read."""
+        the state at reset). A custom reward (``load_step`` among them) is called on this
+        object each step; for the built-in form rewards it is filled when read, without the
+        load-step fields (``load_net_step_kw``, ``home_ac_step_kw``: None there)."""
         ri = self._reward_inputs
         if self._reward_form is not None:
+            ri.load_net_step_kw = ri.home_ac_step_kw = None
             m = self.minute - 1
             prev = m - 1 if m > 0 else 0
             ri.ac_on, ri.ac_on_prev = self._u, self._u_prev
