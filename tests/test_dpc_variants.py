@@ -97,6 +97,7 @@ def test_every_variant_folder_records_its_run_and_policy():
         assert meta["run"]["command"] == f"gridhvac train dpc --variant {name}" and meta["run"]["seed"] == 0
         assert meta["run"]["wall_s_total"] >= 0 and meta["run"]["package_version"]
         assert {int(k): h for k, h in meta["base_weights"]["sha256_node_classifier"].items()} == default_hashes
+        assert meta["base_weights"]["folder"] == "agents/dpc/weights"      # no machine path
         policies = sorted(folder.glob("policy_*.npz"))
         if v.trains_policy:
             assert len(policies) == 18 and "trained by this command" in meta["policy"]
@@ -324,6 +325,7 @@ def test_train_runtime_variant_records_the_default_policy(tmp_path, capsys):
     assert rc == 0, out.err
     meta = json.loads((tmp_path / "s" / VARIANT_CARD).read_text())
     assert meta["policy"].startswith("the default policy") and not list((tmp_path / "s").glob("policy_*"))
+    assert meta["base_weights"]["folder"] == "agents/dpc/weights"
     assert meta["run"]["command"] == f"gridhvac train dpc --variant stochastic --out {tmp_path / 's'}"
 
 

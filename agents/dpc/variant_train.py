@@ -59,6 +59,12 @@ def check_variant_args(args: argparse.Namespace, variant: Variant, default_ghi: 
                          "NODE and classifier; the aggregate weights belong to --variant grid)")
 
 
+def _folder_label(folder: Path, shipped: Path) -> str:
+    """How a card names the base weights: the shipped folder by its place in the repository,
+    another one as given (never this machine's absolute path of the shipped one)."""
+    return "agents/dpc/weights" if folder.resolve() == shipped.resolve() else str(folder)
+
+
 def train_variant(args: argparse.Namespace, variant: Variant, command: str, arch: np.ndarray,
                   progress: bool) -> dict:
     """Run the variant's part of `gridhvac train dpc`; returns the JSON summary."""
@@ -75,7 +81,8 @@ def train_variant(args: argparse.Namespace, variant: Variant, command: str, arch
     base = [load_archetype(int(a), base_dir) for a in arch]
     hashes = {int(w.archetype): base_sha256(w) for w in base}
     meta = {"variant": variant.name, "agent": variant.agent, "summary": variant.summary,
-            "base_weights": {"folder": str(base_dir), "sha256_node_classifier": hashes}}
+            "base_weights": {"folder": _folder_label(base_dir, shipped_weights_dir()),
+                             "sha256_node_classifier": hashes}}
     if not variant.trains_policy:
         meta["policy"] = ("the default policy, unchanged (agents/dpc/weights, `gridhvac train dpc`); "
                           "this variant changes only what the agent does at run time, so nothing is trained")
