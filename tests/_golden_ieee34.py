@@ -9,6 +9,9 @@ default day:
 * ``day``: the whole day (1440 minutes), compared by the slow test;
 * ``window``: 120 minutes from 10:00 (PV rising, taps moving), compared by the quick test.
 
+``python tests/_golden_ieee34.py ieee123`` writes ``tests/data/golden_ieee123.json`` the same way
+(stored from aacd142, the commit that added the IEEE 123 ids).
+
 Each run stores the full ``env.metrics()`` dict and a fingerprint: per-minute tap totals and
 SHA-256 digests of the per-minute taps, node voltages, indoor temperatures, AC states,
 residential kW, observations and rewards.
@@ -23,7 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-FIXTURE = Path(__file__).parent / "data" / "golden_ieee34.json"
+def fixture_path(feeder: str = "ieee34") -> Path:
+    """The stored results of the ids of `feeder` (``tests/data/golden_<feeder>.json``)."""
+    return Path(__file__).parent / "data" / f"golden_{feeder}.json"
+
+
+FIXTURE = fixture_path("ieee34")
 RUNS: dict[str, dict] = {
     "day": {},
     "window": {"start_minute": 600, "episode_minutes": 120},
@@ -33,6 +41,11 @@ SEED = 0
 
 def ieee34_ids() -> tuple[str, ...]:
     """The registered ids whose env runs on the IEEE 34 feeder."""
+    return feeder_ids("ieee34")
+
+
+def feeder_ids(feeder: str) -> tuple[str, ...]:
+    """The registered ids whose env runs on `feeder`."""
     import gymnasium as gym
 
     import gridhvac_env  # noqa: F401 - registers the ids
@@ -41,7 +54,7 @@ def ieee34_ids() -> tuple[str, ...]:
     out = []
     for env_id in ENV_IDS:
         env = gym.make(env_id, episode_minutes=2)
-        if env.unwrapped.core.feeder.name == "ieee34":
+        if env.unwrapped.core.feeder.name == feeder:
             out.append(env_id)
         env.close()
     return tuple(out)
@@ -78,15 +91,18 @@ def run(env_id: str, run_name: str) -> dict:
             "tap_total_per_minute": rec.tap_positions[1:k + 1].sum(axis=1).tolist(), "sha256": sha}
 
 
-def main() -> int:
-    ids = ieee34_ids()
+def main(argv: list[str]) -> int:
+    """``python tests/_golden_ieee34.py [FEEDER] [OUT]``: the fixture of FEEDER (ieee34)."""
+    feeder = argv[0] if argv else "ieee34"
+    out = Path(argv[1]) if len(argv) > 1 else fixture_path(feeder)
+    ids = feeder_ids(feeder)
     data = {"comment": "written by tests/_golden_ieee34.py; see its docstring",
             "seed": SEED, "runs": RUNS, "env_ids": list(ids),
             "results": {run_name: {env_id: run(env_id, run_name) for env_id in ids} for run_name in RUNS}}
-    FIXTURE.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n", encoding="utf-8")
-    print(f"wrote {FIXTURE} ({len(ids)} ids)")
+    out.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n", encoding="utf-8")
+    print(f"wrote {out} ({len(ids)} ids)")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

@@ -1,5 +1,8 @@
-"""Every IEEE 34 id gives the stored results bit for bit (metrics dict, taps, voltages, temperatures,
-observations, rewards): the fixture was written before the composition-root restructure."""
+"""Every IEEE 34 and IEEE 123 id gives the stored results bit for bit (metrics dict, taps, voltages,
+temperatures, observations, rewards). The IEEE 34 fixture was written before the composition-root
+restructure; the IEEE 123 one from the commit that added those ids (aacd142, the merge of
+`root`), so the later per-step work (perf, the load-step reward, the batched env) is shown to
+change none of their numbers."""
 
 from __future__ import annotations
 
@@ -8,9 +11,10 @@ import math
 
 import pytest
 
-from _golden_ieee34 import FIXTURE, RUNS, ieee34_ids, run
+from _golden_ieee34 import FIXTURE, RUNS, feeder_ids, fixture_path, ieee34_ids, run
 
 STORED = json.loads(FIXTURE.read_text(encoding="utf-8"))
+STORED_123 = json.loads(fixture_path("ieee123").read_text(encoding="utf-8"))
 
 
 def _flat(tree, prefix=""):
@@ -34,8 +38,8 @@ def _same(a, b) -> bool:
     return type(a) is type(b) and a == b
 
 
-def check(env_id: str, run_name: str) -> None:
-    want = STORED["results"][run_name][env_id]
+def check(env_id: str, run_name: str, stored: dict = STORED) -> None:
+    want = stored["results"][run_name][env_id]
     got = run(env_id, run_name)
     assert got["steps"] == want["steps"]
     assert got["tap_total_per_minute"] == want["tap_total_per_minute"]   # where taps first differ
@@ -64,3 +68,19 @@ def test_a_two_hour_window_of_every_ieee34_id_is_bit_identical(env_id):
 @pytest.mark.parametrize("env_id", STORED["env_ids"])
 def test_a_whole_day_of_every_ieee34_id_is_bit_identical(env_id):
     check(env_id, "day")
+
+
+def test_the_ieee123_fixture_covers_every_ieee123_id():
+    assert STORED_123["runs"] == RUNS and STORED_123["seed"] == 0
+    assert set(feeder_ids("ieee123")) == set(STORED_123["env_ids"]) and len(STORED_123["env_ids"]) == 4
+
+
+@pytest.mark.parametrize("env_id", STORED_123["env_ids"])
+def test_a_two_hour_window_of_every_ieee123_id_is_bit_identical(env_id):
+    check(env_id, "window", STORED_123)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", STORED_123["env_ids"])
+def test_a_whole_day_of_every_ieee123_id_is_bit_identical(env_id):
+    check(env_id, "day", STORED_123)
