@@ -39,6 +39,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from gridhvac_env.observation import AC_ON, COMFORT_HIGH, COMFORT_LOW, OBS_DIM, T_IN, denormalize_temperature
 from gridhvac_env.types import HomeInfo  # re-exported: the env and the agents share the nameplate
 
 __all__ = ["TRACKS", "Agent", "BatchAgent", "HomeInfo", "agent_track"]
@@ -138,3 +139,17 @@ def as_array_policy(agent: Agent, agent_ids: tuple[str, ...]):
         return np.array([acts[a] for a in agent_ids], dtype=np.int64)
 
     return policy
+
+
+def thermostat_view(observations: np.ndarray, n_homes: int | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What a thermostat reads from observations (n, 155): ``(obs float64 (n, 155), indoor °C,
+    comfort low °C, comfort high °C, AC on (bool))``, each (n,). ValueError unless the shape is
+    (n, 155), with n = `n_homes` when given."""
+    obs = np.asarray(observations)
+    rows = "n_agents" if n_homes is None else n_homes
+    if obs.ndim != 2 or obs.shape[1] != OBS_DIM or (n_homes is not None and obs.shape[0] != n_homes):
+        raise ValueError(f"observations must have shape ({rows}, {OBS_DIM}), got {obs.shape}")
+    obs = obs.astype(np.float64)
+    return (obs, denormalize_temperature(obs[:, T_IN]), denormalize_temperature(obs[:, COMFORT_LOW.start]),
+            denormalize_temperature(obs[:, COMFORT_HIGH.start]), obs[:, AC_ON] >= 0.5)

@@ -37,10 +37,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from gridhvac_env.agents.base import COORDINATED, BatchAgent, HomeInfo
+from gridhvac_env.agents.base import COORDINATED, BatchAgent, HomeInfo, thermostat_view
 from gridhvac_env.homes import archetype_params, capacity_multiplier, eir_multiplier
-from gridhvac_env.observation import (AC_ON, COMFORT_HIGH, COMFORT_LOW, LOCKED, OBS_DIM, PV_FRACTION,
-                                      T_IN, T_OUT, denormalize_temperature)
+from gridhvac_env.observation import LOCKED, PV_FRACTION, T_OUT, denormalize_temperature
 from gridhvac_env.types import FeederSpec
 
 FEEDER_PV = "feeder"
@@ -200,14 +199,7 @@ class CoordinatorAgent(BatchAgent):
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         """Actions (n_agents,) int64 in {0, 1} from observations (n_agents, 155) float32."""
-        obs = np.asarray(observations)
-        if obs.shape != (len(self.homes), OBS_DIM):
-            raise ValueError(f"observations must have shape ({len(self.homes)}, {OBS_DIM}), got {obs.shape}")
-        obs = obs.astype(np.float64)
-        t = denormalize_temperature(obs[:, T_IN])                          # (n,) °C
-        low = denormalize_temperature(obs[:, COMFORT_LOW.start])
-        high = denormalize_temperature(obs[:, COMFORT_HIGH.start])
-        on = obs[:, AC_ON] >= 0.5
+        obs, t, low, high, on = thermostat_view(observations, len(self.homes))   # (n,) °C, bool
         free = obs[:, LOCKED] < 0.5
         self._rates.update(t, on)
         p = self.ac_kw(denormalize_temperature(obs[:, T_OUT.start]))      # (n,) kW

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gridhvac_env.agents.base import BatchAgent
-from gridhvac_env.observation import AC_ON, COMFORT_HIGH, COMFORT_LOW, OBS_DIM, T_IN
-from gridhvac_env.observation import denormalize_temperature
+from gridhvac_env.agents.base import BatchAgent, thermostat_view
 from gridhvac_env.thermostat import deadband_request
 
 
@@ -22,12 +20,5 @@ class DeadbandAgent(BatchAgent):
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         """Actions (n_agents,) int64 in {0, 1} from observations (n_agents, 155) float32."""
-        obs = np.asarray(observations)
-        if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
-            raise ValueError(f"observations must have shape (n_agents, {OBS_DIM}), got {obs.shape}")
-        obs = obs.astype(np.float64)
-        t_in_c = denormalize_temperature(obs[:, T_IN])
-        low_c = denormalize_temperature(obs[:, COMFORT_LOW.start])
-        high_c = denormalize_temperature(obs[:, COMFORT_HIGH.start])
-        ac_on = obs[:, AC_ON] >= 0.5
+        _, t_in_c, low_c, high_c, ac_on = thermostat_view(observations)
         return np.asarray(deadband_request(t_in_c, low_c, high_c, ac_on), dtype=np.int64)

@@ -61,10 +61,38 @@ def shipped_model_dir(name: str = DEFAULT_MODEL_DIR) -> Path:
 
 # --- PettingZoo -> SB3 VecEnv ------------------------------------------------------------
 
+class VecEnvHousekeeping:
+    """The attribute, method and seed calls of an SB3 ``VecEnv`` whose sub-envs are one object's
+    homes (every sub-env answers alike); mixed in before ``VecEnv`` by the package's adapters."""
+
+    num_envs: int
+
+    def get_attr(self, attr_name, indices=None):
+        return [getattr(self, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name, *args, indices=None, **kwargs):
+        return [getattr(self, method_name)(*args, **kwargs)] * len(self._indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices):
+        if indices is None:
+            return range(self.num_envs)
+        return [indices] if isinstance(indices, int) else indices
+
+    def seed(self, seed: int | None = None):
+        self._seed = seed
+        return [seed] * self.num_envs
+
+
 def _make_vec_env_class():
     from stable_baselines3.common.vec_env import VecEnv
 
-    class SharedPolicyVecEnv(VecEnv):
+    class SharedPolicyVecEnv(VecEnvHousekeeping, VecEnv):
         """A GridHVAC PettingZoo env seen by SB3 as ``n_homes`` single-home envs.
 
         Every home's (observation, reward) is one sub-env's; all homes step together. When the
@@ -123,27 +151,6 @@ def _make_vec_env_class():
 
         def close(self) -> None:
             self.penv.close()
-
-        def get_attr(self, attr_name, indices=None):
-            return [getattr(self, attr_name)] * len(self._indices(indices))
-
-        def set_attr(self, attr_name, value, indices=None) -> None:
-            setattr(self, attr_name, value)
-
-        def env_method(self, method_name, *args, indices=None, **kwargs):
-            return [getattr(self, method_name)(*args, **kwargs)] * len(self._indices(indices))
-
-        def env_is_wrapped(self, wrapper_class, indices=None):
-            return [False] * len(self._indices(indices))
-
-        def _indices(self, indices):
-            if indices is None:
-                return range(self.num_envs)
-            return [indices] if isinstance(indices, int) else indices
-
-        def seed(self, seed: int | None = None):
-            self._seed = seed
-            return [seed] * self.num_envs
 
     return SharedPolicyVecEnv
 

@@ -25,11 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gridhvac_env.agents.base import BatchAgent, HomeInfo
+from gridhvac_env.agents.base import BatchAgent, HomeInfo, thermostat_view
 from gridhvac_env.agents.dithered import home_stream_seed
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.observation import (AC_ON, COMFORT_HIGH, COMFORT_LOW, LOCKED, OBS_DIM, PV_FRACTION,
-                                      T_IN, TIME_OF_DAY, denormalize_temperature)
+from gridhvac_env.observation import LOCKED, PV_FRACTION, TIME_OF_DAY
 
 
 def minute_of_day(observations: np.ndarray) -> int:
@@ -78,14 +77,7 @@ class SlottedAgent(BatchAgent):
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         """Actions (n_agents,) int64 in {0, 1} from observations (n_agents, 155) float32."""
-        obs = np.asarray(observations)
-        if obs.ndim != 2 or obs.shape[1] != OBS_DIM or obs.shape[0] != len(self.homes):
-            raise ValueError(f"observations must have shape ({len(self.homes)}, {OBS_DIM}), got {obs.shape}")
-        obs = obs.astype(np.float64)
-        t = denormalize_temperature(obs[:, T_IN])                          # (n,) °C
-        low = denormalize_temperature(obs[:, COMFORT_LOW.start])
-        high = denormalize_temperature(obs[:, COMFORT_HIGH.start])
-        on = obs[:, AC_ON] >= 0.5
+        obs, t, low, high, on = thermostat_view(observations, len(self.homes))   # (n,) °C, bool
         minute = minute_of_day(obs)
         act = on.copy()
         if minute % self.slot_min == 0:                        # thermostat switches, widened

@@ -39,12 +39,14 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
+from gridhvac_env.agents.ppo import VecEnvHousekeeping
+
 START_MINUTE = 960          # 16:00: PV ramping down, homes cooling, the regulators moving
 TRAINING_DAY_COUNT = 4
 """Episodes are drawn from the first training days (built before the timing, for both runs)."""
 
 
-class BatchedHomesVecEnv(VecEnv):
+class BatchedHomesVecEnv(VecEnvHousekeeping, VecEnv):
     """The batched env's ``num_envs x n_homes`` homes as SB3 sub-envs of one shared policy:
     observations ``(B * n, 155)``, actions ``(B * n,)``, every home's own reward
     (``infos["home_reward"]``). The env runs with ``autoreset_mode="SameStep"``: at the end of the
@@ -85,27 +87,6 @@ class BatchedHomesVecEnv(VecEnv):
 
     def close(self):
         self.vec.close()
-
-    def get_attr(self, attr_name, indices=None):
-        return [getattr(self, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name, value, indices=None):
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name, *args, indices=None, **kwargs):
-        return [getattr(self, method_name)(*args, **kwargs)] * len(self._indices(indices))
-
-    def env_is_wrapped(self, wrapper_class, indices=None):
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices):
-        if indices is None:
-            return range(self.num_envs)
-        return [indices] if isinstance(indices, int) else indices
-
-    def seed(self, seed=None):
-        self._seed = seed
-        return [seed] * self.num_envs
 
 
 def train(venv, n_steps: int, batch_size: int, epochs: int, timesteps: int, seed: int) -> dict:
