@@ -108,3 +108,24 @@ def generate_dataset(archetypes: list[int] | tuple[int, ...] | np.ndarray = ALL_
     return DPCDataset(archetypes=arch, days=np.tile(day_ids, (n_a, 1)), split=split,
                       ac_available=available, ac_on=ac_on, pv_signal=signal, seed=int(seed),
                       pv_fraction=pv_fraction, **out)
+
+
+def load_or_generate_dataset(data: str | None, archetypes, seed: int, progress: bool = True):
+    """The training data of `archetypes`: the dataset file `data` (written by `gridhvac dpc
+    data`; ValueError naming the archetypes it lacks; a note on stderr if its seed is not
+    `seed`), or a fresh one generated with `seed` when `data` is None."""
+    import sys
+
+    from gridhvac_env.agents.dpc.dataset import DPCDataset
+
+    if data is None:
+        return generate_dataset(archetypes, seed=seed, progress=progress)
+    ds = DPCDataset.load(data)
+    have = {int(a): i for i, a in enumerate(ds.archetypes)}
+    missing = [int(a) for a in archetypes if int(a) not in have]
+    if missing:
+        raise ValueError(f"{data} has no data for archetypes {missing}")
+    ds = ds.select([have[int(a)] for a in archetypes])
+    if ds.seed != seed:
+        print(f"note: dataset seed {ds.seed} differs from --seed {seed}", file=sys.stderr)
+    return ds

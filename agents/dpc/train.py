@@ -11,7 +11,6 @@ import argparse
 import datetime as dt
 import platform
 import shlex
-import sys
 import time
 from pathlib import Path
 
@@ -98,8 +97,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     from gridhvac_env._version import __version__
     from gridhvac_env.outputs import json_text
 
-    from gridhvac_env.agents.dpc.data import ALL_ARCHETYPES, check_archetypes, generate_dataset
-    from gridhvac_env.agents.dpc.dataset import DPCDataset
+    from gridhvac_env.agents.dpc.data import ALL_ARCHETYPES, check_archetypes, load_or_generate_dataset
     from gridhvac_env.agents.dpc.evaluate import NODE_MAE_PCT_TARGET
     from gridhvac_env.agents.dpc.pipeline import TrainSettings, train_dpc
     from gridhvac_env.agents.dpc.store import shipped_weights_dir, write_weights_readme
@@ -125,17 +123,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     started = dt.datetime.now(dt.timezone.utc)
     t0 = time.perf_counter()
-    if args.data is not None:
-        ds = DPCDataset.load(args.data)
-        have = {int(a): i for i, a in enumerate(ds.archetypes)}
-        missing = [int(a) for a in arch if int(a) not in have]
-        if missing:
-            raise ValueError(f"{args.data} has no data for archetypes {missing}")
-        ds = ds.select([have[int(a)] for a in arch])
-        if ds.seed != args.seed:
-            print(f"note: dataset seed {ds.seed} differs from --seed {args.seed}", file=sys.stderr)
-    else:
-        ds = generate_dataset(arch, seed=args.seed, progress=progress)
+    ds = load_or_generate_dataset(args.data, arch, args.seed, progress)
     data_s = time.perf_counter() - t0
     settings = TrainSettings(seed=args.seed, use_ghi=args.use_ghi, straight_through=args.straight_through)
     if args.node_epochs is not None:

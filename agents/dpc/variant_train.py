@@ -70,7 +70,7 @@ def train_variant(args: argparse.Namespace, variant: Variant, command: str, arch
     """Run the variant's part of `gridhvac train dpc`; returns the JSON summary."""
     from gridhvac_env.homes import load_archetypes
 
-    from gridhvac_env.agents.dpc.dataset import DPCDataset, split_tensors
+    from gridhvac_env.agents.dpc.dataset import split_tensors
     from gridhvac_env.agents.dpc.store import (VARIANT_CARD, base_sha256, load_archetype, save_variant_policy,
                                                shipped_weights_dir, variant_weights_dir, write_variant_readme)
 
@@ -92,21 +92,13 @@ def train_variant(args: argparse.Namespace, variant: Variant, command: str, arch
         write_variant_readme(out)
         return {"out": str(out), "variant": variant.name, "trained": False, "archetypes": [int(a) for a in arch]}
 
-    from gridhvac_env.agents.dpc.data import generate_dataset
+    from gridhvac_env.agents.dpc.data import load_or_generate_dataset
     from gridhvac_env.agents.dpc.evaluate import policy_terms
     from gridhvac_env.agents.dpc.fit import fit_policy, stage_seed
     from gridhvac_env.agents.dpc.models import StackedMLP, TempScale
     from gridhvac_env.agents.dpc.pipeline import TrainSettings, _fit_summary
 
-    if args.data is not None:
-        ds = DPCDataset.load(args.data)
-        have = {int(a): i for i, a in enumerate(ds.archetypes)}
-        missing = [int(a) for a in arch if int(a) not in have]
-        if missing:
-            raise ValueError(f"{args.data} has no data for archetypes {missing}")
-        ds = ds.select([have[int(a)] for a in arch])
-    else:
-        ds = generate_dataset(arch, seed=args.seed, progress=progress)
+    ds = load_or_generate_dataset(args.data, arch, args.seed, progress)
     ds.require_pv_fraction()
     data_s = time.perf_counter() - t0
     scale = TempScale(np.array([w.t_low_c for w in base]), np.array([w.t_high_c for w in base]))
