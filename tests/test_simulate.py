@@ -70,10 +70,28 @@ def test_plots_compare_two_runs(tmp_path):
 def test_bench_env_prints_the_documented_keys(capsys):
     assert main(["bench", "env", "--json", "--repeats", "1"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"day_seconds", "env_step_us", "bare_opendss_step_us", "overhead_ratio"}
+    assert set(result) == {"day_seconds", "env_step_us", "bare_opendss_step_us", "overhead_ratio",
+                           "solve_us"}
     assert set(result["day_seconds"]) == {"paper", "individual"}
+    assert set(result["solve_us"]) == {"env", "bare"} and min(result["solve_us"].values()) > 0
     assert result["overhead_ratio"] == pytest.approx(
         result["env_step_us"] / result["bare_opendss_step_us"], rel=1e-2)
+
+
+def test_bench_env_solve_timing_leaves_the_env_as_it_was():
+    from gridhvac_env.agents.deadband import DeadbandAgent
+    from gridhvac_env.benchmarks.env import _solve_seconds
+    from gridhvac_env.benchmarks.feeder import BareOpenDSSLoop
+    from gridhvac_env.envs.gym import GridHVACEnv
+
+    env = GridHVACEnv(episode_minutes=5)
+    agent = DeadbandAgent(env.agent_metadata())
+    env_s, bare_s = _solve_seconds(env, agent, BareOpenDSSLoop(env.core.feeder), seed=0)
+    assert len(env_s) == len(bare_s) == 5 and min(env_s + bare_s) > 0
+    assert "_solve" not in vars(env.core.feeder)          # the method again, not the timer
+    obs, _ = env.reset(seed=0)
+    env.step(agent.act_array(obs))
+    env.close()
 
 
 @pytest.mark.slow

@@ -169,4 +169,8 @@ def test_bench_vec_reports_its_keys():
     assert all(v > 0 for v in out["steps_per_s"].values())
     assert out["speedup"]["2"] == round(out["steps_per_s"]["2"] / out["steps_per_s"]["1"], 3)
     assert out["rss_mb"]["individual"] > out["rss_mb"]["paper"] > 50
+    assert set(out["step_us"]) == {"in_process", "in_worker", "async_1", "null_round_trip"}
+    assert all(v > 0 for v in out["step_us"].values())
+    # a vector step waits for the worker's step and the round trip: never shorter than either
+    assert out["step_us"]["async_1"] > max(out["step_us"]["in_worker"], out["step_us"]["null_round_trip"])
     assert set(out["pettingzoo_individual_s"]) == {"minutes", "sampled", "gymnasium_discrete", "one_draw"}

@@ -103,6 +103,21 @@ class BareOpenDSSLoop:
             out.append(clock() - t0)
         return out
 
+    def solve_seconds(self, res: np.ndarray, pv: np.ndarray) -> list[float]:
+        """As `step_seconds`, but the seconds of each step's ``Solve`` call alone."""
+        self.settle(res[0], pv[0])
+        c, clock, solve = self.circuit, time.perf_counter, self.sol.Solve
+        out = []
+        for k in range(res.shape[0]):
+            self.loads.set(res[k])
+            self.pvs.set(pv[k])
+            t0 = clock()
+            solve()
+            out.append(clock() - t0)
+            _v, _p, _l = c.AllBusVmagPu, c.TotalPower, c.Losses
+            _t = self.regs.get_int(self.regs.prop_index)
+        return out
+
 
 def _feeder_run(feeder: Feeder, res: np.ndarray, pv: np.ndarray) -> tuple[float, np.ndarray]:
     feeder.reset(res[0], pv[0])

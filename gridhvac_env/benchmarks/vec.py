@@ -8,6 +8,11 @@ the cost of sampling PettingZoo action spaces.
   (its decisions, made here for every env, included); the kinds take turns within a repeat. ``speedup[N]`` = steps_per_s[N] /
   steps_per_s["1"]; ``per_process_steps_per_s[N]`` = steps_per_s[N] / N;
   ``async_1_steps_per_s``: one env behind a worker process (what the pipes cost).
+* ``step_us``: where an async step's time goes, from the same runs: ``in_process`` = median
+  ``env.step`` of the N = 1 env here; ``in_worker`` = median ``env.step`` inside the worker of
+  ``async_1`` (timed there); ``async_1`` = median wall time of one vector step of ``async_1``;
+  ``null_round_trip`` = the same for a worker whose env does nothing (GridHVAC's spaces, a
+  ready observation and info): what the pipes, pickling and two process wake-ups cost alone.
 * ``independent_steps_per_s[N]``: N processes that each step their own env under their own
   deadband agent with no lockstep (what ``--ray`` cells and process pools get): all their
   steps over the wall time from the first start to the last end; ``independent_speedup[N]``
@@ -29,7 +34,9 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from functools import partial
 
+import gymnasium
 import numpy as np
 
 from gridhvac_env.scenarios import env_id as _env_id
@@ -63,8 +70,10 @@ def _worker_memory(vec) -> tuple[float | None, float | None]:
     return pick(hwm), pick(pss)
 
 
-def _timed_steps(env, agents, minutes: int, seed: int, batched: bool) -> float:
-    """Seconds of `minutes` steps after a reset (the reset is not timed)."""
+def _timed_steps(env, agents, minutes: int, seed: int, batched: bool,
+                 step_s: list[float] | None = None) -> float:
+    """Seconds of `minutes` steps after a reset (the reset is not timed); each
+    ``env.step``'s own seconds appended to `step_s` if given."""
     obs, _ = env.reset(seed=seed)
     clock = time.perf_counter
     t0 = clock()
@@ -73,19 +82,88 @@ def _timed_steps(env, agents, minutes: int, seed: int, batched: bool) -> float:
             action = np.stack([a.act_array(o) for a, o in zip(agents, obs)])
         else:
             action = agents[0].act_array(obs)
-        obs, *_ = env.step(action)
+        if step_s is None:
+            obs, *_ = env.step(action)
+        else:
+            s0 = clock()
+            obs, *_ = env.step(action)
+            step_s.append(clock() - s0)
     return clock() - t0
 
 
-def _build(n: int, env_id: str, minutes: int, asynchronous: bool):
-    """(env, one deadband agent per env): a vector env of `n` workers, or one env here."""
-    import gymnasium
+class _StepTimer(gymnasium.Wrapper):
+    """Records the seconds of every ``step`` of the env it wraps (inside a worker process);
+    ``step_seconds()`` returns and clears them."""
 
+    def __init__(self, env: gymnasium.Env):
+        super().__init__(env)
+        self._seconds: list[float] = []
+
+    def step(self, action):
+        t0 = time.perf_counter()
+        out = self.env.step(action)
+        self._seconds.append(time.perf_counter() - t0)
+        return out
+
+    def step_seconds(self) -> list[float]:
+        out, self._seconds = self._seconds, []
+        return out
+
+
+def _timed_make(env_id: str, kwargs: dict) -> gymnasium.Env:
+    import gridhvac_env  # noqa: F401 - registers the ids (also in a spawned worker)
+
+    return _StepTimer(gymnasium.make(env_id, **kwargs))
+
+
+class _NullEnv(gymnasium.Env):
+    """GridHVAC's spaces, observation and info with no work behind them (the pipe floor)."""
+
+    def __init__(self, observation_space, action_space, obs: np.ndarray, info: dict):
+        self.observation_space, self.action_space = observation_space, action_space
+        self._obs, self._info = obs, info
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self._obs.copy(), dict(self._info)
+
+    def step(self, action):
+        return self._obs.copy(), 0.0, False, False, dict(self._info)
+
+
+def _null_round_trip_s(env, minutes: int) -> float:
+    """Median seconds of one vector step of a one-worker AsyncVectorEnv over a `_NullEnv`
+    copying `env`'s spaces, first observation and info."""
+    obs, _ = env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.int8))
+    info = {k: v for k, v in info.items() if k != "metrics"}
+    vec = gymnasium.vector.AsyncVectorEnv(
+        [partial(_NullEnv, env.observation_space, env.action_space, obs, info)])
+    try:
+        vec.reset(seed=0)
+        action = np.zeros((1, *env.action_space.shape), dtype=np.int8)
+        clock, out = time.perf_counter, []
+        for _ in range(minutes):
+            t0 = clock()
+            vec.step(action)
+            out.append(clock() - t0)
+    finally:
+        vec.close()
+    return float(np.median(out))
+
+
+def _build(n: int, env_id: str, minutes: int, asynchronous: bool, timed_worker: bool = False):
+    """(env, one deadband agent per env): a vector env of `n` workers (with `timed_worker`:
+    one worker whose env records its step times, `_StepTimer`), or one env here."""
     import gridhvac_env  # noqa: F401
     from gridhvac_env.agents.deadband import DeadbandAgent
-    from gridhvac_env.envs.vector import make_vec_env
+    from gridhvac_env.envs.vector import env_kwargs, make_vec_env
 
-    if asynchronous:
+    if timed_worker:
+        env = gymnasium.vector.AsyncVectorEnv(
+            [partial(_timed_make, env_id, kw) for kw in env_kwargs(env_id, n, episode_minutes=minutes)])
+        metas = env.call("agent_metadata")
+    elif asynchronous:
         env = make_vec_env(env_id, n, episode_minutes=minutes)
         metas = env.call("agent_metadata")
     else:
@@ -96,8 +174,6 @@ def _build(n: int, env_id: str, minutes: int, asynchronous: bool):
 
 def _independent_worker(env_id: str, minutes: int, seed: int, ready, go, results) -> None:
     """One process of the independent runs: build, reset, wait for the start, step, report."""
-    import gymnasium
-
     import gridhvac_env  # noqa: F401
     from gridhvac_env.agents.deadband import DeadbandAgent
 
@@ -155,6 +231,10 @@ def _pettingzoo_seconds(scenario: str, minutes: int) -> dict[str, float]:
     return out
 
 
+def _median_us(seconds: list[float]) -> float:
+    return round(float(np.median(seconds)) * 1e6, 1)
+
+
 def run(args: argparse.Namespace) -> dict:
     minutes = int(getattr(args, "minutes", 1440))
     repeats = int(getattr(args, "repeats", 2))
@@ -167,16 +247,23 @@ def run(args: argparse.Namespace) -> dict:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     # every kind is timed once per repeat, in turn, so that they share the machine's moods
     kinds = {"1": (1, False), "async_1": (1, True), **{str(n): (n, True) for n in SIZES[1:]}}
-    built = {k: _build(n, paper, minutes, a) for k, (n, a) in kinds.items()}
+    built = {k: _build(n, paper, minutes, a, timed_worker=(k == "async_1")) for k, (n, a) in kinds.items()}
     best = dict.fromkeys(kinds, 0.0)
     independent = {str(n): 0.0 for n in SIZES}
+    in_process_s: list[float] = []
+    async_1_s: list[float] = []
+    in_worker_s: list[float] = []
     try:
         for r in range(repeats):
             for k, (env, agents) in built.items():
                 n, batched = kinds[k]
-                best[k] = max(best[k], n * minutes / _timed_steps(env, agents, minutes, r, batched))
+                step_s = {"1": in_process_s, "async_1": async_1_s}.get(k)
+                best[k] = max(best[k], n * minutes / _timed_steps(env, agents, minutes, r, batched, step_s))
+                if k == "async_1":
+                    in_worker_s += env.call("step_seconds")[0]
             for n in SIZES:
                 independent[str(n)] = max(independent[str(n)], _independent_steps_per_s(n, paper, minutes, 10 * r))
+        null_s = _null_round_trip_s(built["1"][0], minutes)
         rss = {"paper": None, "individual": None}
         pss = dict(rss)
         rss["paper"], pss["paper"] = _worker_memory(built["2"][0])
@@ -196,6 +283,8 @@ def run(args: argparse.Namespace) -> dict:
         "speedup": {str(n): round(steps[str(n)] / steps["1"], 3) for n in SIZES[1:]},
         "per_process_steps_per_s": {str(n): round(steps[str(n)] / n, 1) for n in SIZES},
         "async_1_steps_per_s": round(async_1, 1),
+        "step_us": {"in_process": _median_us(in_process_s), "in_worker": _median_us(in_worker_s),
+                    "async_1": _median_us(async_1_s), "null_round_trip": round(null_s * 1e6, 1)},
         "independent_steps_per_s": {k: round(v, 1) for k, v in independent.items()},
         "independent_speedup": {str(n): round(independent[str(n)] / independent["1"], 3) for n in SIZES[1:]},
         "rss_mb": rss,
