@@ -110,10 +110,9 @@ class _StepTimer(gymnasium.Wrapper):
         return out
 
 
-def _timed_make(env_id: str, kwargs: dict) -> gymnasium.Env:
-    import gridhvac_env  # noqa: F401 - registers the ids (also in a spawned worker)
-
-    return _StepTimer(gymnasium.make(env_id, **kwargs))
+def _timed_env(env_fn) -> gymnasium.Env:
+    """`env_fn()` (a constructor of ``envs.vector.env_fns``) behind a `_StepTimer`."""
+    return _StepTimer(env_fn())
 
 
 class _NullEnv(gymnasium.Env):
@@ -157,11 +156,11 @@ def _build(n: int, env_id: str, minutes: int, asynchronous: bool, timed_worker: 
     one worker whose env records its step times, `_StepTimer`), or one env here."""
     import gridhvac_env  # noqa: F401
     from gridhvac_env.agents.deadband import DeadbandAgent
-    from gridhvac_env.envs.vector import env_kwargs, make_vec_env
+    from gridhvac_env.envs.vector import env_fns, make_vec_env
 
     if timed_worker:
         env = gymnasium.vector.AsyncVectorEnv(
-            [partial(_timed_make, env_id, kw) for kw in env_kwargs(env_id, n, episode_minutes=minutes)])
+            [partial(_timed_env, fn) for fn in env_fns(env_id, n, episode_minutes=minutes)])
         metas = env.call("agent_metadata")
     elif asynchronous:
         env = make_vec_env(env_id, n, episode_minutes=minutes)
