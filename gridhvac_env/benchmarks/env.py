@@ -14,10 +14,11 @@ Any scenario row (``--scenario``; its feeder: ``ieee123_nosync`` times the IEEE 
   Per-step medians are robust to the odd preempted step on a shared machine.
 * ``overhead_ratio`` = env_step_us / bare_opendss_step_us (target <= 1.3).
 * ``solve_us``: where the difference goes, from `--repeats` more days of each after the timed ones:
-  ``env`` = median seconds of the OpenDSS ``Solve`` inside the env's step (the feeder's solve
-  timed in place), ``bare`` = the same call in the bare loop on the same injections. The same
-  solve is slower inside the env when the env's own work between solves has pushed OpenDSS's
-  data and code out of the caches; ``env_step_us - solve_us.env`` is the env's own work.
+  ``env`` = median seconds of the OpenDSS ``Solve`` inside the env's step (the feeder's
+  ``_solve``, i.e. ``Solve`` and its converged flag, timed in place), ``bare`` = the ``Solve``
+  call of the bare loop on the same injections. The same solve is slower inside the env when
+  the env's own work between solves has pushed OpenDSS's data and code out of the caches;
+  ``env_step_us - solve_us.env`` is about the env's own work.
 """
 
 from __future__ import annotations
