@@ -152,9 +152,10 @@ def run_pairs(agent_spec: str, keys: Sequence[CellKey], runner: CellRunner | Non
                                     unit="episode")))
     if reference_runs is not None:
         reference_runs.update({k: v for k, v in done.items() if k[0] in REFERENCES})
+    runs = {**known, **done}
     out = []
     for key in keys:
-        by_spec = {spec: done[(spec, key)] if (spec, key) in done else known[(spec, key)] for spec in specs}
+        by_spec = {spec: runs[(spec, key)] for spec in specs}
         agent = by_spec[agent_spec]
         out.append({"metrics": agent["metrics"], "wall_time_s": agent["wall_time_s"],
                     "reference_metrics": {r: dict(by_spec[r]["metrics"]) for r in REFERENCES},
