@@ -105,6 +105,8 @@ class CoSimulation:
         self._reward_form = None if form is None else FormReward(form, len(population.names))
         """The built-in reward's per-step form (None: a custom callable, on RewardInputs)."""
         self.options: DataOptions = config.data_options()
+        self.metrics_version: int = config.metrics_version
+        """Which metric definitions the episode reports (1; 0 for the v0 ids)."""
         self.feeder = feeder
         self.tables: FeederTables = feeder.tables
         t = self.tables

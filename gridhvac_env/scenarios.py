@@ -40,7 +40,12 @@ from gridhvac_env.rewards import DEFAULT_REWARD
 __all__ = ["LAYOUTS", "PV_RESOLUTIONS"]  # re-exported (defined in constants); the rest below
 
 ENV_VERSION: int = 1
-"""Version of every registered id (v1: issue 10's metrics and data options; v0 removed)."""
+"""Version of the current ids. v1 changed the metrics (bus 800 is no customer node, over /
+under and bus-level events, hot and cold comfort, synchrony) and added the data options; its
+default dynamics are v0's bit for bit. The v0 ids stay registered with v0's metrics
+(:mod:`gridhvac_env.metrics_v0`) and Gymnasium's out-of-date warning naming v1."""
+METRICS_VERSIONS: tuple[int, ...] = (0, 1)
+"""Values of ``EnvConfig.metrics_version``: the metric definitions of an id's version."""
 
 # --- the parts a scenario row names (compose.py builds them; "module:Class") ---------------
 HOME_MODELS: dict[str, str] = {
@@ -140,11 +145,22 @@ PAPER_SCENARIOS: tuple[str, ...] = ("nosync", "sync")
 
 @dataclass(frozen=True)
 class EnvVariant:
-    """One registered Gymnasium id: a scenario and a layout (kwargs of the same class)."""
+    """One registered Gymnasium id: a scenario and a layout (kwargs of the same class), and
+    the version of the metrics it reports."""
 
     env_id: str
     scenario: str
     layout: str
+    metrics_version: int = ENV_VERSION
+
+    @property
+    def kwargs(self) -> dict[str, Any]:
+        """The registration kwargs of this id (the metrics version only where it is not the
+        current one)."""
+        out: dict[str, Any] = {"scenario": self.scenario, "layout": self.layout}
+        if self.metrics_version != ENV_VERSION:
+            out["metrics_version"] = self.metrics_version
+        return out
 
 
 def _make_env_id(scenario: Scenario, layout: str, version: int = ENV_VERSION) -> str:
@@ -160,11 +176,19 @@ ENV_VARIANTS: tuple[EnvVariant, ...] = tuple(
 
 ENV_IDS: tuple[str, ...] = tuple(v.env_id for v in ENV_VARIANTS)
 DEFAULT_ENV_ID: str = ENV_IDS[0]
-REMOVED_ENV_IDS: dict[str, str] = {
-    _make_env_id(SCENARIOS[s], layout, 0): _make_env_id(SCENARIOS[s], layout)
+LEGACY_ENV_VARIANTS: tuple[EnvVariant, ...] = tuple(
+    EnvVariant(_make_env_id(SCENARIOS[s], layout, 0), s, layout, metrics_version=0)
     for layout in LAYOUTS for s in PAPER_SCENARIOS
+)
+"""The v0 ids (the paper's two scenarios in both layouts): today's dynamics, which equal v0's
+bit for bit, with v0's metrics; ``gym.make`` warns that they are out of date."""
+LEGACY_ENV_IDS: tuple[str, ...] = tuple(v.env_id for v in LEGACY_ENV_VARIANTS)
+SUPERSEDED_BY: dict[str, str] = {
+    v.env_id: _make_env_id(SCENARIOS[v.scenario], v.layout) for v in LEGACY_ENV_VARIANTS
 }
-"""v0 id -> the v1 id that replaces it (v1 changed the metrics; v0 is not registered)."""
+"""v0 id -> the current id that replaces it."""
+MAKEABLE_ENV_IDS: tuple[str, ...] = ENV_IDS + LEGACY_ENV_IDS
+"""Every id the OpenDSS env forms accept (the CLI's ``--env`` choices): current ids first."""
 
 # --- batched ids (issue 14): the same rows on B torch feeders (gridhvac_env.envs.batched) -----
 TORCH_FEEDERS: tuple[str, ...] = ("ieee34",)
@@ -215,15 +239,13 @@ def check_layout(layout: str) -> str:
 
 
 def get_variant(env_id: str) -> EnvVariant:
-    """The variant registered as `env_id`; ValueError listing the valid ids otherwise (a
-    removed v0 id names its v1 replacement)."""
-    for variant in ENV_VARIANTS:
+    """The variant registered as `env_id` (a current or a v0 id); ValueError listing the valid
+    ids otherwise."""
+    for variant in ENV_VARIANTS + LEGACY_ENV_VARIANTS:
         if variant.env_id == env_id:
             return variant
-    if env_id in REMOVED_ENV_IDS:
-        raise ValueError(f"environment id {env_id!r} was removed (v1 changed the metrics and "
-                         f"added data options); use {REMOVED_ENV_IDS[env_id]!r}")
-    raise ValueError(f"unknown environment id {env_id!r}; valid ids: {', '.join(ENV_IDS)}")
+    raise ValueError(f"unknown environment id {env_id!r}; valid ids: {', '.join(ENV_IDS)} "
+                     f"(and the out-of-date {', '.join(LEGACY_ENV_IDS)})")
 
 
 def pv_offsets_min(scenario: Scenario, pv_loads: Sequence[str]) -> np.ndarray:
@@ -393,6 +415,8 @@ class EnvConfig:
     """None: the scenario's (``paper`` for nosync/sync, ``spread`` for spread)."""
     pv_spread_max_min: int | None = None
     """None: :data:`DEFAULT_PV_SPREAD_MAX_MIN` under spread timing (refused otherwise)."""
+    metrics_version: int = ENV_VERSION
+    """The metric definitions reported (:data:`METRICS_VERSIONS`; the v0 ids set 0)."""
 
     def __post_init__(self) -> None:
         from gridhvac_env.rewards import resolve_reward
@@ -410,6 +434,9 @@ class EnvConfig:
             raise ValueError(f"unknown render_mode {self.render_mode!r}; valid: "
                              f"{', '.join(RENDER_MODES)} or None")
         check_forecast(self.forecast)
+        if (isinstance(self.metrics_version, bool) or not isinstance(self.metrics_version, (int, np.integer))
+                or self.metrics_version not in METRICS_VERSIONS):
+            raise ValueError(f"metrics_version must be one of {METRICS_VERSIONS}, got {self.metrics_version!r}")
         if isinstance(self.forecast, Mapping):
             set_(self, "forecast", dict(self.forecast))
         if self.home_model is not None:

@@ -6,9 +6,12 @@ written from the code before the data options of issue 10 (commit a5900c5), so t
 that the defaults of the v1 envs give the same taps, voltages, temperatures, observations and
 rewards as the v0 code, bit for bit.
 
-Per configuration: per-minute tap totals and sums of node voltages / indoor temperatures (to
-see where a difference starts), and SHA-256 digests of the full per-minute arrays (node
-voltages, taps, indoor temperatures, AC states, observations, rewards).
+Per configuration: per-minute tap totals, SHA-256 digests of the full per-minute arrays (node
+voltages, taps, indoor temperatures, AC states, observations, rewards), and the per-minute and
+per-column sums of the float arrays. The test compares the integers (tap totals, the taps' and
+AC states' digests) exactly and the float sums within ``tests/_golden.RTOL``; the float digests
+stay for information, since bit-identity holds only within one environment. The sums were
+added to the fixture by a run whose every digest equalled the stored v0 ones.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from _golden import float_summary, versions
 
 FIXTURE = Path(__file__).parent / "data" / "env_fingerprint.json"
 
@@ -48,6 +53,7 @@ def fingerprint(config: dict) -> dict:
     rng = np.random.default_rng(config["seed"])
     digests = {k: hashlib.sha256() for k in ("obs", "reward")}
     digests["obs"].update(obs.tobytes())
+    obs_rows = [obs.astype(np.float64).sum(axis=0)]
     rewards = []
     done = False
     while not done:
@@ -57,6 +63,7 @@ def fingerprint(config: dict) -> dict:
             action = rng.integers(0, 2, env.n_agents)
         obs, reward, _, done, _ = env.step(action)
         digests["obs"].update(obs.tobytes())
+        obs_rows.append(obs.astype(np.float64).sum(axis=0))
         rewards.append(reward)
     digests["reward"].update(np.asarray(rewards, np.float64).tobytes())
     rec = env.core.record
@@ -73,12 +80,16 @@ def fingerprint(config: dict) -> dict:
                    for name, a in arrays.items()},
     }
     out["sha256"].update({k_: d.hexdigest() for k_, d in digests.items()})
+    out["float_sums"] = {name: float_summary(arrays[name])
+                         for name in ("node_v_pu", "t_air_c", "residential_kw", "hvac_kw")}
+    out["float_sums"]["reward"] = float_summary(np.asarray(rewards, np.float64))
+    out["float_sums"]["obs_sum_over_homes"] = float_summary(np.asarray(obs_rows))
     return out
 
 
 def main() -> int:
     data = {"comment": "written by tests/_env_fingerprint.py; see its docstring",
-            "configs": CONFIGS,
+            "versions": versions(), "configs": CONFIGS,
             "fingerprints": {name: fingerprint(cfg) for name, cfg in CONFIGS.items()}}
     FIXTURE.write_text(json.dumps(data, indent=0) + "\n", encoding="utf-8")
     print(f"wrote {FIXTURE}")

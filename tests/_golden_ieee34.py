@@ -10,11 +10,15 @@ default day:
 * ``window``: 120 minutes from 10:00 (PV rising, taps moving), compared by the quick test.
 
 ``python tests/_golden_ieee34.py ieee123`` writes ``tests/data/golden_ieee123.json`` the same way
-(stored from aacd142, the commit that added the IEEE 123 ids).
+(stored from aacd142, the commit that added the IEEE 123 ids), and ``python tests/_golden_ieee34.py
+v0`` writes ``tests/data/golden_v0.json`` for the v0 ids (v0's metrics; tests/test_env_versions.py).
 
-Each run stores the full ``env.metrics()`` dict and a fingerprint: per-minute tap totals and
-SHA-256 digests of the per-minute taps, node voltages, indoor temperatures, AC states,
-residential kW, observations and rewards.
+Each run stores the full ``env.metrics()`` dict and a fingerprint: per-minute tap totals,
+SHA-256 digests of the per-minute taps and AC states (integers, compared exactly), and the
+per-minute and per-column sums of the node voltages, indoor temperatures, residential kW,
+observations (summed over homes) and rewards (floats, compared within ``tests/_golden.RTOL``);
+the float arrays' digests are kept for information (bit-identity holds only within one
+environment) with the library versions that wrote them.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from _golden import float_summary, sha256, versions
 
 def fixture_path(feeder: str = "ieee34") -> Path:
     """The stored results of the ids of `feeder` (``tests/data/golden_<feeder>.json``)."""
@@ -72,32 +78,41 @@ def run(env_id: str, run_name: str) -> dict:
     agent = DeadbandAgent(base.agent_metadata())
     obs, _ = env.reset(seed=SEED)
     obs_digest = hashlib.sha256(obs.tobytes())
+    obs_rows = [obs.astype(np.float64).sum(axis=0)]
     rewards = []
     truncated = False
     while not truncated:
         obs, reward, _, truncated, info = env.step(agent.act_array(obs))
         obs_digest.update(obs.tobytes())
+        obs_rows.append(obs.astype(np.float64).sum(axis=0))
         rewards.append(reward)
     core = base.core
     rec, k = core.record, core.steps_done
     arrays = {"tap_positions": rec.tap_positions[:k + 1], "node_v_pu": rec.node_v_pu[:k],
               "t_air_c": rec.t_air_c[:k], "ac_on": rec.ac_on[:k],
               "residential_kw": rec.residential_kw[:k], "reward": np.asarray(rewards, np.float64)}
-    sha = {name: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest() for name, a in arrays.items()}
+    sha = {name: sha256(a) for name, a in arrays.items()}
     sha["obs"] = obs_digest.hexdigest()
+    floats = {name: float_summary(arrays[name]) for name in ("node_v_pu", "t_air_c", "residential_kw", "reward")}
+    floats["obs_sum_over_homes"] = float_summary(np.asarray(obs_rows))
     metrics = json.loads(json.dumps(info["metrics"]))
     env.close()
     return {"steps": k, "metrics": metrics,
-            "tap_total_per_minute": rec.tap_positions[1:k + 1].sum(axis=1).tolist(), "sha256": sha}
+            "tap_total_per_minute": rec.tap_positions[1:k + 1].sum(axis=1).tolist(), "sha256": sha,
+            "float_sums": floats}
 
 
 def main(argv: list[str]) -> int:
-    """``python tests/_golden_ieee34.py [FEEDER] [OUT]``: the fixture of FEEDER (ieee34)."""
+    """``python tests/_golden_ieee34.py [FEEDER] [OUT]``: the fixture of FEEDER (ieee34), or
+    with FEEDER ``v0`` of the out-of-date v0 ids (``tests/data/golden_v0.json``)."""
     feeder = argv[0] if argv else "ieee34"
     out = Path(argv[1]) if len(argv) > 1 else fixture_path(feeder)
-    ids = feeder_ids(feeder)
+    if feeder == "v0":
+        from gridhvac_env.scenarios import LEGACY_ENV_IDS as ids
+    else:
+        ids = feeder_ids(feeder)
     data = {"comment": "written by tests/_golden_ieee34.py; see its docstring",
-            "seed": SEED, "runs": RUNS, "env_ids": list(ids),
+            "versions": versions(), "seed": SEED, "runs": RUNS, "env_ids": list(ids),
             "results": {run_name: {env_id: run(env_id, run_name) for env_id in ids} for run_name in RUNS}}
     out.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n", encoding="utf-8")
     print(f"wrote {out} ({len(ids)} ids)")

@@ -2,8 +2,10 @@
 
 `python tests/feeder_golden.py` writes ``tests/data/feeder_golden_ieee34.npz`` and
 ``tests/data/feeder_validate_ieee34.json``; ``tests/test_feeder_golden.py`` compares the
-present code against them bit for bit. Rewrite them only for an intended change of dynamics
-(which also bumps the env ids).
+present code against them: names, masks and taps exactly, float arrays by their per-row and
+per-column sums within ``tests/_golden.RTOL`` (the sha256 digests stay for information:
+bit-identity holds only within one environment). Rewrite them only for an intended change of
+dynamics (which also bumps the env ids).
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+from _golden import float_summary
 
 DATA = Path(__file__).resolve().parent / "data"
 GOLDEN_NPZ = DATA / "feeder_golden_ieee34.npz"
@@ -63,6 +67,17 @@ def fingerprints(arrays: dict[str, np.ndarray]) -> dict[str, str]:
     return {k: digest(v) for k, v in arrays.items() if v.dtype.kind != "U"}
 
 
+def float_sums(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``rows:<key>`` and ``cols:<key>`` sums of every float array (see tests/_golden.py)."""
+    out = {}
+    for k, v in arrays.items():
+        if v.dtype.kind == "f":
+            summary = float_summary(v)
+            out[f"rows:{k}"] = np.asarray(summary["row_sums"])
+            out[f"cols:{k}"] = np.asarray(summary["col_sums"])
+    return out
+
+
 def write() -> None:
     from gridhvac_env.feeder_validate import validate
 
@@ -72,7 +87,7 @@ def write() -> None:
                                       "capacitor_names", "customer_node_mask", "node_bus_index")},
             "day_v_pu_hourly": arrays["day_v_pu"][::60], "env_v_pu_every10": arrays["env_v_pu"][::10]}
     sha = fingerprints(arrays)
-    np.savez_compressed(GOLDEN_NPZ, **keep, sha_keys=np.array(list(sha)), sha_values=np.array(list(sha.values())))
+    np.savez_compressed(GOLDEN_NPZ, **keep, **float_sums(arrays), sha_keys=np.array(list(sha)), sha_values=np.array(list(sha.values())))
     GOLDEN_VALIDATE.write_text(json.dumps(validate("ieee34"), indent=1, sort_keys=True) + "\n")
     print(f"wrote {GOLDEN_NPZ.name} ({GOLDEN_NPZ.stat().st_size} bytes) and {GOLDEN_VALIDATE.name}")
 

@@ -62,6 +62,8 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
                          f"the episode has {k}")
     rec, f, t = core.record, core.feeder, core.tables
     minutes = rec.minute[:k]
+    if getattr(core, "metrics_version", 1) == 0:
+        return _episode_metrics_v0(core, k)
     return {**gm.episode_metrics(
         voltages_pu=rec.node_v_pu[:k],
         node_bus_index=f.node_bus_index,
@@ -84,6 +86,21 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
         home_load_index=core.load_index,
         step_minutes=STEP_MINUTES,
     ), "data_options": core.data_options}
+
+
+def _episode_metrics_v0(core: CoSimulation, k: int) -> dict[str, Any]:
+    """The v0 ids' metrics of the first `k` minutes (:mod:`gridhvac_env.metrics_v0`)."""
+    from gridhvac_env import metrics_v0
+
+    rec, f, t = core.record, core.feeder, core.tables
+    return metrics_v0.episode_metrics_v0(
+        voltages_pu=rec.node_v_pu[:k], node_bus_index=f.node_bus_index, bus_names=f.bus_names,
+        customer_node_mask=metrics_v0.customer_node_mask_v0(f.node_names, f.source_held_buses[0]),
+        tap_positions=rec.tap_positions[1:k + 1], regulator_names=f.regulator_names,
+        residential_kw=rec.residential_kw[:k], pv_kw=core.data.pv_kw[rec.minute[:k]],
+        pv_load_index=t.pv_load_index, load_names=t.load_names, initial_taps=rec.tap_positions[0],
+        t_air_c=rec.t_air_c[:k], comfort_low_c=core.comfort_low_c, comfort_high_c=core.comfort_high_c,
+        home_weight=core.weight, hvac_kw=rec.hvac_kw[:k], step_minutes=STEP_MINUTES)
 
 
 def sample_home_index(core: CoSimulation) -> np.ndarray:
