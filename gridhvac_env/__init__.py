@@ -10,9 +10,18 @@ co-simulation from a scenario row (docs/extending.md).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from gridhvac_env._version import __version__
+
+# The design's top-level folders (feeders, agents, baselines, leaderboard) are installed as
+# gridhvac_env.<folder> (pyproject's package-dir). In a source checkout that mapping is not
+# there, so Python started in the clone's root, which finds this folder before the installed
+# package, would not see them: the checkout's root joins this package's path instead.
+_CHECKOUT = Path(__file__).resolve().parent.parent
+if (_CHECKOUT / "pyproject.toml").is_file() and (_CHECKOUT / "feeders" / "__init__.py").is_file():
+    __path__.append(str(_CHECKOUT))  # type: ignore[name-defined]  # noqa: F821
 
 
 def parallel_env(**kwargs: Any):

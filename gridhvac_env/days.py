@@ -38,6 +38,13 @@ TRAINING_DAYS: tuple[str, ...] = (
     "08-20", "08-21", "08-22", "08-23", "08-25", "08-26", "08-28", "08-29", "08-30", "08-31",
 )
 """The 40 summer days DPC training data are generated from."""
+HOME_FIT_DAYS: tuple[str, ...] = ("07-11", "07-12", "07-13")
+"""Default fit days of ``gridhvac homes validate``: the three hottest-in-a-row DPC training days
+(33-36 °C), so the AC of every OCHRE home runs (on cooler days the heavy OCHRE houses barely
+need it)."""
+HOME_TEST_DAYS: tuple[str, ...] = (DEFAULT_DAY, "08-06")
+"""Default test days of ``gridhvac homes validate``: the paper's July day and an August
+evaluation day (both 32 °C)."""
 
 ALL_DAYS: tuple[str, ...] = tuple(
     f"{m:02d}-{d:02d}" for m in (7, 8) for d in range(1, 32)

@@ -33,15 +33,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.days import DEFAULT_DAY, parse_day
+from gridhvac_env.days import DEFAULT_DAY, HOME_FIT_DAYS as FIT_DAYS, HOME_TEST_DAYS as TEST_DAYS, parse_day  # noqa: F401
 from gridhvac_env.homes import HomeParams, HomeThermalModel, archetype_params, capacity_multiplier, eir_multiplier, load_archetypes
 from gridhvac_env.thermostat import CompressorLockout, deadband_request, random_setpoint_schedule
 
-FIT_DAYS: tuple[str, ...] = ("07-11", "07-12", "07-13")
-"""Default fit days: the three hottest-in-a-row DPC training days (33-36 °C), so the AC of every
-OCHRE home runs (on cooler days the heavy OCHRE houses barely need it)."""
-TEST_DAYS: tuple[str, ...] = (DEFAULT_DAY, "08-06")
-"""Default test days: the paper's July day and an August evaluation day (both 32 °C)."""
 FIT_FIELDS: tuple[str, ...] = ("ua_w_k", "air_capacitance_j_k", "mass_capacitance_j_k",
                                "air_mass_conductance_w_k", "solar_aperture_m2", "ac_capacity_w")
 """ETP parameters fitted (as log-factors on the prior); the AC electric side is fitted linearly."""

@@ -20,17 +20,18 @@ import argparse
 import os
 import time
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.feeder import Feeder
-from gridhvac_env.feeder_day import clear_sky_pv_per_kw, residential_shape
-from gridhvac_env.torchfeeder.batched import BatchedFeeder
-from gridhvac_env.torchfeeder.network import extract_network
+
+if TYPE_CHECKING:
+    from gridhvac_env.feeder import Feeder
 
 TARGET_RATIO_1024 = 20.0
-_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+_DTYPES = ("float32", "float64")
+"""Feeder dtypes by name (torch's; torch is imported when a benchmark runs, not to parse its arguments)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,6 +70,8 @@ def env_rates(args: argparse.Namespace, sizes: list[int], threads: list[int], dt
               compile_too: bool) -> tuple[dict, list[tuple[float, float]]]:
     """Per variant: the batched env's wall and CPU seconds per batch size, each next to an
     OpenDSS env episode on the same window; and every OpenDSS timing."""
+    import torch
+
     from gridhvac_env.agents.deadband import DeadbandAgent
     from gridhvac_env.envs.batched import BatchedGridHVACVectorEnv
     from gridhvac_env.envs.gym import GridHVACEnv
@@ -107,6 +110,8 @@ def batched_inputs(feeder: Feeder, batch: int, steps: int, start_minute: int, se
     """(steps, batch, n_res) residential kW and (steps, batch, n_pv) PV kW: the smooth day of
     `feeder_day` (residential shape, clear-sky PV) with a seeded per-feeder, per-load scale and
     5 % minute-to-minute noise (the diversity of real homes, which moves the regulators)."""
+    from gridhvac_env.feeder_day import clear_sky_pv_per_kw, residential_shape
+
     rng = np.random.default_rng(seed)
     t = feeder.tables
     minutes = start_minute + np.arange(steps)
@@ -132,6 +137,12 @@ def _time_feeder(feeder, res, pv, start_minute: int) -> tuple[float, float]:
 def feeder_rates(args: argparse.Namespace, sizes: list[int], threads: list[int], dtypes: list[str],
                  compile_too: bool) -> tuple[dict, list[tuple[float, float]]]:
     """As :func:`env_rates` for the feeders alone on `batched_inputs`."""
+    import torch
+
+    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.torchfeeder.batched import BatchedFeeder
+    from gridhvac_env.torchfeeder.network import extract_network
+
     steps, start = args.steps, args.start_minute
     feeder = Feeder()
     network = extract_network(feeder)
@@ -144,7 +155,7 @@ def feeder_rates(args: argparse.Namespace, sizes: list[int], threads: list[int],
             key = f"{dname}{'+compile' if compiled else ''}/threads={n_threads}"
             row: dict[str, dict] = {"wall_s": {}, "cpu_s": {}, "dss_wall_s": {}, "dss_cpu_s": {}}
             for b in sizes:
-                bf = BatchedFeeder(network=network, batch_size=b, dtype=_DTYPES[dname], compile=compiled)
+                bf = BatchedFeeder(network=network, batch_size=b, dtype=getattr(torch, dname), compile=compiled)
                 res = torch.as_tensor(res_all[:, :b], dtype=bf.dtype)
                 pv = torch.as_tensor(pv_all[:, :b], dtype=bf.dtype)
                 if compiled:
@@ -173,6 +184,8 @@ def _table(results: dict, steps: int) -> dict:
 
 def run(args: argparse.Namespace) -> dict:
     """Env-steps/s of the batched env per batch size, thread count and dtype vs the OpenDSS env."""
+    import torch
+
     sizes = [int(b) for b in getattr(args, "batch_sizes", [1, 64, 1024])]
     threads = [int(t) for t in getattr(args, "threads", [1])]
     dtypes = list(getattr(args, "dtype", ["float32"]))

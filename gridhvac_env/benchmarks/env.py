@@ -26,10 +26,14 @@ from __future__ import annotations
 import argparse
 import time
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from gridhvac_env.benchmarks.feeder import BareOpenDSSLoop
 from gridhvac_env.constants import LAYOUTS
+
+if TYPE_CHECKING:
+    from gridhvac_env.benchmarks.feeder import BareOpenDSSLoop
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -84,6 +88,7 @@ def _solve_seconds(env, agent, bare: BareOpenDSSLoop, seed: int) -> tuple[list[f
 
 def run(args: argparse.Namespace) -> dict:
     from gridhvac_env.agents.deadband import DeadbandAgent
+    from gridhvac_env.benchmarks.feeder import BareOpenDSSLoop
     from gridhvac_env.envs.gym import GridHVACEnv
 
     repeats = int(getattr(args, "repeats", 3))

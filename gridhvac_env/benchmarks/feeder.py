@@ -14,13 +14,14 @@ from __future__ import annotations
 import argparse
 import time
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.feeder import Feeder, _Batch
-from gridhvac_env.feeder_build import circuit_commands
-from gridhvac_env.feeder_day import day_profiles
+
+if TYPE_CHECKING:   # dss-python and the feeder load when a benchmark runs, not to parse its arguments
+    from gridhvac_env.feeder import Feeder
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,6 +45,11 @@ class BareOpenDSSLoop:
     """
 
     def __init__(self, feeder: Feeder):
+        from dss import DSS as _DSS_PRIME
+
+        from gridhvac_env.feeder import _Batch
+        from gridhvac_env.feeder_build import circuit_commands
+
         self.ctx = _DSS_PRIME.NewContext()
         self.ctx.Text.Commands(circuit_commands(feeder.spec, modified=True))
         self.circuit = self.ctx.ActiveCircuit
@@ -133,6 +139,9 @@ def _feeder_run(feeder: Feeder, res: np.ndarray, pv: np.ndarray) -> tuple[float,
 
 def run(args: argparse.Namespace) -> dict:
     """Median per-step microseconds of both loops and their ratio."""
+    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.feeder_day import day_profiles
+
     steps, repeats = int(getattr(args, "steps", STEPS_PER_DAY)), int(getattr(args, "repeats", 5))
     if repeats < 1:
         raise ValueError("repeats must be >= 1")

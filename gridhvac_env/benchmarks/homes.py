@@ -8,9 +8,6 @@ import time
 
 import numpy as np
 
-from gridhvac_env.homes import HomeThermalModel, archetype_params
-from gridhvac_env.thermostat import CompressorLockout, deadband_request
-from gridhvac_env.weather import day_weather
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,6 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_once(n: int, steps: int, wx) -> float:
+    from gridhvac_env.homes import HomeThermalModel, archetype_params
+    from gridhvac_env.thermostat import CompressorLockout, deadband_request
+
     rng = np.random.default_rng(0)
     model = HomeThermalModel(archetype_params(rng.integers(0, 18, size=n)))
     lock = CompressorLockout()
@@ -46,6 +46,8 @@ def run(args: argparse.Namespace) -> dict:
     repeats = int(getattr(args, "repeats", 3))
     if steps < 1 or steps > 1440 or repeats < 1 or min(sizes) < 1:
         raise ValueError("need 1 <= steps <= 1440, repeats >= 1 and homes >= 1")
+    from gridhvac_env.weather import day_weather
+
     wx = day_weather()
     rates, step_us = {}, {}
     for n in sizes:

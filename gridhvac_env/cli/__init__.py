@@ -9,7 +9,8 @@ subclass) with a message naming the cause, or ``FileNotFoundError`` / ``FileExis
 :func:`main` prints it as the single line ``gridhvac: error: MESSAGE`` on stderr and returns
 2, without a traceback. ``--debug`` (anywhere on the line) or ``GRIDHVAC_DEBUG=1`` lets the
 exception propagate with its traceback. Argument errors found by argparse get the same
-one-line form. Anything else (a bug, an OpenDSS failure) keeps its traceback.
+one-line form. A feature whose optional extra is not installed (torch for training and the
+batched feeder, ray, ochre, ...) is one line naming the extra (:mod:`gridhvac_env.extras`). Anything else (a bug, an OpenDSS failure) keeps its traceback.
 """
 
 from __future__ import annotations
@@ -49,7 +50,9 @@ class _Parser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line, ``gridhvac: error: ...``, exit 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(EXIT_USER_ERROR, f"gridhvac: error: {self.prog}: {_one_line(message)} "
+        command = self.prog.removeprefix("gridhvac").strip()    # "simulate", "leaderboard verify", ...
+        where = f"{command}: " if command else ""
+        self.exit(EXIT_USER_ERROR, f"gridhvac: error: {where}{_one_line(message)} "
                                    f"(see '{self.prog} --help')\n")
 
 
@@ -143,6 +146,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         print(f"gridhvac: error: {_error_message(exc)}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except ModuleNotFoundError as exc:
+        from gridhvac_env.extras import EXTRA_OF_MODULE, missing_extra_message
+
+        top = (exc.name or "").split(".")[0]
+        if debug or top not in EXTRA_OF_MODULE:
+            raise
+        message = str(exc) if "extra" in str(exc) else missing_extra_message(top, f"gridhvac {args.command}")
+        print(f"gridhvac: error: {_one_line(message)}", file=sys.stderr)
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         if debug:

@@ -56,7 +56,7 @@ BACKENDS = ("ochre",)
 
 
 def _register_validate(hsub: argparse._SubParsersAction) -> None:
-    from gridhvac_env.homes_validate import FIT_DAYS, TEST_DAYS
+    from gridhvac_env.days import HOME_FIT_DAYS as FIT_DAYS, HOME_TEST_DAYS as TEST_DAYS
 
     v = hsub.add_parser(
         "validate", help="fit the ETP to OCHRE's homes and compare them under the same thermostat schedule",

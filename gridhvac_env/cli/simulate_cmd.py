@@ -8,7 +8,7 @@ from pathlib import Path
 
 from gridhvac_env.agents.registry import BUILTIN_AGENTS
 from gridhvac_env.rewards import DEFAULT_REWARD, REWARDS
-from gridhvac_env.scenarios import DEFAULT_ENV_ID, ENV_IDS, get_variant
+from gridhvac_env.scenarios import DEFAULT_ENV_ID, ENV_IDS, MAKEABLE_ENV_IDS, get_variant
 
 TIMESERIES_FORMATS = ("csv", "parquet")
 
@@ -30,8 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:
             f"scenario ({DEFAULT_ENV_ID}) under deadband thermostats on 07-15."
         ),
     )
-    p.add_argument("--env", default=DEFAULT_ENV_ID, choices=ENV_IDS,
-                   help=f"registered env id (default: {DEFAULT_ENV_ID})")
+    p.add_argument("--env", default=DEFAULT_ENV_ID, choices=MAKEABLE_ENV_IDS, metavar="ENV_ID",
+                   help=f"registered env id: {', '.join(ENV_IDS)}; the out-of-date v0 ids "
+                        f"({', '.join(i for i in MAKEABLE_ENV_IDS if i not in ENV_IDS)}) give "
+                        f"v0's metrics (default: {DEFAULT_ENV_ID})")
     p.add_argument("--agent", default="deadband",
                    help=f"controller: a built-in one ({', '.join(BUILTIN_AGENTS)}; deadband when "
                         "omitted) or 'package.module:Class'")
