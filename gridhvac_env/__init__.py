@@ -10,6 +10,8 @@ co-simulation from a scenario row (docs/extending.md).
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +20,25 @@ from gridhvac_env._version import __version__
 # The design's top-level folders (feeders, agents, baselines, leaderboard) are installed as
 # gridhvac_env.<folder> (pyproject's package-dir). In a source checkout that mapping is not
 # there, so Python started in the clone's root, which finds this folder before the installed
-# package, would not see them: the checkout's root joins this package's path instead.
+# package, would not see them: a finder maps those four names to the checkout's folders.
+_FOLDERS: tuple[str, ...] = ("feeders", "agents", "baselines", "leaderboard")
 _CHECKOUT = Path(__file__).resolve().parent.parent
-if (_CHECKOUT / "pyproject.toml").is_file() and (_CHECKOUT / "feeders" / "__init__.py").is_file():
-    __path__.append(str(_CHECKOUT))  # type: ignore[name-defined]  # noqa: F821
+
+
+class _CheckoutFolders:
+    """``gridhvac_env.<folder>`` -> ``<checkout>/<folder>`` for the four folders above."""
+
+    def find_spec(self, name: str, path: Any = None, target: Any = None):
+        head, _, tail = name.partition(".")
+        if head != __name__ or tail not in _FOLDERS:
+            return None
+        init = _CHECKOUT / tail / "__init__.py"
+        return importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(init.parent)])
+
+
+if (not (Path(__file__).parent / "feeders").is_dir() and (_CHECKOUT / "pyproject.toml").is_file()
+        and all((_CHECKOUT / f / "__init__.py").is_file() for f in _FOLDERS)):
+    sys.meta_path.append(_CheckoutFolders())
 
 
 def parallel_env(**kwargs: Any):

@@ -7,6 +7,7 @@ import argparse
 import time
 
 from gridhvac_env.cli.runner_args import add_runner_arguments, runner_from_args
+from gridhvac_env.provenance import library_versions
 from gridhvac_env.days import DEFAULT_DAY, PAIRED_EVALUATION_DAYS
 from gridhvac_env.evaluation import BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, REFERENCE_AGENTS
 from gridhvac_env.scenarios import LAYOUTS
@@ -103,6 +104,7 @@ def _run(args: argparse.Namespace) -> int:
             "fast": bool(args.fast), "start_minute": args.start_minute, "episode_minutes": args.minutes, "cells_per_env": n_cells,
             "reward": cells[0].reward, "wall_time_s": round(time.perf_counter() - t0, 1),
             "runner": {"mode": runner.mode, "address": runner.ray},
+            "versions": library_versions(),
         }
         note = (" (--fast: one day, one home seed: no confidence interval)" if args.fast
                 else f" = {len(days)} day(s) x {len(home_seeds)} home seed(s)")

@@ -94,6 +94,7 @@ def simulate_from_args(args: argparse.Namespace) -> int:
     from gridhvac_env.evaluation import run_cell
     from gridhvac_env.outputs import OutputClaim, json_text
     from gridhvac_env.plots import save_figures
+    from gridhvac_env.provenance import library_versions
 
     cell = check_args(args)
     out = Path(args.out) if args.out else default_out_dir(args.env, args.agent)
@@ -104,7 +105,7 @@ def simulate_from_args(args: argparse.Namespace) -> int:
         metrics, ts = result["metrics"], result["timeseries"]
         facts = dict(result["run"])
         run = {"env": facts.pop("env_id"), **facts, "wall_seconds": round(result["wall_time_s"], 3),
-               "timeseries_attrs": ts.attrs}
+               "versions": library_versions(), "timeseries_attrs": ts.attrs}
         names = ["metrics.json", "run.json", f"timeseries.{args.timeseries_format}"]
         with claim as tmp:
             (tmp / "metrics.json").write_text(json_text(metrics))
