@@ -1,10 +1,61 @@
-"""Shared test helpers."""
+"""Shared test helpers, and the skips of a venv without an optional extra.
+
+A test module that cannot be imported because an optional extra's module is missing (torch
+or Stable-Baselines3 of ``learn``, ray, ...) is skipped whole with the extra's name as the
+reason, and so is a test that fails on such a missing module at run time: ``pip install
+gridhvac-env pytest`` then runs the core's tests and skips the rest. The default test install
+(``.[test]``) has ``learn`` and ``parquet``, so nothing is skipped for them there.
+"""
 
 from __future__ import annotations
 
+import importlib.util
 import re
 
 import pytest
+
+from gridhvac_env.extras import EXTRA_OF_MODULE
+
+
+def _missing_extra(exc: BaseException | None) -> str | None:
+    """The skip reason if `exc` is an import of an optional extra's module that is not installed."""
+    while exc is not None:
+        if isinstance(exc, ModuleNotFoundError):
+            top = (exc.name or "").split(".")[0]
+            if top in EXTRA_OF_MODULE and importlib.util.find_spec(top) is None:
+                return f"needs the '{EXTRA_OF_MODULE[top]}' extra ({top} is not installed)"
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+class _ExtraAwareModule(pytest.Module):
+    """A test module that is skipped, not an error, when an extra it imports is missing."""
+
+    def _getobj(self):
+        try:
+            return super()._getobj()
+        except self.CollectError as exc:
+            text = str(exc)
+            for top, extra in EXTRA_OF_MODULE.items():
+                if importlib.util.find_spec(top) is None and re.search(rf"\b{top}\b", text):
+                    raise pytest.skip.Exception(f"needs the '{extra}' extra ({top} is not installed)",
+                                                allow_module_level=True) from None
+            raise
+
+
+def pytest_pycollect_makemodule(module_path, parent):
+    return _ExtraAwareModule.from_parent(parent, path=module_path)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item):
+    try:
+        return (yield)
+    except Exception as exc:
+        reason = _missing_extra(exc)
+        if reason is None:
+            raise
+        pytest.skip(reason)
 
 
 @pytest.fixture

@@ -100,7 +100,8 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
       ``home_model`` option; the IEEE 34 ids unchanged bit for bit (tests/test_golden_ieee34.py).
     * v1: customer-node violations exclude the substation bus (800); the data options;
       ``GridHVAC-Spread-v1``; actions checked by value; failed resets leave nothing half-done.
-    * v0: initial release (removed: ``gym.make("...-v0")`` names the v1 id).
+    * v0: initial release; still made, with v0's metrics (:mod:`gridhvac_env.metrics_v0`)
+      and Gymnasium's out-of-date warning naming v1.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
