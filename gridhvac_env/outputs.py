@@ -17,6 +17,10 @@
 
 An existing *empty* folder counts as free (``mkdir out`` then ``--out out`` works).
 
+A full disk or quota (``OSError`` ENOSPC / EDQUOT) anywhere in these steps, or in the body of
+the ``with`` block, removes the temporary sibling and the lock and is raised as
+:class:`OutputSpaceError`, a ``ValueError`` the CLI reports in one line (exit 2).
+
 Use it as a context manager: ``with OutputClaim(out, overwrite=...) as tmp: write into tmp``.
 """
 
@@ -34,6 +38,26 @@ from typing import Any
 import numpy as np
 
 KINDS: tuple[str, ...] = ("dir", "file")
+
+NO_SPACE_ERRNOS: frozenset[int] = frozenset(
+    e for e in (errno.ENOSPC, getattr(errno, "EDQUOT", None)) if e is not None)
+"""errno values of a full disk or an exhausted quota."""
+
+
+class OutputSpaceError(ValueError):
+    """The disk (or quota) of an output filled up; nothing was written (see module docstring)."""
+
+
+def is_no_space(exc: BaseException) -> bool:
+    """Whether `exc` is an OSError of a full disk or an exhausted quota."""
+    return isinstance(exc, OSError) and exc.errno in NO_SPACE_ERRNOS
+
+
+def no_space_error(exc: OSError, target: Path) -> OutputSpaceError:
+    """The one-line user error for `exc` (a full disk) while writing `target`."""
+    where = f" ({exc.filename})" if exc.filename else ""
+    return OutputSpaceError(f"no space left writing {target}{where}: {exc.strerror or exc}; "
+                            "nothing was written: free some space or choose another --out")
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -87,8 +111,12 @@ class OutputClaim:
             fd = os.open(self.lock_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
             return False
-        with os.fdopen(fd, "w") as f:
-            f.write(f"{os.getpid()}\n")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()}\n")
+        except BaseException:
+            self.lock_path.unlink(missing_ok=True)          # no empty lock left behind
+            raise
         return True
 
     def _holder(self) -> int | None:
@@ -101,6 +129,14 @@ class OutputClaim:
 
     def claim(self) -> OutputClaim:
         """Take the lock and check the target (module docstring, step 1); ValueError if refused."""
+        try:
+            return self._claim()
+        except OSError as exc:
+            if is_no_space(exc):
+                raise no_space_error(exc, self.path) from exc
+            raise
+
+    def _claim(self) -> OutputClaim:
         if self._locked:
             return self
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -164,6 +200,15 @@ class OutputClaim:
 
     def begin(self) -> Path:
         """Claim (if not yet) and create the temporary sibling; returns its path."""
+        try:
+            return self._begin()
+        except OSError as exc:
+            if is_no_space(exc):
+                self.abort()
+                raise no_space_error(exc, self.path) from exc
+            raise
+
+    def _begin(self) -> Path:
         self.claim()
         if self.tmp is None:
             prefix = self._prefix(os.getpid())
@@ -183,6 +228,17 @@ class OutputClaim:
         if self.tmp is None:
             raise RuntimeError("commit() before begin()")
         try:
+            self._commit()
+        except OSError as exc:
+            self.abort()        # the target is still the old result (or none)
+            if is_no_space(exc):
+                raise no_space_error(exc, self.path) from exc
+            raise
+        return self.path
+
+    def _commit(self) -> None:
+        assert self.tmp is not None
+        try:
             if self.kind == "file":
                 _fsync_file(self.tmp)
                 os.replace(self.tmp, self.path)
@@ -195,13 +251,17 @@ class OutputClaim:
                     old = self.path.parent / f".{self.path.name}.old-{os.getpid()}"
                     _remove(old)
                     os.rename(self.path, old)
-                os.rename(self.tmp, self.path)
+                try:
+                    os.rename(self.tmp, self.path)
+                except BaseException:
+                    if old is not None:
+                        os.rename(old, self.path)            # the old result back in place
+                    raise
                 if old is not None:
                     _remove(old)
             self.tmp = None
         finally:
             self.release()
-        return self.path
 
     def abort(self) -> None:
         """Remove the temporary sibling and release the lock (the target is untouched)."""
@@ -222,6 +282,8 @@ class OutputClaim:
             self.commit()
         else:
             self.abort()
+            if exc is not None and is_no_space(exc):
+                raise no_space_error(exc, self.path) from exc
 
 
 def _remove(p: Path) -> None:

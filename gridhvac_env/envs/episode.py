@@ -31,14 +31,28 @@ column                       meaning
 before the first step), ``comfort_low_c`` / ``comfort_high_c`` / ``home_weight`` of the
 homes in the columns (dicts by agent), ``initial_ac_on`` (their AC state at reset, 0/1),
 ``home_load`` (their load), ``load_homes`` (represented homes of each load), ``load_bus``
-(load -> bus), ``source_held_buses`` (buses the source holds, not customer nodes), ``day``,
-``scenario``, ``layout``, ``data_options``, ``feeder`` (its name) and ``panel_load`` (the
-residential load of the feeder's panel figure, ``FeederSpec.panel_load``). Every metric can be recomputed from the
-frame (``homes="all"``) with :func:`gridhvac_env.metrics.episode_metrics` (tested).
+(load -> bus), ``pv_load`` (PV system -> load), ``source_held_buses`` (buses the source holds)
+and ``no_customer_buses`` (other buses no customer sees; neither has customer nodes),
+``homes`` (``"sample"`` or ``"all"``), ``day``, ``scenario``, ``layout``, ``data_options``,
+``feeder`` (its name) and ``panel_load`` (the residential load of the feeder's panel figure,
+``FeederSpec.panel_load``).
+
+Written files (:func:`write_timeseries`, read back by :func:`read_timeseries`) hold every
+float64 value exactly: CSV with the shortest text that parses back to the same bits (pandas'
+``float_format=None``), parquet (pyarrow) binary, with ``attrs`` in its metadata (a CSV's
+``attrs`` are in the ``timeseries_attrs`` of the ``run.json`` beside it).
+:func:`metrics_of_timeseries` recomputes the metrics from a frame alone, through
+:func:`gridhvac_env.metrics.episode_metrics`: with ``homes="all"`` every key equals the env's
+bit for bit (tested, also after a write and a read); with the sampled homes only the comfort
+and HVAC keys come from the aggregate columns instead (the same sums in another order: equal
+to ~1e-12 relative, not bit for bit).
 """
 
 from __future__ import annotations
 
+import importlib.util
+import json
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -49,6 +63,9 @@ from gridhvac_env.constants import STEP_MINUTES
 
 if TYPE_CHECKING:
     from gridhvac_env.core import CoSimulation
+
+TIMESERIES_FORMATS: tuple[str, ...] = ("csv", "parquet")
+"""File formats of :func:`write_timeseries` (the file suffix names the format)."""
 
 MIN_STEPS_FOR_METRICS = 2
 """VFI compares consecutive minutes: metrics need at least two simulated minutes."""
@@ -142,8 +159,11 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "data_options": core.data_options,
         "feeder": f.name,
         "panel_load": f.spec.panel_load,
+        "homes": homes,
         "load_bus": dict(zip(t.load_names, t.load_bus)),
+        "pv_load": dict(zip(t.pv_names, [t.load_names[i] for i in t.pv_load_index])),
         "source_held_buses": list(f.source_held_buses),
+        "no_customer_buses": list(f.spec.no_customer_buses),
         "initial_taps": dict(zip(f.regulator_names, rec.tap_positions[0].tolist())),
         "comfort_low_c": dict(zip(names, core.comfort_low_c[idx].tolist())),
         "comfort_high_c": dict(zip(names, core.comfort_high_c[idx].tolist())),
@@ -154,6 +174,116 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
                                                           minlength=core.n_loads).tolist())),
     })
     return frame
+
+
+def parquet_available() -> bool:
+    """Whether parquet files can be written and read here (pyarrow is importable)."""
+    return importlib.util.find_spec("pyarrow") is not None
+
+
+def write_timeseries(frame: pd.DataFrame, path: str | Path) -> Path:
+    """Write `frame` to `path` (``.csv`` or ``.parquet``) so that every value reads back
+    exactly (module docstring); ValueError for another suffix or parquet without pyarrow."""
+    path = Path(path)
+    kind = path.suffix.lstrip(".")
+    if kind not in TIMESERIES_FORMATS:
+        raise ValueError(f"time-series file {path} must end in one of "
+                         f"{', '.join('.' + k for k in TIMESERIES_FORMATS)}")
+    if kind == "csv":
+        frame.to_csv(path, float_format=None)          # repr: shortest round-trip text
+    else:
+        if not parquet_available():
+            raise ValueError(f"writing {path.name} needs pyarrow (pip install pyarrow)")
+        out = frame.copy(deep=False)
+        out.attrs = json.loads(json.dumps(frame.attrs, default=_plain))   # JSON-able metadata
+        out.to_parquet(path, engine="pyarrow")
+    return path
+
+
+def read_timeseries(path: str | Path, attrs: dict[str, Any] | None = None) -> pd.DataFrame:
+    """A time series written by :func:`write_timeseries` (``gridhvac simulate``), values exact.
+
+    ``attrs``: the frame's attrs; by default a parquet file's own, and for a CSV the
+    ``timeseries_attrs`` of the ``run.json`` beside it (none if there is no such file).
+    """
+    path = Path(path)
+    if path.suffix == ".parquet":
+        if not parquet_available():
+            raise ValueError(f"reading {path.name} needs pyarrow (pip install pyarrow)")
+        frame = pd.read_parquet(path, engine="pyarrow")
+    elif path.suffix == ".csv":
+        # pandas 3's default parser is exact; older ones are exact only with "round_trip"
+        exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+        frame = pd.read_csv(path, index_col="minute", **exact)
+        run = path.with_name("run.json")
+        if attrs is None and run.is_file():
+            attrs = json.loads(run.read_text()).get("timeseries_attrs")
+    else:
+        raise ValueError(f"time-series file {path} must end in one of "
+                         f"{', '.join('.' + k for k in TIMESERIES_FORMATS)}")
+    if attrs is not None:
+        frame.attrs = dict(attrs)
+    return frame
+
+
+def metrics_of_timeseries(frame: pd.DataFrame) -> dict[str, Any]:
+    """The episode metrics recomputed from a time series and its ``attrs`` alone (module
+    docstring: exact with ``homes="all"``; comfort and HVAC keys from the aggregate columns
+    for sampled homes). KeyError names a missing attr."""
+    a = frame.attrs
+    nodes = list(columns(frame, "v_pu").columns)
+    bus_names = list(dict.fromkeys(n.split(".")[0] for n in nodes))      # as Feeder.bus_names
+    no_customer = set(a["source_held_buses"]) | set(a["no_customer_buses"])
+    load_names = list(columns(frame, "res_kw").columns)
+    pv = columns(frame, "pv_kw")
+    kwargs: dict[str, Any] = dict(
+        voltages_pu=columns(frame, "v_pu").to_numpy(),
+        node_bus_index=np.array([bus_names.index(n.split(".")[0]) for n in nodes]),
+        bus_names=bus_names,
+        customer_node_mask=np.array([n.split(".")[0] not in no_customer for n in nodes]),
+        tap_positions=columns(frame, "tap").to_numpy(),
+        regulator_names=list(columns(frame, "tap").columns),
+        residential_kw=columns(frame, "res_kw").to_numpy(),
+        pv_kw=pv.to_numpy(),
+        pv_load_index=np.array([load_names.index(a["pv_load"][p]) for p in pv.columns]),
+        load_names=load_names,
+        initial_taps=np.array([a["initial_taps"][r] for r in columns(frame, "tap").columns]),
+        step_minutes=STEP_MINUTES,
+    )
+    if a["homes"] == "all":
+        homes = list(columns(frame, "t_in_c").columns)
+        kwargs.update(
+            t_air_c=columns(frame, "t_in_c").to_numpy(),
+            comfort_low_c=np.array([a["comfort_low_c"][h] for h in homes]),
+            comfort_high_c=np.array([a["comfort_high_c"][h] for h in homes]),
+            home_weight=np.array([a["home_weight"][h] for h in homes]),
+            hvac_kw=columns(frame, "hvac_kw").to_numpy(),
+            ac_on=columns(frame, "ac_on").to_numpy().astype(bool),
+            initial_ac_on=np.array([a["initial_ac_on"][h] for h in homes], dtype=bool),
+            home_load_index=np.array([load_names.index(a["home_load"][h]) for h in homes]),
+        )
+        return {**gm.episode_metrics(**kwargs), "data_options": a["data_options"]}
+    out = gm.episode_metrics(**kwargs)
+    hours = STEP_MINUTES / 60.0
+    hot = float(frame["comfort_hot_c"].sum() * hours)
+    cold = float(frame["comfort_cold_c"].sum() * hours)
+    out.update(
+        comfort_hot_deg_h=hot, comfort_cold_deg_h=cold, comfort_violation_deg_h=hot + cold,
+        hvac_energy_kwh=float(frame["hvac_kw_total"].sum() * hours),
+        synchrony=gm.synchrony(columns(frame, "switching_homes")[load_names].to_numpy(),
+                               np.array([a["load_homes"][n] for n in load_names]),
+                               kwargs["residential_kw"], load_names),
+    )
+    return {**out, "data_options": a["data_options"]}
+
+
+def _plain(obj: Any) -> Any:
+    """numpy scalars and arrays as JSON types (for the parquet metadata)."""
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"{type(obj).__name__} is not JSON serializable")
 
 
 def columns(frame: pd.DataFrame, prefix: str) -> pd.DataFrame:
