@@ -23,7 +23,7 @@ def test_simulate_writes_metrics_timeseries_and_figures(tmp_path, capsys):
     out = tmp_path / "run"
     code = main(["simulate", "--env", "GridHVAC-NoSync-v1", "--agent", "deadband",
                  "--start-minute", "600", "--episode-minutes", "30", "--out", str(out),
-                 "--no-progress"])
+                 "--no-progress", "--json"])
     assert code == 0
     printed = json.loads(capsys.readouterr().out)
     metrics = json.loads((out / "metrics.json").read_text())
@@ -36,6 +36,74 @@ def test_simulate_writes_metrics_timeseries_and_figures(tmp_path, capsys):
         assert (out / name.format(panel_load="s890")).read_bytes()[:8] == PNG_MAGIC
     run = json.loads((out / "run.json").read_text())
     assert run["env"] == "GridHVAC-NoSync-v1" and run["agent"] == "deadband"
+    assert printed["files"]["timeseries"] == str(out / "timeseries.csv")
+
+
+def test_simulate_prints_a_short_summary_by_default(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--agent", "slotted", "--day", "07-12", "--home-seed", "3",
+                 "--start-minute", "600", "--episode-minutes", "20", "--out", str(out),
+                 "--no-progress", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    lines = text.strip().splitlines()
+    assert len(lines) <= 25
+    with pytest.raises(json.JSONDecodeError):
+        json.loads(text)
+    metrics = json.loads((out / "metrics.json").read_text())
+    v = metrics["violations"]
+    assert lines[0].startswith("slotted on GridHVAC-NoSync-v1, day 07-12, home seed 3")
+    assert f"ANSI node events     {v['count']}: over {v['over']['count']}, under {v['under']['count']}" in text
+    assert f"tap changes          {metrics['tap_changes_total']}" in text
+    for needle in ("VFI mean", "net energy", "comfort              hot", "cold", f"wrote {out}/"):
+        assert needle in text
+
+
+def _legend_boxes_outside_axes(fig) -> None:
+    """Every legend of `fig` (drawn) overlaps no axes' data area."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()                       # lays the figure out as savefig does
+    renderer = canvas.get_renderer()
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    assert legends
+    for leg in legends:
+        box = leg.get_window_extent(renderer)
+        for ax in fig.axes:
+            assert not box.overlaps(ax.get_window_extent(renderer)), (leg, ax)
+
+
+def test_figures_name_the_run_and_bus_voltages_are_a_band_with_the_worst_buses(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--start-minute", "600", "--episode-minutes", "60", "--out", str(out),
+                 "--no-progress", "--timeseries-format", "csv"]) == 0
+    capsys.readouterr()
+    from gridhvac_env.envs.episode import read_timeseries
+
+    ts = read_timeseries(out / "timeseries.csv")
+    run = json.loads((out / "run.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
+    label = plots.run_label(run)
+    assert label == "deadband · GridHVAC-NoSync-v1 · day 07-15 · home seed 0"
+    fig = plots.plot_bus_voltages(ts, label=label)
+    ax = fig.axes[0]
+    assert ax.get_title().endswith(label)
+    assert len(ax.get_lines()) <= 2 + 2 * 2          # median, no more than 2 worst buses a side
+    names = [t.get_text() for t in fig.legends[0].get_texts()]
+    worst = plots.worst_buses(plots.customer_voltages(ts))
+    assert any(n.startswith(f"bus {worst['under'][0][0]}") for n in names)
+    assert any(n.startswith(f"bus {worst['over'][0][0]}") for n in names)
+    # the worst under-voltage bus is the one with the episode's lowest customer voltage here
+    assert worst["under"][0][1] == metrics["violations"]["min_pu"]
+    _legend_boxes_outside_axes(fig)
+    two = {"base": metrics, "other": metrics}
+    for fig in (plots.plot_vfi_by_bus(metrics, label=label), plots.plot_tap_changes(two, label=label),
+                plots.plot_net_energy(metrics, label=label)):
+        assert fig.axes[0].get_title().endswith(label)
+    _legend_boxes_outside_axes(plots.plot_tap_changes(two))
+    panel = plots.plot_load_panel(ts, label=label)
+    assert panel.get_suptitle().endswith(label)
+    _legend_boxes_outside_axes(panel)
 
 
 def test_simulate_help_explains_and_defaults_are_the_nosync_deadband_day(capsys):
