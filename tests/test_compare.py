@@ -126,11 +126,13 @@ def test_compare_writes_paired_statistics_table_and_figures(tmp_path, capsys, cl
                 assert got[key]["ci95_pct"] == pytest.approx(want[key]["ci95_pct"], rel=1e-12)
             assert got["hvac_energy_kwh"]["n"] == 0 and got["hvac_energy_kwh"]["mean_diff"] > 0
         assert "deadband" in result["paired"]["dithered"][env_id]
-    printed = capsys.readouterr().out
-    assert f"== {SYNC}: mean over 4 cell(s)" in printed and "± 95 % CI" in printed
-    assert f"-- {SYNC}: paired change vs dithered ± 95 % CI --" in printed
-    assert f"ours  ({ON} vs dithered):" in printed
-    assert (out / "table.txt").read_text().strip() == printed.split("\nwrote ")[0].strip()
+    table = (out / "table.txt").read_text()
+    assert f"== {SYNC}: mean over 4 cell(s)" in table and "± 95 % CI" in table
+    assert f"-- {SYNC}: paired change vs dithered ± 95 % CI --" in table
+    assert f"ours  ({ON} vs dithered):" in table
+    summary = capsys.readouterr().out.split("\nwrote ")[0]          # stdout: the headline rows
+    assert len(summary.strip().splitlines()) <= 25 and f"== {SYNC}: mean over 4 cell(s)" in summary
+    assert "tap changes" in summary and "PV exported" not in summary and "vs dithered" not in summary
     figures = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert len(figures) == 18      # per scenario: 4 comparison figures, 2 envelopes, 3 S890 panels
     for kind in ("vfi_by_bus", "tap_changes", "net_energy_by_bus", "residential_net_load",
@@ -186,3 +188,10 @@ def test_compare_fast_with_the_shipped_agents_on_whole_days(tmp_path):
             assert all(np.isfinite(p[k]["mean_pct"]) and p[k]["n"] == 1
                        for k in ("net_energy_kwh", "vfi_mean", "tap_changes_total"))
             assert out[env_id][agent]["steps"] == 1440
+
+
+def test_compare_json_prints_compare_json(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--agents", "deadband", "--fast", "--start-minute", "600", "--minutes", "5",
+                 "--out", str(out), "--quiet", "--no-figures", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == json.loads((out / "compare.json").read_text())

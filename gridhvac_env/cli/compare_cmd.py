@@ -133,10 +133,49 @@ def _run(args: argparse.Namespace) -> int:
     except BaseException:
         claim.abort()
         raise
-    print(shown)
+    if args.json:
+        print(json_text(result, indent=1).rstrip("\n"))
+        return 0
+    print(shown if args.challenge else summary_text(result, note))
+    written[1] += " (every metric, vs each reference)"
     print(f"\nwrote {claim.path / 'compare.json'}, {', '.join(written[1:])}" + (
         f" and {n_fig} figure(s) in {claim.path / 'figures'}" if figures else ""))
     return 0
+
+
+SUMMARY_KEYS: tuple[str, ...] = (
+    "net_energy_kwh", "vfi_mean", "tap_changes_total", "violations.over.count",
+    "violations.under.count", "comfort_hot_deg_h", "comfort_cold_deg_h")
+"""The headline rows of compare's summary (rows of ``baselines.compare.TABLE_ROWS``)."""
+
+
+def summary_text(result: dict, note: str = "") -> str:
+    """The headline metrics per env id, one column per agent: the mean over cells and its paired
+    change vs the first reference (the deadband base case) ± the 95 % CI half-width."""
+    from gridhvac_env.baselines.compare import TABLE_ROWS, paired_text
+    from gridhvac_env.evaluation import metric_value
+
+    rows = [r for r in TABLE_ROWS if r[1] in SUMMARY_KEYS]
+    refs = list(result.get("paired", {}))
+    first = refs[0] if refs else None
+    width = 24
+    lines = []
+    for env_id in result.get("per_cell", {}):
+        agents = result[env_id]
+        paired = result["paired"][first].get(env_id, {}) if first else {}
+        n = result["config"]["cells_per_env"]
+        lines.append(f"\n== {env_id}: mean over {n} cell(s){note}; (change vs {first or 'nothing'} "
+                     "± 95 % CI) ==")
+        lines.append(f"{'metric':<32}" + "".join(f"{a:>{width}}" for a in agents))
+        for label, key, fmt, mode in rows:
+            cells = []
+            for a in agents:
+                x = metric_value(agents[a], key)
+                text = "n/a" if x is None else fmt.format(x)
+                change = paired_text(paired.get(a, {}).get(key), mode, fmt) if a != first else ""
+                cells.append(f"{text + (f' ({change})' if change else ''):>{width}}")
+            lines.append(f"{label.strip():<32}" + "".join(cells))
+    return "\n".join(lines)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -150,12 +189,13 @@ def register(sub: argparse._SubParsersAction) -> None:
             f"{days} x home seeds {' '.join(map(str, PAIRED_HOME_SEEDS))}, reset seed "
             f"{PAIRED_RESET_SEED}); every agent runs the same cells as the two references, "
             f"{' and '.join(REFERENCE_AGENTS)} (the plain and the desynchronized thermostat; "
-            "always run). Prints, per metric, the mean over cells and the mean paired change "
-            "against each reference on the same cell with its 95 % confidence interval (Student t "
-            "over cells): net energy, PV export, self-consumption, VFI (and its share in tap "
-            "minutes), tap changes, over/under-voltage node and bus events, comfort above and "
-            "below the band, HVAC energy, switching synchrony, the DPC objective and wall time, "
-            "next to the paper's published changes. Writes OUT/compare.json ({env_id: {agent: "
+            "always run). Prints the headline metrics (net energy, VFI, tap changes, over/under-"
+            "voltage node events, comfort above and below the band): the mean over cells and the "
+            "mean paired change against the deadband base case on the same cell with its 95 % "
+            "confidence interval (Student t over cells); --json prints compare.json instead. "
+            "OUT/table.txt has every metric (also PV export, self-consumption, VFI's share in tap "
+            "minutes, bus events, HVAC energy, switching synchrony, the DPC objective and wall "
+            "time) against each reference, next to the paper's published changes. Writes OUT/compare.json ({env_id: {agent: "
             "{metric: mean}}}, paired {reference: {env_id: {agent: {metric: {mean_pct, ci95_pct, "
             "n, mean_diff, ci95_diff}}}}}, per_cell, paper_reference, config), OUT/table.txt and "
             "OUT/figures/*.png (first cell), atomically; an existing OUT needs --overwrite. "
@@ -196,5 +236,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true",
+                   help="print compare.json (every metric, the paired statistics, per cell) instead "
+                        "of the summary")
     add_runner_arguments(p)
     p.set_defaults(func=_run)
