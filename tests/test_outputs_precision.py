@@ -87,3 +87,24 @@ def test_write_timeseries_round_trips_awkward_float64_values(tmp_path):
         assert back["v_pu:x.1"].to_numpy().tobytes() == values.tobytes() and back.attrs == frame.attrs
     with pytest.raises(ValueError, match=r"\.csv, \.parquet"):
         write_timeseries(frame, tmp_path / "t.txt")
+
+
+@pytest.mark.parametrize("env_id", ["GridHVAC-IEEE123-NoSync-v1", "GridHVAC-Sync-Individual-v1",
+                                    "GridHVAC-Batched-NoSync-v1"])
+def test_every_kind_of_env_writes_a_series_that_reproduces_its_metrics(env_id, tmp_path):
+    import gymnasium as gym
+
+    if "Batched" in env_id:
+        pytest.importorskip("torch", reason="the batched env needs torch")
+    env = gym.make(env_id, start_minute=960, episode_minutes=6)
+    env.reset(seed=2)
+    rng = np.random.default_rng(1)
+    n = env.unwrapped.agent_metadata().__len__()
+    for _ in range(6):
+        env.step(rng.integers(0, 2, size=n))
+    metrics = to_jsonable(env.unwrapped.metrics())
+    ts = env.unwrapped.timeseries(homes="all")
+    env.close()
+    assert to_jsonable(metrics_of_timeseries(ts)) == metrics
+    back = read_timeseries(write_timeseries(ts, tmp_path / "t.csv"), attrs=to_jsonable(ts.attrs))
+    assert to_jsonable(metrics_of_timeseries(back)) == metrics
