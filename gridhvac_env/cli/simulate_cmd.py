@@ -27,8 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
             "configuration, wall time and the time series' attrs), OUT/timeseries.csv and, when "
             "pyarrow is importable, OUT/timeseries.parquet (per-minute voltages, loads, PV, "
             "taps, switching homes per load, sampled homes; every value at full precision, so "
-            "metrics.json recomputes from them: gridhvac_env.envs.episode.read_timeseries and "
-            "metrics_of_timeseries) and the paper's figures as PNG: the band of customer-node "
+            "metrics.json recomputes from them, every key bit for bit with --all-homes: "
+            "gridhvac_env.envs.episode.read_timeseries and metrics_of_timeseries) and the paper's figures as PNG: the band of customer-node "
             "voltages with the ANSI limits and the worst buses, VFI per bus, tap changes per "
             "regulator, net energy per residential bus and the panel of the feeder's largest "
             "residential load. Prints a short summary (--json: the full JSON with the metrics). "
@@ -61,7 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write only this time-series file (default: csv, and parquet too when "
                         "pyarrow is importable; parquet needs pyarrow)")
     p.add_argument("--all-homes", action="store_true",
-                   help="time series with every home's temperature (default: one per load)")
+                   help="time series with every home's temperature, AC state and HVAC power (default: "
+                        "one home per load), so that the comfort and HVAC metrics recompute exactly")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true",
