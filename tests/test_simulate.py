@@ -46,7 +46,7 @@ def test_simulate_prints_a_short_summary_by_default(tmp_path, capsys):
                  "--no-progress", "--no-plots"]) == 0
     text = capsys.readouterr().out
     lines = text.strip().splitlines()
-    assert len(lines) <= 25
+    assert len(lines) == 12
     with pytest.raises(json.JSONDecodeError):
         json.loads(text)
     metrics = json.loads((out / "metrics.json").read_text())

@@ -153,7 +153,7 @@ def simulate_from_args(args: argparse.Namespace) -> int:
 
 def summary_lines(run: Mapping[str, Any], metrics: Mapping[str, Any], out: Path,
                   files: list[str]) -> list[str]:
-    """The short human summary simulate prints (at most 20 lines): the run's identity, the
+    """The short human summary simulate prints (12 lines): the run's identity, the
     headline metrics and where the files are."""
     v, syn = metrics["violations"], metrics["synchrony"]
     end = run["start_minute"] + run["episode_minutes"] - 1
@@ -166,7 +166,7 @@ def summary_lines(run: Mapping[str, Any], metrics: Mapping[str, Any], out: Path,
         f"{run['agent']} on {run['env']}, day {run['day']}, home seed {run['home_seed']}, "
         f"reset seed {run['seed']}, reward {run['reward']}",
         f"  minutes {run['start_minute']}-{end} ({metrics['steps']} steps), {run['n_agents']} "
-        f"homes, {run['wall_seconds']:.1f} s",
+        f"agents (home instances), {run['wall_seconds']:.1f} s",
         f"ANSI node events     {v['count']}: over {v['over']['count']}, under {v['under']['count']} "
         f"({v['minutes']:.0f} node-minutes; V {_num(v['min_pu'], '.4f')}-{_num(v['max_pu'], '.4f')} p.u.)",
         f"ANSI bus events      over {v['bus_level']['over_count']}, under {v['bus_level']['under_count']}",
