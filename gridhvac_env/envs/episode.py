@@ -203,8 +203,8 @@ def write_timeseries(frame: pd.DataFrame, path: str | Path) -> Path:
 def read_timeseries(path: str | Path, attrs: dict[str, Any] | None = None) -> pd.DataFrame:
     """A time series written by :func:`write_timeseries` (``gridhvac simulate``), values exact.
 
-    ``attrs``: the frame's attrs; by default a parquet file's own, and for a CSV the
-    ``timeseries_attrs`` of the ``run.json`` beside it (none if there is no such file).
+    ``attrs``: the frame's attrs; by default a parquet file's own (pandas >= 2.1 stores them),
+    else the ``timeseries_attrs`` of the ``run.json`` beside the file (none without one).
     """
     path = Path(path)
     if path.suffix == ".parquet":
@@ -215,12 +215,12 @@ def read_timeseries(path: str | Path, attrs: dict[str, Any] | None = None) -> pd
         # pandas 3's default parser is exact; older ones are exact only with "round_trip"
         exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
         frame = pd.read_csv(path, index_col="minute", **exact)
-        run = path.with_name("run.json")
-        if attrs is None and run.is_file():
-            attrs = json.loads(run.read_text()).get("timeseries_attrs")
     else:
         raise ValueError(f"time-series file {path} must end in one of "
                          f"{', '.join('.' + k for k in TIMESERIES_FORMATS)}")
+    run = path.with_name("run.json")
+    if attrs is None and not frame.attrs and run.is_file():
+        attrs = json.loads(run.read_text()).get("timeseries_attrs")
     if attrs is not None:
         frame.attrs = dict(attrs)
     return frame
