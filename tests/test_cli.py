@@ -13,6 +13,8 @@ import uuid
 
 import pytest
 
+from _extras import requires_learn
+
 from gridhvac_env.cli import build_parser, main
 from gridhvac_env.leaderboard import suite
 
@@ -37,7 +39,7 @@ def _one_line_error(err: str, *needles: str) -> None:
     (["simulate", "--reward", "foo", *FAST], "unknown reward 'foo'"),
     (["simulate", "--episode-minutes", "1", "--no-progress", "--no-plots"], "episode_minutes"),
     (["simulate", "--seed", "x"], "argument --seed"),
-    (["train", "ppo", "--timesteps", "-5"], "--timesteps"),
+    pytest.param(["train", "ppo", "--timesteps", "-5"], "--timesteps", marks=requires_learn),
     (["leaderboard", "verify", "missing.json", "--quiet"], "missing.json"),
     (["leaderboard", "evaluate", "dcp"], "unknown agent 'dcp'"),
     (["leaderboard", "render", "--entries", "no/such/folder", "--out", "x.md"], "no/such/folder"),

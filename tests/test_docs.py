@@ -26,6 +26,8 @@ from pathlib import Path
 
 import pytest
 
+from _extras import skip_if_an_extra_is_missing
+
 ROOT = Path(__file__).resolve().parents[1]
 RUNNABLE = {"python", "py", "python3"}
 SLOW_MARK = "<!-- docs-test: slow -->"
@@ -79,6 +81,8 @@ def run_blocks(blocks: list[Block], workdir: Path) -> None:
         (workdir / name).write_text(block.code, encoding="utf-8")
         run = subprocess.run([sys.executable, name], cwd=workdir, capture_output=True, text=True,
                              timeout=BLOCK_TIMEOUT_S)
+        if run.returncode != 0:
+            skip_if_an_extra_is_missing(run.stderr)
         assert run.returncode == 0, (f"{block.where}: the ```python block fails as written "
                                      f"(exit {run.returncode}):\n{run.stderr[-3000:]}")
 
@@ -129,6 +133,8 @@ def test_sb3_example_quick_mode_runs_and_writes_its_curve(tmp_path):
     out = tmp_path / "out"
     run = subprocess.run([sys.executable, str(EXAMPLE), "--quick", "--out", str(out)], cwd=tmp_path,
                          capture_output=True, text=True, timeout=BLOCK_TIMEOUT_S)
+    if run.returncode != 0:
+        skip_if_an_extra_is_missing(run.stderr)
     assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads((out / "result.json").read_text())
     assert (out / "learning_curve.png").stat().st_size > 10_000
