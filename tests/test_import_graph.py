@@ -1,5 +1,5 @@
-"""Imports point down (STYLE.md): the env never imports agents, agents never import the core,
-physics never imports scenarios, and only the composition root builds parts from names.
+"""Imports point down (docs/design.md, the paragraph "Imports point down"): the env never imports
+agents, agents never import the core, physics never imports scenarios, and only the composition root builds parts from names.
 
 Every ``import`` / ``from ... import`` of the package's modules is read with ``ast`` (module
 level and inside functions alike: a lazy import is still a dependency)."""
@@ -28,7 +28,7 @@ AGENTS = ("gridhvac_env.agents",)
 CORE = ("gridhvac_env.core", "gridhvac_env.compose", "gridhvac_env.daysource", "gridhvac_env.envs._base",
         "gridhvac_env.envs.episode", "gridhvac_env.envs.oracle", "gridhvac_env.envs.render")
 """The simulator's internals. An agent's trainer may build an env through its public facade
-(envs.gym / envs.parallel, as SB3 does); an agent never reads the core (CONTRACTS.md 10)."""
+(envs.gym / envs.parallel, as SB3 does); an agent never reads the core (README.md, "Writing an agent")."""
 
 
 def _module_names() -> dict[str, Path]:
