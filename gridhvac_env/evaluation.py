@@ -25,15 +25,20 @@ Many cells: :func:`run_cells` runs a list of :class:`Job` (agent spec × cell) t
 (:mod:`gridhvac_env.distributed`), and returns the results in job order, the same bit for bit
 either way. Serially the first failing cell stops the run with its own error; on Ray a failed
 cell is retried, the other cells go on, and :class:`CellsFailedError` then names every cell
-that failed on all its attempts. Either runner can log events (cell started / finished /
-failed) to a JSON-lines file. docs/scale.md.
+that failed on all its attempts. A runner's ``cell_timeout_s`` fails a cell that runs longer
+by name (:class:`CellTimeoutError`), under the same rule: serially it stops the run, on Ray it
+is one failed attempt (the worker is killed) and the cell is retried. Either runner can log
+events (cell started / finished / failed) to a JSON-lines file. docs/scale.md.
 """
 
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -275,6 +280,51 @@ class CellsFailedError(EvaluationError, ValueError):
         return type(self), (str(self), self.failures)
 
 
+class CellTimeoutError(EvaluationError, ValueError):
+    """A cell ran longer than the runner's ``cell_timeout_s``; ``where`` is its
+    :meth:`Job.identity`."""
+
+
+def cell_timeout_text(seconds: float) -> str:
+    """The error text of a cell stopped at its time limit (serial and Ray alike)."""
+    return f"the cell ran past its time limit of {seconds:g} s (cell_timeout_s, --cell-timeout)"
+
+
+class _CellAlarm(BaseException):
+    """Raised inside a serial cell by its timer: a BaseException, so that an agent's
+    ``except Exception`` does not swallow it (the harness re-raises only Exceptions)."""
+
+
+CELL_ALARM_REPEAT_S: float = 1.0
+"""After the limit, the serial timer fires again every this many seconds until the cell has
+unwound (code that catches the first alarm gets another)."""
+
+
+@contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`_CellAlarm` in this (main) thread once `seconds` have passed (SIGALRM,
+    ``setitimer``); None: no limit. Interrupts Python code, not a call blocked in C."""
+    if seconds is None:
+        yield
+        return
+
+    def on_alarm(signum: int, frame: Any) -> None:
+        raise _CellAlarm()
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds, CELL_ALARM_REPEAT_S)
+    try:
+        yield
+    finally:
+        while True:              # an alarm due while disarming is dropped, never leaked
+            try:
+                signal.setitimer(signal.ITIMER_REAL, 0.0)
+                signal.signal(signal.SIGALRM, previous)
+                break
+            except _CellAlarm:
+                continue
+
+
 RAY_EXTRA_HINT = "pip install 'gridhvac-env[ray]'"
 
 
@@ -288,22 +338,34 @@ class CellRunner:
     (``ray.init(address=...)``, e.g. ``"auto"`` or ``"ray://head:10001"``). ``retries``:
     further attempts of a failed cell on Ray (serial runs stop at the first failure).
     ``jsonl``: append the events of the run to this JSON-lines file. ``progress``: a tqdm bar
-    over cells."""
+    over cells. ``cell_timeout_s``: wall-clock limit of one cell (s; None: none): a cell past
+    it fails by name (:class:`CellTimeoutError`) under the rule above. Serially the limit is a
+    SIGALRM timer in the main thread, which interrupts Python code (an agent's loop, a sleep)
+    but not a call blocked inside C code; on Ray it is counted from the task's submission
+    (worker start included) and the worker is killed."""
 
     ray: str | None = None
     ray_cpus: int | None = None
     retries: int = 1
     jsonl: str | None = None
     progress: bool = True
+    cell_timeout_s: float | None = None
 
     def check(self) -> CellRunner:
         """Validate everything before any output exists: ValueError for a bad retry count or
-        CPU count, a log path that is a folder, or ``ray`` asked without the ``[ray]`` extra."""
+        CPU count or time limit, a log path that is a folder, ``ray`` asked without the
+        ``[ray]`` extra, or a ``ray://`` address without Ray Client."""
         if isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0:
             raise ValueError(f"retries must be an int >= 0, got {self.retries!r}")
         if self.ray_cpus is not None and (isinstance(self.ray_cpus, bool) or not isinstance(self.ray_cpus, int)
                                           or self.ray_cpus < 1):
             raise ValueError(f"ray_cpus must be an int >= 1 or None, got {self.ray_cpus!r}")
+        t = self.cell_timeout_s
+        if t is not None and (isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t)
+                              or t <= 0):
+            raise ValueError(f"cell_timeout_s must be a number of seconds > 0 or None, got {t!r}")
+        if t is not None and self.ray is None and not hasattr(signal, "setitimer"):
+            raise ValueError("a cell time limit on a serial run needs SIGALRM (POSIX); run the cells on Ray")
         if self.ray_cpus is not None and self.ray != "local":
             raise ValueError("ray_cpus sizes a local Ray cluster only (ray='local')")
         if self.jsonl is not None:
@@ -315,10 +377,17 @@ class CellRunner:
             if not isinstance(self.ray, str) or not self.ray:
                 raise ValueError(f"ray must be 'local' or a cluster address, got {self.ray!r}")
             try:
-                import ray  # noqa: F401
+                import ray
             except ImportError:
                 raise ValueError(f"running cells on Ray needs the optional extra [ray], which is not "
                                  f"installed: {RAY_EXTRA_HINT}") from None
+            if self.ray.startswith("ray://"):
+                import importlib.util
+
+                if importlib.util.find_spec("grpc") is None:
+                    raise ValueError(f"joining {self.ray!r} needs Ray Client, which the [ray] extra does "
+                                     f"not install: pip install 'ray[client]=={ray.__version__}' (or join "
+                                     "the cluster's own address, host:6379 or auto, from one of its nodes)")
         return self
 
     @property
@@ -338,7 +407,8 @@ def run_cells(fn: CellFunction, jobs: Sequence[Job], runner: CellRunner | None =
     (`runner`, default serial), in job order; `on_result(index, job, result)` is called as each
     job finishes (in finishing order on Ray). Serial: the first error propagates (after its
     ``cell_failed`` event). Ray: each failed job is retried ``runner.retries`` times, the others
-    go on; then :class:`CellsFailedError` names every job that failed on all attempts."""
+    go on; then :class:`CellsFailedError` names every job that failed on all attempts. A job
+    past ``runner.cell_timeout_s`` has failed (:class:`CellTimeoutError` serially)."""
     from tqdm.auto import tqdm
 
     from gridhvac_env.distributed import EventLog, run_jobs_on_ray
@@ -352,7 +422,7 @@ def run_cells(fn: CellFunction, jobs: Sequence[Job], runner: CellRunner | None =
     try:
         with tqdm(total=len(jobs), desc=desc, unit=unit, disable=not runner.progress) as bar:
             if runner.ray is None:
-                results = _run_serial(fn, jobs, log, bar, on_result)
+                results = _run_serial(fn, jobs, log, bar, on_result, runner.cell_timeout_s)
             else:
                 results, failures = run_jobs_on_ray(fn, jobs, runner, log, bar, on_result)
                 if failures:
@@ -369,14 +439,23 @@ def run_cells(fn: CellFunction, jobs: Sequence[Job], runner: CellRunner | None =
 
 
 def _run_serial(fn: CellFunction, jobs: Sequence[Job], log: Any, bar: Any,
-                on_result: Callable[[int, Job, Any], None] | None) -> list[Any]:
+                on_result: Callable[[int, Job, Any], None] | None,
+                cell_timeout_s: float | None = None) -> list[Any]:
+    if cell_timeout_s is not None and threading.current_thread() is not threading.main_thread():
+        raise ValueError("a cell time limit on a serial run needs the main thread (SIGALRM); "
+                         "run the cells from the main thread or on Ray")
     results = []
     for i, job in enumerate(jobs):
         bar.set_postfix_str(f"{job.agent} {job.cell.env_id} {job.cell.label}")
         log.write("cell_started", index=i, attempt=1, **job.identity())
         t0 = time.perf_counter()
         try:
-            out = fn(job.agent, job.cell, **dict(job.options))
+            try:
+                with _time_limit(cell_timeout_s):
+                    out = fn(job.agent, job.cell, **dict(job.options))
+            except _CellAlarm:
+                raise CellTimeoutError(f"{job.name}: {cell_timeout_text(cell_timeout_s)}",
+                                       job.identity()) from None
         except BaseException as exc:
             import traceback
 
