@@ -155,8 +155,9 @@ def test_reset_settles_like_opendss_static_mode(network):
 def test_regulator_delay_option_checks_its_keys(network):
     with pytest.raises(ValueError, match="RG10"):
         BatchedFeeder(network=network, regulator_delay_s={"RG99": 30.0})
-    with pytest.raises(ValueError, match="> 0"):
-        BatchedFeeder(network=network, regulator_delay_s={"RG10": 0.0})
+    with pytest.raises(ValueError, match=">= 0"):
+        BatchedFeeder(network=network, regulator_delay_s={"RG10": -1.0})
+    assert BatchedFeeder(network=network, regulator_delay_s={"RG10": 0.0}).network.regulators.delay_s[0] == 0.0
 
 
 def test_tap_change_totals_count_the_first_step():

@@ -81,14 +81,16 @@ def _tensor(values, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
 
 def with_regulator_delays(net: Network, delay_s: Mapping[str, float]) -> Network:
     """`net` with the RegControl time delay of every regulator of the given banks replaced
-    (keys: the bank names of regulators.csv; ValueError on an unknown bank or a delay <= 0)."""
+    (keys: the bank names of regulators.csv; ValueError on an unknown bank or a delay < 0). A
+    0 s delay is OpenDSS's: the first tap change is due at the sample's own time, so it runs in
+    the control iteration that found the voltage out of band."""
     banks = [name.split(".")[0] for name in net.regulator_names]
     unknown = sorted(set(delay_s) - set(banks))
     if unknown:
         raise ValueError(f"unknown regulator banks {unknown}; valid: {sorted(set(banks))}")
-    bad = {k: v for k, v in delay_s.items() if not (np.isfinite(float(v)) and float(v) > 0)}
+    bad = {k: v for k, v in delay_s.items() if not (np.isfinite(float(v)) and float(v) >= 0)}
     if bad:
-        raise ValueError(f"regulator delays must be finite and > 0 s, got {bad}")
+        raise ValueError(f"regulator delays must be finite and >= 0 s, got {bad}")
     delays = np.array([float(delay_s.get(b, d)) for b, d in zip(banks, net.regulators.delay_s)])
     return dataclasses.replace(net, regulators=dataclasses.replace(net.regulators, delay_s=delays))
 

@@ -75,6 +75,128 @@ def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
         raise ValueError(f"unknown autoreset_mode {value!r}; valid: {', '.join(m.value for m in AutoresetMode)}") from None
 
 
+MEMORY_BYTES_PER_SUB_ENV_HOME: int = 4_000
+"""Memory of one home of one sub-env while it runs, its record aside (bytes): the homes'
+state, observations, reward inputs and feeder state. Measured as the growth of the process's
+RSS over build + reset + 5 steps (one ``home_seed``, ``record=False``, ``day="07-15"``, one
+thread, 2026-12-22): 253 kB per sub-env at B = 1024 and 275 kB at B = 256 on the paper layout
+(66 homes: 3.8-4.2 kB per home), 1.83 MB per sub-env at B = 256 on the individual layout
+(477 homes: 3.8 kB per home)."""
+
+MEMORY_BYTES_PER_DAY_HOME: int = 330_000
+"""Memory of one home's day tables (bytes): each distinct (population, day) pair of a reset
+holds the day's data and the thermal precomputation of its homes. Measured as above with a
+home seed per sub-env (B = 1024 pairs, paper layout): 21.2 MB per pair, 320 kB per home."""
+
+
+def available_memory_bytes() -> int | None:
+    """Memory this process can still take (bytes): ``MemAvailable`` of /proc/meminfo, capped by
+    a cgroup v2 limit (``memory.max`` minus ``memory.current``); None where neither is readable."""
+    out: list[int] = []
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    out.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        limit = open("/sys/fs/cgroup/memory.max", encoding="ascii").read().strip()
+        if limit != "max":
+            used = int(open("/sys/fs/cgroup/memory.current", encoding="ascii").read().strip())
+            out.append(max(0, int(limit) - used))
+    except (OSError, ValueError):
+        pass
+    return min(out) if out else None
+
+
+def memory_estimate_bytes(num_envs: int, n_homes: int, n_day_tables: int, record_minutes: int,
+                          n_nodes: int, n_regulators: int, v_itemsize: int) -> int:
+    """Bytes the batched env will hold at the end of an episode: per sub-env
+    :data:`MEMORY_BYTES_PER_SUB_ENV_HOME` per home plus its record (``record_minutes`` minutes
+    of node voltages, taps, AC and override flags and the reward: the record's own shapes), and
+    :data:`MEMORY_BYTES_PER_DAY_HOME` per home of each of `n_day_tables` (population, day) pairs."""
+    record = record_minutes * (n_nodes * v_itemsize + n_regulators + 2 * n_homes + 16)
+    return num_envs * (MEMORY_BYTES_PER_SUB_ENV_HOME * n_homes + record) + \
+        n_day_tables * MEMORY_BYTES_PER_DAY_HOME * n_homes
+
+
+def check_memory(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] | None,
+                 home_seeds: Sequence[int | None] | None, dtype: str, record: bool) -> int:
+    """ValueError, before anything is allocated, if :func:`memory_estimate_bytes` of these
+    sub-envs exceeds :func:`available_memory_bytes`; returns the estimate (bytes). Reads the
+    feeder once (sub-env 0's config; nodes, regulators, homes of the layout); the day-table
+    count is its upper bound, min(B, distinct home seeds x days a reset may draw)."""
+    from gridhvac_env.compose import make_population_of
+    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.feeders import feeder_spec
+
+    first = dict(kwargs)
+    if days is not None and len(days):
+        first["day"] = days[0]
+    if home_seeds is not None and len(home_seeds):
+        first["home_seed"] = home_seeds[0]
+    try:
+        c0 = EnvConfig.from_kwargs(first)
+    except ValueError as exc:
+        raise ValueError(f"sub-env 0 of {num_envs}: {exc}") from None
+    if c0.scenario_row.feeder not in TORCH_FEEDERS:
+        return 0                                   # refused by batched_configs, with its reason
+    n_pops = 1 if home_seeds is None else len({repr(h) for h in home_seeds})
+    if days is None:
+        n_days = len(c0.days)
+    else:
+        first_of: dict[str, int] = {}
+        for i, d in enumerate(days):
+            first_of.setdefault(repr(d), i)
+        drawn: set[str] = set()
+        for i in first_of.values():
+            try:
+                drawn.update(EnvConfig.from_kwargs({**first, "day": days[i]}).days)
+            except ValueError as exc:
+                raise ValueError(f"sub-env {i} of {num_envs}: {exc}") from None
+        n_days = len(drawn)
+    feeder = Feeder(feeder_spec(c0.scenario_row.feeder))
+    try:
+        n_homes = make_population_of(c0, feeder).n
+        n_nodes, n_regs = len(feeder.node_names), len(feeder.regulator_names)
+    finally:
+        feeder.close()
+    need = memory_estimate_bytes(num_envs, n_homes, min(num_envs, n_pops * n_days),
+                                 c0.episode_minutes if record else 0, n_nodes, n_regs,
+                                 DTYPES[dtype].itemsize)
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        per_env = need / num_envs
+        raise ValueError(f"num_envs={num_envs}: the batched env would need about {need / 1e9:.3g} GB "
+                         f"({per_env / 1e3:.0f} kB per sub-env of {n_homes} homes, day tables and "
+                         f"record included), more than the {have / 1e9:.3g} GB of memory available "
+                         f"here; use at most about {int(have // per_env)} sub-envs")
+    return need
+
+
+def check_device(device: Any) -> torch.device:
+    """`device` as a ``torch.device`` this torch build can use (ValueError naming the valid
+    ones otherwise: ``cpu``, and ``cuda``/``cuda:N`` or ``mps`` where available)."""
+    valid = ["cpu"]
+    if torch.cuda.is_available():
+        valid += ["cuda"] + [f"cuda:{i}" for i in range(torch.cuda.device_count())]
+    mps = getattr(torch.backends, "mps", None)
+    if mps is not None and mps.is_available():
+        valid.append("mps")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        dev = None
+    ok = dev is not None and (dev.type == "cpu" or (dev.type == "cuda" and torch.cuda.is_available()
+                              and (dev.index is None or dev.index < torch.cuda.device_count()))
+                              or (dev.type == "mps" and "mps" in valid))
+    if not ok:
+        cuda = "" if torch.cuda.is_available() else " (this torch build has no CUDA device)"
+        raise ValueError(f"unknown or unavailable device {device!r}; valid here: {', '.join(valid)}{cuda}")
+    return dev
+
+
 def batched_configs(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] | None = None,
                     home_seeds: Sequence[int | None] | None = None) -> list[EnvConfig]:
     """One validated EnvConfig per sub-env: `kwargs` for all, ``day=days[i]`` /
@@ -135,8 +257,10 @@ class BatchedGridHVACVectorEnv(VectorEnv):
     Keyword arguments: those of the OpenDSS env (EnvConfig: ``scenario``, ``layout``, ``day``,
     ``home_seed``, ``reward``, ``start_minute``, ``episode_minutes``, the data options; not
     ``forecast="noisy"``, ``home_model="ochre"`` or rendering) for every sub-env, plus:
-    `num_envs` B; `days` / `home_seeds` one per sub-env; `dtype` ``"float32"`` (default) or
-    ``"float64"`` of the feeder; `device` (``"cpu"``; ``"cuda"`` untested); `record` (default
+    `num_envs` B (refused before anything is allocated if :func:`check_memory`'s estimate
+    exceeds the memory available); `days` / `home_seeds` one per sub-env; `dtype` ``"float32"``
+    (default) or ``"float64"`` of the feeder; `device` (``"cpu"``; ``"cuda"`` untested; one
+    torch cannot use is refused by :func:`check_device`); `record` (default
     True: keep what ``metrics()`` needs, ~0.9 MB per sub-env-day); `copy` (default True: return
     fresh observation arrays; False returns the env's own buffer, overwritten by the next step);
     `compile` (``torch.compile`` the power-flow kernels); `info_metrics` (above).
@@ -150,7 +274,12 @@ class BatchedGridHVACVectorEnv(VectorEnv):
                  copy: bool = True, compile: bool = False, info_metrics: bool = False, **kwargs: Any) -> None:
         if dtype not in DTYPES:
             raise ValueError(f"unknown dtype {dtype!r}; valid: {', '.join(DTYPES)}")
+        device = check_device(device)
         mode = _autoreset_mode(autoreset_mode)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        self.memory_estimate_bytes = check_memory(int(num_envs), kwargs, days, home_seeds, dtype, bool(record))
+        """What the env was expected to hold (bytes; :func:`memory_estimate_bytes`)."""
         self.configs = batched_configs(num_envs, kwargs, days, home_seeds)
         self.core: BatchedCoSimulation = compose_batched(self.configs, dtype=DTYPES[dtype], device=device,
                                                          record=bool(record), compile=bool(compile))
