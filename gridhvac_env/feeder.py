@@ -6,8 +6,8 @@ residential loads and of the PV systems in bulk (DSS C-API batch setters on pre-
 pointers), solves one 1-minute time step in daily mode with ``ControlMode=TIME`` and caches the
 readings (node voltages, regulator taps, substation power, losses) read in bulk. No text command
 and no name lookup happens per step. OpenDSS errors, and solutions with a node voltage outside
-the physical range [0.5, 1.5] p.u., raise `FeederError` naming the cause and the step; a failed
-step leaves the feeder exactly as it was before the step (OpenDSS re-run from the last reset
+the physical range `V_PHYSICAL_PU` ([0.65, 1.35] p.u.), raise `FeederError` naming the cause
+and the step; a failed step leaves the feeder exactly as it was before the step (OpenDSS re-run from the last reset
 with the recorded injections), and a failed reset leaves it refusing to step until a reset
 succeeds.
 """
@@ -42,11 +42,24 @@ DEFAULT_MAX_CONTROL_ITER = 100
 DEFAULT_MAX_ITERATIONS = 30          # power-flow iterations per solution
 RESET_MAX_CONTROL_ITER = 100         # the STATIC settling solve of reset() may need many
 INJECTION_LIMIT_FACTOR = 10.0        # step(validate=True) refuses kW above this x the rating
-V_PHYSICAL_PU = (0.5, 1.5)           # a solved node voltage outside this range is not physical
+V_PHYSICAL_PU = (0.65, 1.35)
+"""A solved node voltage outside this range (p.u.) is not a state the feeder can be in: the
+injections are not physical (a load it cannot carry, or absurd PV). Basis, measured with the
+shipped tables and any on/off action (2026-12-22, design day 07-15, deadband / every AC on /
+every AC off / all on then all off and the reverse, the paper and Individual layouts, both
+feeders, default and one-day regulator delays): the lowest is 0.7216 (IEEE 34, Sync, every AC
+on from a 10:00 reset with the regulators held by a one-day delay; 0.7665 on a fresh feeder at
+every load's Table IV max load, neutral taps; 0.7964 with the default delays), the highest
+1.2239 (IEEE 34, every AC on until noon, then all off: the raised taps meet the midday PV for
+the minute before the regulators answer). The upper bound stays above what any tap setting
+can give (no load and full PV at neutral taps: 1.0757; two banks in series at full +10 %
+boost: about 1.30). The band lies well outside ANSI C84.1 range B (0.917-1.058 service) and
+refuses a 2x overload of the IEEE 34 loads at neutral taps (0.6227 p.u.) and a 3x one (0.533),
+which [0.5, 1.5] accepted."""
 _MAX_REDUCE = np.maximum.reduce
 _INF_BITS = np.float64(np.inf).view(np.uint64)   # 0x7FF0000000000000
-# As unsigned integers, non-negative doubles order like their values: v - bits(0.5) wraps
-# around below 0.5, so one subtraction and one max test [0.5, 1.5] (NaN lies above 1.5).
+# As unsigned integers, non-negative doubles order like their values: v - bits(lo) wraps
+# around below the lower bound, so one subtraction and one max test the band (NaN lies above it).
 _V_LO_BITS = np.float64(V_PHYSICAL_PU[0]).view(np.uint64)
 _V_SPAN_BITS = np.float64(V_PHYSICAL_PU[1]).view(np.uint64) - _V_LO_BITS
 
@@ -195,7 +208,7 @@ class Feeder:
 
         self._v_pu = np.zeros(len(self.node_names))                        # (n_nodes,)
         self._v_u64 = self._v_pu.view(np.uint64)                            # (n_nodes,) same memory
-        self._v_lo_bits = np.full(len(self.node_names), _V_LO_BITS)         # (n_nodes,) bits(0.5)
+        self._v_lo_bits = np.full(len(self.node_names), _V_LO_BITS)         # (n_nodes,) bits(lo)
         self._v_bits = np.zeros(len(self.node_names), dtype=np.uint64)     # (n_nodes,) range test
         self._taps = np.zeros(len(self.regulator_names), dtype=np.int64)   # (n_regs,)
         self._caps = np.zeros(len(self.capacitor_names), dtype=np.int64)
