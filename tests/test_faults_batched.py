@@ -21,10 +21,10 @@ BATCHED = "GridHVAC-Batched-NoSync-v1"
 
 
 def _child(code: str, timeout_s: float) -> dict:
-    """Run `code` in a fresh Python (address space capped at 16 GB, so that a build that does
+    """Run `code` in a fresh Python (address space capped at 8 GB, so that a build that does
     not refuse cannot take the machine) and return the JSON object it prints last."""
     prelude = ("import resource\n"
-               "resource.setrlimit(resource.RLIMIT_AS, (16 * 2**30, 16 * 2**30))\n")
+               "resource.setrlimit(resource.RLIMIT_AS, (8 * 2**30, 8 * 2**30))\n")
     proc = subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(code)], capture_output=True, text=True,
                           timeout=timeout_s)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -75,13 +75,14 @@ def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
         raise ValueError(f"unknown autoreset_mode {value!r}; valid: {', '.join(m.value for m in AutoresetMode)}") from None
 
 
-MEMORY_BYTES_PER_SUB_ENV_HOME: int = 4_000
-"""Memory of one home of one sub-env while it runs, its record aside (bytes): the homes'
-state, observations, reward inputs and feeder state. Measured as the growth of the process's
-RSS over build + reset + 5 steps (one ``home_seed``, ``record=False``, ``day="07-15"``, one
-thread, 2026-12-22): 253 kB per sub-env at B = 1024 and 275 kB at B = 256 on the paper layout
-(66 homes: 3.8-4.2 kB per home), 1.83 MB per sub-env at B = 256 on the individual layout
-(477 homes: 3.8 kB per home)."""
+MEMORY_BYTES_PER_SUB_ENV_HOME: int = 3_500
+"""Memory of one home of one sub-env while it runs, its record and day tables aside (bytes):
+the homes' state, observations, reward inputs and feeder state. Measured as the growth of the
+process's RSS over build + reset + 5 steps (one ``home_seed``, so one day table,
+``record=False``, one thread, 2026-12-22), less that one day table
+(:data:`MEMORY_BYTES_PER_DAY_HOME`): paper layout (66 homes) 232 kB per sub-env at B = 1024
+and 192 kB at B = 256 (3.5 and 2.9 kB per home); Individual layout (477 homes) 1.2 MB per
+sub-env at B = 256 (2.5 kB per home). The largest is used."""
 
 MEMORY_BYTES_PER_DAY_HOME: int = 330_000
 """Memory of one home's day tables (bytes): each distinct (population, day) pair of a reset
