@@ -6,7 +6,10 @@ a serial run, in its own worker process (so each has its own OpenDSS context), a
 is put back at the job's position. At most as many jobs are in flight as the cluster has CPUs
 when the run starts, so a ``cell_started`` event means a worker slot took the job. A job whose
 task raised, or whose worker died, is submitted again up to ``runner.retries`` times; the run
-goes on with the other jobs, and the jobs that failed every attempt are returned by name.
+goes on with the other jobs, and the jobs that failed every attempt are returned by name. A
+job still running ``runner.cell_timeout_s`` after its submission is cancelled (the worker is
+killed) and counts as a failed attempt. Joining a ``host:port`` cluster first checks over TCP
+that something answers there (:func:`probe_endpoint`), so a wrong address fails at once.
 
 Ray is an optional extra (``pip install 'gridhvac-env[ray]'``); this module imports it only
 inside :func:`run_jobs_on_ray`. Worker processes of a local cluster start in the driver's
