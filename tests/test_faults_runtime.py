@@ -200,3 +200,23 @@ def test_cluster_endpoint_parses_the_addresses_it_can_probe():
     assert cluster_endpoint("ray://head:10001") == ("head", 10001)
     assert cluster_endpoint("[::1]:6379") == ("::1", 6379)
     assert cluster_endpoint("auto") is None and cluster_endpoint("local") is None
+
+
+@pytest.mark.slow
+def test_compare_on_ray_with_a_hanging_agent_under_cell_timeout_20_fails_by_name(tmp_path):
+    pytest.importorskip("ray", reason="the [ray] extra is not installed")
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    out = tmp_path / "cmp"
+    cmd = [sys.executable, "-m", "gridhvac_env.cli", "compare", "--agents", "deadband", HANGS, "--day", DAY,
+           "--home-seeds", "0", "--minutes", "5", "--out", str(out), "--quiet", "--no-figures", "--ray",
+           "--ray-cpus", "2", "--retries", "0", "--cell-timeout", "20"]
+    proc = subprocess.run(cmd, cwd=here, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    err = proc.stderr.strip().splitlines()[-1]
+    assert err.startswith("gridhvac: error: 2 cell(s) failed on all 1 attempt(s)")    # one per scenario
+    assert _name(HANGS, NOSYNC) in err and _name(HANGS, SYNC) in err and "'deadband'" not in err
+    assert "time limit of 20 s" in err and not out.exists()
