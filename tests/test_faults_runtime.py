@@ -109,8 +109,9 @@ def test_cell_timeout_is_checked_before_any_output(tmp_path, cli_error):
 
 # -- Ray ---------------------------------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def local_ray():
+    """A 2-CPU local Ray for one test (shut down after it: the address tests need none)."""
     ray = pytest.importorskip("ray", reason="the [ray] extra is not installed (pip install 'gridhvac-env[ray]')")
     started = not ray.is_initialized()
     if started:
