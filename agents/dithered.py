@@ -6,7 +6,7 @@ lower one), the switch is requested only after a random whole number of minutes 
 uniformly from ``0 .. max_delay_min``, independently for every switch and every home. While
 a switch is pending the AC keeps its state; once due it is requested every minute until the
 compressor lockout lets it through. No PV or grid input: it is the simplest
-desynchronized thermostat, the reference a grid-helping controller must beat (issue 11).
+desynchronized thermostat, the reference a grid-helping controller must beat.
 
 Randomness is per home: ``reset(seed)`` gives home ``h`` its own stream, seeded by
 ``(seed, crc32(agent id))``, so a home's delays do not depend on which other homes the agent

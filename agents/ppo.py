@@ -11,7 +11,7 @@ behind ``gridhvac train ppo`` and the agents that load the shipped models:
   layout of the no-sync scenario;
 * :class:`PPOGridAgent` (``ppo-grid``): ``agents/ppo_grid_model/``, trained on the grid reward
   ``load_step`` (each home charged for its share of its load's one-minute net-power step), the
-  RL reference of issue 11 (docs/controllers.md, section PPO); its card names the layout.
+  RL reference of the grid challenge (docs/controllers.md, section PPO); its card names the layout.
 
 Both learn from the per-home observation of :mod:`gridhvac_env.observation` (155 values in
 [0, 1]) on whole days drawn from the training days of :mod:`gridhvac_env.days` (never an

@@ -1,4 +1,4 @@
-"""The headline challenge (issue 11) as data: its grid, its targets, and each agent's verdict.
+"""The headline grid challenge as data: its grid, its targets, and each agent's verdict.
 
 The grid: both scenarios (no-sync, sync) × both layouts (``paper``, ``individual``) × the paired
 cells (5 held-out days × 2 home seeds, reset seed 0). The targets (:data:`TARGETS`) hold in
@@ -69,7 +69,7 @@ TARGETS: tuple[Target, ...] = (
            "diff", 0.25),
     Target("net", "net energy <= +1 % vs deadband", "net_energy_kwh", BASE_AGENT, "pct", 1.0),
 )
-"""Targets every (scenario, layout) group must meet (issue 11, "Targets")."""
+"""Targets every (scenario, layout) group must meet."""
 
 SYNC_TAPS = Target("sync_taps", "in sync, a tap reduction vs deadband at least the no-sync one (per layout)",
                    "tap_changes_total", BASE_AGENT, "pct", 0.0)

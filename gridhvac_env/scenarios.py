@@ -190,7 +190,7 @@ SUPERSEDED_BY: dict[str, str] = {
 MAKEABLE_ENV_IDS: tuple[str, ...] = ENV_IDS + LEGACY_ENV_IDS
 """Every id the OpenDSS env forms accept (the CLI's ``--env`` choices): current ids first."""
 
-# --- batched ids (issue 14): the same rows on B torch feeders (gridhvac_env.envs.batched) -----
+# --- batched ids: the same rows on B torch feeders (gridhvac_env.envs.batched) -----
 TORCH_FEEDERS: tuple[str, ...] = ("ieee34",)
 """Feeders the torch feeder models (its ``extract_network`` refuses IEEE 123's regulators)."""
 BATCHED_ENV_VARIANTS: tuple[EnvVariant, ...] = tuple(

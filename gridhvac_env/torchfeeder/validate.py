@@ -171,7 +171,7 @@ def tap_change_totals(taps: np.ndarray, initial_taps: np.ndarray) -> np.ndarray:
 
 def validate(name: str = "ieee34", *, n_snapshots: int = 20, seed: int = 0, env_id: str | None = None,
              day: RecordedDay | None = None, dtype: torch.dtype = torch.float64) -> dict:
-    """The three comparisons of the module docstring; JSON-ready dict with the issue's keys
+    """The three comparisons of the module docstring; JSON-ready dict (the keys of docs/torch_feeder.md)
     (``max_abs_err_pu_vs_opendss``, ``tap_agreement_fraction``, ``tap_changes_total_err_pct``)."""
     t0 = time.perf_counter()
     feeder = BatchedFeeder(name, batch_size=1, dtype=dtype)

@@ -1,4 +1,4 @@
-"""Research harness for issue 11: paired multi-day grid metrics of controllers vs the deadband.
+"""Research harness of the grid challenge: paired multi-day grid metrics of controllers vs the deadband.
 
 Runs every cell (scenario x layout x evaluation day x home seed; reset seed 0) under each
 agent and under the plain deadband thermostat, then prints, per scenario and layout, the mean

@@ -1,4 +1,4 @@
-"""Research-only controllers of issue 11, kept so that every row of docs/controllers.md can be rerun.
+"""Research-only controllers of the grid challenge, kept so that every row of docs/controllers.md can be rerun.
 
 ``RuleVariantAgent`` (harness name ``variant``): autonomous thermostat variants, each home
 sees only its own observation. The shipped autonomous controller is
