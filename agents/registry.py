@@ -1,7 +1,8 @@
 """Build a controller from a name: ``make_agent("deadband", env)`` or ``"module:Class"``.
 
 Built-in names map to classes that other areas own; all but ``deadband`` are imported only
-when asked for. ``module:Class`` imports ``module`` the way ``python -m`` would: the current
+when asked for. Each built-in agent also has a kind (:data:`AGENT_KINDS`: ``rule``,
+``learned``, ``oracle``), listed by ``gridhvac agents``. ``module:Class`` imports ``module`` the way ``python -m`` would: the current
 directory first on ``sys.path`` for that import, so ``my_agent.py`` next to you is found.
 
 The agent contract (README "Writing an agent"; :data:`AGENT_CONTRACT`): the class is built
@@ -38,6 +39,38 @@ BUILTIN_AGENTS: dict[str, str] = {
     "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
 }
 """Built-in agent names -> ``module:Class``."""
+
+RULE, LEARNED, ORACLE_KIND = "rule", "learned", "oracle"
+AGENT_KINDS_ALL: tuple[str, ...] = (RULE, LEARNED, ORACLE_KIND)
+"""What a built-in agent is: a hand-written ``rule``, a ``learned`` policy (shipped weights),
+or an ``oracle`` (privileged: reads the simulator)."""
+
+AGENT_KINDS: dict[str, str] = {
+    "deadband": RULE,
+    "dpc": LEARNED,
+    "ppo": LEARNED,
+    "mpc": ORACLE_KIND,
+    "dithered": RULE,
+    "coordinator": RULE,
+    "slotted": RULE,
+    "dpc-phase": LEARNED,
+    "dpc-prop": LEARNED,
+    "dpc-stochastic": LEARNED,
+    "dpc-grid": LEARNED,
+    "ppo-grid": LEARNED,
+}
+"""The kind (:data:`AGENT_KINDS_ALL`) of every built-in agent, beside its track (the class's
+own ``track`` attribute, :func:`~gridhvac_env.leaderboard.tracks.track_of`)."""
+
+
+def agent_kind(name: str) -> str:
+    """The kind of built-in agent `name`; ValueError for a name that is not built in."""
+    if name not in BUILTIN_AGENTS:
+        raise ValueError(f"{name!r} is not a built-in agent; built-in agents: {', '.join(BUILTIN_AGENTS)}")
+    if name not in AGENT_KINDS:
+        raise ValueError(f"built-in agent {name!r} declares no kind in AGENT_KINDS "
+                         f"({', '.join(AGENT_KINDS_ALL)})")
+    return AGENT_KINDS[name]
 
 AGENT_CONTRACT = (
     "an agent class is built as cls(homes) with homes = env.agent_metadata() (or cls() if it "
