@@ -12,48 +12,24 @@ from gridhvac_env.evaluation import CellRunner
 from gridhvac_env.leaderboard import score as sc
 from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, EntryError, metrics_hash, validate_entry
 from gridhvac_env.leaderboard import suite as _suite
-from gridhvac_env.leaderboard.suite import SUITE, ReferenceRuns, run_suite_timed
-from gridhvac_env.leaderboard.tracks import track_of
+from gridhvac_env.leaderboard.suite import SUITE, ReferenceRuns, run_suite_timed, suite_block
+from gridhvac_env.leaderboard.suite import env_versions  # noqa: F401 - also importable from here
+from gridhvac_env.leaderboard.tracks import check_track, track_of
 from gridhvac_env.outputs import OutputClaim
 
 
-def env_versions(env_ids: list[str]) -> dict[str, int]:
-    """The ``-vN`` version of each registered env id."""
-    out = {}
-    for env_id in env_ids:
-        tail = env_id.rsplit("-v", 1)
-        if len(tail) != 2 or not tail[1].isdigit():
-            raise ValueError(f"env id {env_id!r} has no -vN version suffix")
-        out[env_id] = int(tail[1])
-    return out
-
-
-def suite_block(layouts: tuple[str, ...]) -> dict[str, Any]:
-    """The ``suite`` block of an entry for the selected layouts (the suite's constants as they
-    are now: read at call time)."""
-    su = _suite
-    ids = [e for t in layouts for e in su.SUITE[t].env_ids]
-    return {
-        "id": su.SUITE_ID,
-        "layouts": {t: {"env_ids": list(su.SUITE[t].env_ids), "days": list(su.SUITE[t].days)} for t in layouts},
-        "home_seeds": list(su.HOME_SEEDS),
-        "seeds": list(su.SEEDS),
-        "episode_minutes": su.EPISODE_MINUTES,
-        "references": list(su.REFERENCES),
-        "metric_keys": list(su.METRIC_KEYS),
-        "env_versions": env_versions(ids),
-    }
-
-
 def build_entry(name: str, agent: str, rows: list[dict[str, Any]], layouts: tuple[str, ...],
-                wall_time_s: float, track: str | None = None) -> dict[str, Any]:
+                wall_time_s: float, track: str | None = None,
+                autonomy_probe: dict[str, Any] | None = None) -> dict[str, Any]:
     """Assemble (and validate) an entry from the suite's result rows; `track` None = the one
-    the agent declares (:func:`~gridhvac_env.leaderboard.tracks.track_of`)."""
+    the agent declares (:func:`~gridhvac_env.leaderboard.tracks.track_of`); `autonomy_probe`:
+    the record of the probe an ``autonomous`` agent passed (None for the other tracks)."""
     entry = {
         "schema_version": SCHEMA_VERSION,
         "name": name,
         "agent": agent,
         "track": track_of(agent) if track is None else track,
+        "autonomy_probe": autonomy_probe,
         "package_version": __version__,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "suite": suite_block(layouts),
@@ -67,29 +43,33 @@ def build_entry(name: str, agent: str, rows: list[dict[str, Any]], layouts: tupl
     return entry
 
 
-def checked_track(agent: str) -> str:
-    """The track `agent` declares, once it holds: ValueError for an unknown track or an
-    ``autonomous`` claim the autonomy probe refutes (verify's rule, run before the suite)."""
-    from gridhvac_env.leaderboard.verify import check_track
-
+def checked_track(agent: str, probe_seed: int | None = None) -> tuple[str, dict[str, Any] | None]:
+    """The track `agent` declares, once it holds, and the record of the autonomy probe it
+    passed (None for a track other than ``autonomous``): ValueError for an unknown track, an
+    ``autonomous`` claim the probe (of `probe_seed`; None: a fresh one) refutes, or an agent
+    error inside the probe (verify's rule, run before the suite)."""
     track = track_of(agent)
     try:
-        check_track(agent, track)
+        record = check_track(agent, track, probe_seed=probe_seed)
     except EntryError as exc:
         raise ValueError(f"agent {agent!r}: {exc}") from None
-    return track
+    return track, record
 
 
 def evaluate(agent: str, name: str | None = None, layouts: tuple[str, ...] = tuple(SUITE),
              progress: bool = True, runner: CellRunner | None = None,
-             track: str | None = None, reference_runs: ReferenceRuns | None = None) -> dict[str, Any]:
+             track: str | None = None, reference_runs: ReferenceRuns | None = None,
+             probe_seed: int | None = None,
+             autonomy_probe: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the suite for `agent` (through `runner`: default serially here) and return its entry;
-    `track` None = :func:`checked_track` first; `reference_runs`: reference episodes shared
-    between entries (:func:`~gridhvac_env.leaderboard.suite.run_pairs`)."""
-    track = checked_track(agent) if track is None else track
+    `track` None = :func:`checked_track` first (its probe of `probe_seed`, None: a fresh one),
+    else `track` and the `autonomy_probe` record that check gave; `reference_runs`: reference
+    episodes shared between entries (:func:`~gridhvac_env.leaderboard.suite.run_pairs`)."""
+    if track is None:
+        track, autonomy_probe = checked_track(agent, probe_seed)
     rows, seconds = run_suite_timed(agent, layouts, progress=progress, runner=runner,
                                     reference_runs=reference_runs)
-    return build_entry(name or agent, agent, rows, layouts, seconds, track)
+    return build_entry(name or agent, agent, rows, layouts, seconds, track, autonomy_probe)
 
 
 def write_entry(entry: dict[str, Any], path: str | Path, overwrite: bool = True) -> Path:
@@ -103,18 +83,19 @@ def write_entry(entry: dict[str, Any], path: str | Path, overwrite: bool = True)
 def evaluate_to_file(agent: str, out: str | Path, *, name: str | None = None,
                      layouts: tuple[str, ...] = tuple(SUITE), overwrite: bool = False,
                      progress: bool = True, runner: CellRunner | None = None,
-                     reference_runs: ReferenceRuns | None = None) -> dict[str, Any]:
+                     reference_runs: ReferenceRuns | None = None,
+                     probe_seed: int | None = None) -> dict[str, Any]:
     """Claim `out` first (refused at once if another run holds it, or it exists and not
     `overwrite`; `runner`, the layouts and the agent's track are checked before that), run the
     suite (through `runner`), write the entry atomically; returns the entry."""
     if runner is not None:
         runner.check()
     _suite.cells(layouts)                       # ValueError for an unknown layout
-    track = checked_track(agent)
+    track, record = checked_track(agent, probe_seed)
     claim = OutputClaim(out, overwrite=overwrite, kind="file").claim()
     try:
         entry = evaluate(agent, name=name, layouts=layouts, progress=progress, runner=runner, track=track,
-                         reference_runs=reference_runs)
+                         reference_runs=reference_runs, autonomy_probe=record)
         with claim as tmp:
             tmp.write_text(json.dumps(entry, indent=2) + "\n")
     except BaseException:

@@ -15,7 +15,8 @@ from typing import Any
 
 from gridhvac_env.agents.base import TRACKS
 from gridhvac_env.evaluation import DITHERED_AGENT
-from gridhvac_env.leaderboard.schema import MAX_ENTRY_BYTES, SCHEMA_FILE, EntryError
+from gridhvac_env.leaderboard.probe import PROBE_SINGLES
+from gridhvac_env.leaderboard.schema import MAX_DEPTH, MAX_ENTRY_BYTES, SCHEMA_FILE, EntryError
 from gridhvac_env.leaderboard.score import SCORE_DEFINITION
 from gridhvac_env.leaderboard.suite import BASELINE_AGENT, SUITE, SUITE_ID
 from gridhvac_env.leaderboard.tracks import ORACLE
@@ -239,7 +240,7 @@ are parsed, and NaN or Infinity are not numbers.
 `gridhvac leaderboard verify ENTRY...` gives each entry its own `OK` or `REJECTED` line
 (exit 0 only if all are OK) and stops an entry at its first failing stage:
 
-1. the file: size, UTF-8, JSON;
+1. the file: size, UTF-8, nesting depth (at most {MAX_DEPTH} levels), JSON;
 2. the schema (the error names the field);
 3. static checks: the `suite` block equals this package's suite for the entry's layouts,
    field by field (suite id, env ids and their versions, days, seeds, episode length,
@@ -247,19 +248,63 @@ are parsed, and NaN or Infinity are not numbers.
    exactly the suite's cells; `metrics_hash` matches the
    metrics; `score` and `headline` equal what the stored metrics give; `package_version`
    is the verifying package's; the total `wall_time_s` is at least the sum of the cells'
-   agent times;
+   agent times; `autonomy_probe` is recorded exactly for an `autonomous` entry, and its cells
+   are those its seed draws;
 4. the track: the re-run agent must declare the entry's, and an `autonomous` agent must pass
-   the autonomy probe (over a midday half hour, each of 8 homes spread over the feeder acts the
-   same when the agent sees only that home's observation and `HomeInfo`; a coordinated
-   controller fails it);
+   the autonomy probe (below) twice: with the seed recorded in the entry and with a fresh
+   seed that this verification draws;
 5. the re-run: every cell, agent and both references, must reproduce every stored metric
    (relative tolerance 1e-6; the runs are deterministic);
 6. wall times, which cannot be re-derived exactly: each cell's and the total must lie within
    a factor {WALL_TIME_FACTOR:g} (plus {WALL_TIME_SLACK_S:g} s) of the re-run's on the verifying machine.
 
+## The autonomy probe
+
+An `autonomous` claim is tested, in `evaluate` (before the suite runs; the entry records the
+probe it passed as `autonomy_probe`: its seed and cells) and in `verify`, by a probe drawn at
+random from a 63-bit seed taken from the operating system's randomness:
+
+* per layout, one whole suite cell (scenario, day, home seed, reset seed), run from minute 0
+  to the end of the day exactly as the suite runs it, under the agent built for all the
+  cell's homes (`paper`: 66, `individual`: 477);
+* beside it, copies of the agent built for sub-populations of that cell's homes, each fed
+  only its homes' rows of every observation: {PROBE_SINGLES} homes alone, a random subset of 2 to
+  n/2 homes and one of n/2 + 1 to n - 1 homes, each in random order;
+* every home of every sub-population must get the same action as among all the homes, at
+  every minute of the day; the first difference is quoted (cell, minute, home, both actions).
+
+The agent's own errors inside the probe (an exception in `__init__`, `reset` or `act`, an
+action of the wrong shape, `None`, a dict missing homes, NaN) are one line naming the agent,
+env id, day, home seed, reset seed and minute, as in the suite's episodes. A probe costs
+about two suite cells of the agent, plus one more agent call per sub-population and minute.
+
+What it guarantees: on the drawn cells, at every minute, each probed home's action is the
+same whichever of these populations the agent was built for and sees. The submitter cannot
+know the draw (evaluate and verify each draw a fresh seed, and verify also re-runs the
+recorded one), and the full run is a suite cell itself, so an agent cannot tell from its
+observations that it is being probed. A rule that couples homes only at some times of day
+(say after minute 740), only in large populations (say above 100 homes), or only in one
+scenario, layout or day of the suite is caught whenever the draw includes that condition:
+every minute of both layouts is compared, the populations range from 1 to n - 1 homes on
+both sides of any size threshold, and the full run of the `individual` layout has 477.
+
+What it cannot guarantee:
+
+* it is a test, not a proof: a coupling that acts only on suite cells the draw left out (one
+  of the 20 cells per layout is drawn per probe), or only on homes and minutes where it changes
+  no action of a probed home, passes that probe;
+* all copies of the agent run in one Python process: an agent that shares state between its
+  instances (class attributes, module globals, files) or inspects its caller can make the
+  copies agree or recognise them; only reading the code rules that out;
+* it tests what a home's action depends on while acting (the other homes' observations and
+  `HomeInfo`), not what the agent was trained on (training on every home is allowed);
+* the sub-populations see the observations of the full run (a feeder driven by every home's
+  action): the probe asks whether the same inputs give the same action, which is the
+  definition of the track, not how the agent would do on a feeder with fewer homes.
+
 ## Verifying a submission runs its code
 
-Step 4 imports and runs the agent, arbitrary Python. `verify` never imports the code an
+Steps 4 and 5 import and run the agent, arbitrary Python. `verify` never imports the code an
 entry names by itself: an entry naming `module:Class` is re-run only with
 `--agent module:Class` (you name the code you run) or `--trust-entry-agent`; without
 either it is checked statically and reported as not re-run. Before passing either for a

@@ -8,9 +8,11 @@ metric keys, the score's tracks and headline keys); regenerate it with
 file is stale). An entry (schema version :data:`SCHEMA_VERSION`)::
 
     {
-      "schema_version": 2,
+      "schema_version": 3,
       "name": "slotted", "agent": "slotted",     # display name, agent spec (built-in or module:Class)
       "track": "autonomous",                     # the agent's declared track, or "oracle"
+      "autonomy_probe": {"seed": 123..., "cells": [{"layout", "env_id", "day", "home_seed", "seed"}, ...]},
+                                                 # the probe an autonomous agent passed; null otherwise
       "package_version": "0.1.0", "created_utc": "2026-...Z",
       "suite": {"id": "gridhvac-suite-v2", "layouts": {"paper": {"env_ids": [...], "days": [...]}, ...},
                 "home_seeds": [0, 1], "seeds": [0], "episode_minutes": null,
@@ -45,10 +47,13 @@ from typing import Any
 
 from gridhvac_env.leaderboard.score import SCORED_KEYS   # always finite (others may be null)
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 SCHEMA_FILE = "schema.json"
 MAX_ENTRY_BYTES: int = 1_000_000
 """Entry files larger than this are rejected before they are parsed (a full entry is ~10 kB)."""
+MAX_DEPTH: int = 32
+"""Entries nested deeper than this (arrays and objects) are rejected before the schema (a
+valid entry is 5 deep)."""
 MAX_NAME_CHARS = 64
 MAX_AGENT_CHARS = 200
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._+ -]*$"
@@ -115,6 +120,7 @@ def _object(properties: dict[str, Any], required: list[str] | None = None, **ext
 def entry_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of an entry, from the current suite constants."""
     from gridhvac_env.leaderboard import suite as su
+    from gridhvac_env.leaderboard.probe import SEED_BITS
     from gridhvac_env.leaderboard.score import ALL
     from gridhvac_env.leaderboard.tracks import ENTRY_TRACKS
 
@@ -157,6 +163,17 @@ def entry_schema() -> dict[str, Any]:
         "wall_time_s": nonneg,
     })
     headline = _object({k: {"type": ["number", "null"]} for k in _headline_keys()})
+    probe_cell = _object({
+        "layout": {"enum": layouts},
+        "env_id": {"enum": env_ids},
+        "day": {"enum": days},
+        "home_seed": {"type": "integer"},
+        "seed": {"type": "integer"},
+    })
+    probe = _object({
+        "seed": {"type": "integer", "minimum": 0, "maximum": 2 ** SEED_BITS - 1},
+        "cells": {"type": "array", "minItems": 1, "maxItems": len(layouts), "items": {"$ref": "#/$defs/probe_cell"}},
+    })
     ref_scores = _object({ALL: number, **{t: number for t in layouts}}, required=[ALL])
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -176,6 +193,7 @@ def entry_schema() -> dict[str, Any]:
             "agent": {"type": "string", "minLength": 1, "maxLength": MAX_AGENT_CHARS,
                       "pattern": _agent_pattern()},
             "track": {"enum": list(ENTRY_TRACKS)},
+            "autonomy_probe": {"anyOf": [{"type": "null"}, {"$ref": "#/$defs/probe"}]},
             "package_version": {"type": "string", "maxLength": 40,
                                 "pattern": r"^[0-9]+(\.[0-9]+)*[A-Za-z0-9.+-]*$"},
             "created_utc": {"type": "string",
@@ -191,7 +209,8 @@ def entry_schema() -> dict[str, Any]:
             "metrics_hash": {"type": "string", "pattern": "^sha256:[0-9a-f]{64}$"},
         }),
         "$defs": {"suite": suite_block, "layout": layout_spec, "cell": cell, "metrics": metrics,
-                  "reference_scores": ref_scores, "headline": headline},
+                  "reference_scores": ref_scores, "headline": headline, "probe": probe,
+                  "probe_cell": probe_cell},
     }
 
 
@@ -244,10 +263,32 @@ def parse_entry(raw: bytes) -> Any:
     except UnicodeDecodeError as exc:
         raise EntryError("(file)", f"not UTF-8 text (byte {raw[exc.start]:#04x} at offset "
                                    f"{exc.start})") from None
+    depth = _nesting_depth(text)
+    if depth > MAX_DEPTH:
+        raise EntryError("(file)", f"nested {depth} levels deep, over the limit of {MAX_DEPTH} "
+                                   "(a valid entry is 5 deep)")
     try:
         return json.loads(text, parse_constant=str, object_pairs_hook=_no_duplicate_keys)
     except json.JSONDecodeError as exc:
         raise EntryError("(file)", f"not valid JSON: {exc}") from None
+    except RecursionError:   # not reached after the depth check; kept as the parser's own limit
+        raise EntryError("(file)", "nested too deeply for the JSON parser") from None
+
+
+def _nesting_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in JSON `text` (brackets inside strings skipped),
+    found without parsing (so without recursion)."""
+    import re
+
+    depth = deepest = 0
+    for token in re.finditer(r'"(?:[^"\\]|\\.)*"|[\[\]{}]', text):
+        ch = token.group()
+        if ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    return deepest
 
 
 def _field(path: Any) -> str:

@@ -3,7 +3,7 @@
 Owns: which env ids, days and seeds a leaderboard entry is scored on (:data:`SUITE`, one
 :class:`Layout` per home layout, :data:`HOME_SEEDS`, :data:`SEEDS`), the references every cell
 is also run under (:data:`REFERENCES`), the metrics an entry stores (:data:`METRIC_KEYS`), and
-:func:`run_suite`. Episodes run through the one harness, :mod:`gridhvac_env.evaluation`, as
+:func:`run_suite`, and an entry's ``suite`` block (:func:`suite_block`). Episodes run through the one harness, :mod:`gridhvac_env.evaluation`, as
 jobs of :func:`run_pairs` (agent and references per cell, serially or on Ray).
 
 The cells are those of a paired evaluation: the held-out days
@@ -86,6 +86,33 @@ def flatten_metrics(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     """The :data:`METRIC_KEYS` of an env metrics dict, as plain floats (None where the
     metric is undefined, e.g. self-consumption of an episode without PV)."""
     return {key: metric_value(metrics, key) for key in METRIC_KEYS}
+
+
+def env_versions(env_ids: list[str]) -> dict[str, int]:
+    """The ``-vN`` version of each registered env id."""
+    out = {}
+    for env_id in env_ids:
+        tail = env_id.rsplit("-v", 1)
+        if len(tail) != 2 or not tail[1].isdigit():
+            raise ValueError(f"env id {env_id!r} has no -vN version suffix")
+        out[env_id] = int(tail[1])
+    return out
+
+
+def suite_block(layouts: tuple[str, ...]) -> dict[str, Any]:
+    """The ``suite`` block of an entry for the selected layouts (the suite's constants as they
+    are now: read at call time)."""
+    ids = [e for t in layouts for e in SUITE[t].env_ids]
+    return {
+        "id": SUITE_ID,
+        "layouts": {t: {"env_ids": list(SUITE[t].env_ids), "days": list(SUITE[t].days)} for t in layouts},
+        "home_seeds": list(HOME_SEEDS),
+        "seeds": list(SEEDS),
+        "episode_minutes": EPISODE_MINUTES,
+        "references": list(REFERENCES),
+        "metric_keys": list(METRIC_KEYS),
+        "env_versions": env_versions(ids),
+    }
 
 
 CellKey = tuple[str, str, str, int, int]

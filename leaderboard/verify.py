@@ -14,13 +14,15 @@ entry that failed a static check is ever re-run):
    ``created_utc`` is not in the future; the total ``wall_time_s`` (the sum of every episode's
    own wall time, agent and references, so the same whether the cells ran one after the other
    or on Ray) is at least the sum of the cells' agent times; for a built-in agent, ``track`` is
-   the one it declares (``oracle`` for the MPC oracle).
-4. **Track, then re-run**: an ``autonomous`` agent must pass the autonomy probe (each probed
-   home acts the same when the agent sees only that home, over a midday half hour); then
-   every cell is run again, agent and references; every stored metric must match
+   the one it declares (``oracle`` for the MPC oracle); the ``autonomy_probe`` record is
+   present exactly for an ``autonomous`` entry and its cells are those its seed draws.
+4. **Track, then re-run**: the re-run agent's declared track must be the entry's; an
+   ``autonomous`` agent must pass the autonomy probe (:mod:`gridhvac_env.leaderboard.probe`:
+   every home of randomly drawn whole suite cells acts the same in random other populations)
+   twice: with the entry's recorded seed and with a fresh one drawn by this verification;
+   then every cell is run again, agent and references; every stored metric must match
    within :data:`REL_TOL` (the runs are deterministic; the tolerance only absorbs
-   floating-point noise across machines); the re-run agent's declared track must be the
-   entry's (checked before the probe).
+   floating-point noise across machines).
 5. **Wall time** (it cannot be re-derived exactly): each cell's stored agent time, and the
    entry's total, must lie within a factor :data:`WALL_TIME_FACTOR` (plus
    :data:`WALL_TIME_SLACK_S`) of the re-run's episode times on the verifying machine.
@@ -43,6 +45,7 @@ from typing import Any
 
 from gridhvac_env.leaderboard import score as sc
 from gridhvac_env.leaderboard.schema import EntryError, metrics_hash, parse_entry, validate_entry
+from gridhvac_env.leaderboard.tracks import check_track  # noqa: F401 - also importable from here
 
 REL_TOL: float = 1e-6
 ABS_TOL: float = 1e-9
@@ -66,6 +69,7 @@ class VerifyReport:
     stage: str = "file"          # the last stage reached: file, schema, static, rerun, done
     agent: str | None = None     # the agent spec that was re-run
     missing_file: bool = False   # the path does not exist (a usage error, not a bad entry)
+    probe_seeds: list[int] = field(default_factory=list)   # autonomy probes run: recorded, fresh
 
     @property
     def ok(self) -> bool:
@@ -121,7 +125,7 @@ def _close(a: float | None, b: float | None, rel: float, abs_: float) -> bool:
 def static_check(entry: Any) -> list[str]:
     """Schema (EntryError on the first violation), then every static check; the problems."""
     from gridhvac_env._version import __version__
-    from gridhvac_env.leaderboard.evaluate import suite_block
+    from gridhvac_env.leaderboard.suite import suite_block
     from gridhvac_env.agents.registry import BUILTIN_AGENTS
     from gridhvac_env.leaderboard.suite import REFERENCES, cell_key, cells
     from gridhvac_env.leaderboard.tracks import track_of
@@ -161,11 +165,32 @@ def static_check(entry: Any) -> list[str]:
     created = _dt.datetime.strptime(entry["created_utc"], "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=_dt.timezone.utc)
     if created > _dt.datetime.now(_dt.timezone.utc) + _dt.timedelta(hours=1):
         problems.append(f"created_utc: {entry['created_utc']} is in the future")
+    problems += _probe_record_problems(entry)
     cells_s = sum(r["wall_time_s"] for r in rows)
     if entry["wall_time_s"] + ROUNDING_SLACK_S < cells_s:
         problems.append(f"wall_time_s: {entry['wall_time_s']} s is less than the sum of its cells' "
                         f"agent times ({cells_s:.1f} s), which it includes")
     return problems
+
+
+def _probe_record_problems(entry: dict[str, Any]) -> list[str]:
+    """The ``autonomy_probe`` record: an object for an ``autonomous`` entry, null otherwise, and
+    its cells those its seed draws (:func:`gridhvac_env.leaderboard.probe.draw_probe`)."""
+    from gridhvac_env.agents.base import AUTONOMOUS
+    from gridhvac_env.leaderboard.probe import draw_probe
+
+    record = entry["autonomy_probe"]
+    if entry["track"] != AUTONOMOUS:
+        return [] if record is None else [f"autonomy_probe: must be null for track {entry['track']!r}"]
+    if record is None:
+        return ["autonomy_probe: null, but an 'autonomous' entry records the probe it passed"]
+    want = draw_probe(record["seed"]).record()["cells"]
+    for i, (have, drawn) in enumerate(zip(record["cells"], want)):
+        if have != drawn:
+            return [f"autonomy_probe.cells[{i}]: {have}, but seed {record['seed']} draws {drawn}"]
+    if len(record["cells"]) != len(want):
+        return [f"autonomy_probe.cells: {len(record['cells'])} cells, seed {record['seed']} draws {len(want)}"]
+    return []
 
 
 def _block_differences(have: Any, want: Any, where: str) -> list[str]:
@@ -229,31 +254,18 @@ def _agent_to_run(entry: dict[str, Any], agent: str | None, trust_entry_agent: b
     if declared != entry["track"]:
         raise EntryError("track", f"the entry says {entry['track']!r}, the agent {spec!r} declares "
                                   f"{declared!r} (its class attribute `track`)")
-    check_track(spec, declared)
     return spec
 
 
-def check_track(spec: str, track: str) -> None:
-    """EntryError unless an ``autonomous`` agent passes the autonomy probe
-    (:func:`~gridhvac_env.leaderboard.tracks.autonomy_probe`: each home acts the same when the
-    agent sees it alone); other tracks have nothing to probe."""
-    from gridhvac_env.agents.base import AUTONOMOUS
-    from gridhvac_env.leaderboard.tracks import autonomy_probe
-
-    if track != AUTONOMOUS:
-        return
-    problems = autonomy_probe(spec)
-    if problems:
-        raise EntryError("track", f"declared {AUTONOMOUS!r}, but {len(problems)} decision(s) of the "
-                                  f"autonomy probe change when a home is seen alone (first: {problems[0]}); "
-                                  "declare track = 'coordinated' if the homes of a load decide together")
-
-
 def verify_entry(path: str | Path, agent: str | None = None, progress: bool = True,
-                 trust_entry_agent: bool = False, runner: Any = None) -> VerifyReport:
+                 trust_entry_agent: bool = False, runner: Any = None,
+                 probe_seed: int | None = None) -> VerifyReport:
     """Verify the entry at `path` (module docstring). `agent`: the spec to re-run (default:
     the entry's own, for built-in agents or with `trust_entry_agent`); `runner`: where the cells
-    run (:class:`gridhvac_env.evaluation.CellRunner`, e.g. on Ray; default serial)."""
+    run (:class:`gridhvac_env.evaluation.CellRunner`, e.g. on Ray; default serial);
+    `probe_seed`: the seed of verify's own autonomy probe (None: a fresh one)."""
+    from gridhvac_env.leaderboard.probe import fresh_probe_seed
+
     report = VerifyReport(str(path))
     try:
         entry = load_entry(path)
@@ -263,6 +275,10 @@ def verify_entry(path: str | Path, agent: str | None = None, progress: bool = Tr
         if report.problems:
             return report
         spec = report.agent = _agent_to_run(entry, agent, trust_entry_agent)
+        recorded = entry["autonomy_probe"]["seed"] if entry["autonomy_probe"] is not None else None
+        fresh = fresh_probe_seed() if probe_seed is None else probe_seed
+        if check_track(spec, entry["track"], recorded_seed=recorded, probe_seed=fresh) is not None:
+            report.probe_seeds = [recorded, fresh]
     except FileNotFoundError:
         report.missing_file = True
         report.problems.append("no such file")
@@ -272,6 +288,9 @@ def verify_entry(path: str | Path, agent: str | None = None, progress: bool = Tr
         return report
     except ValueError as exc:  # the agent cannot be resolved (unknown class, missing module)
         report.problems.append(f"agent: {exc}")
+        return report
+    except RecursionError:  # a structure the checks cannot walk (parse_entry bounds the depth)
+        report.problems.append("(file): nested too deeply to check")
         return report
     report.stage = "rerun"
     try:

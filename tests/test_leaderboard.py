@@ -15,11 +15,11 @@ import pytest
 
 from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.cli import main
-from gridhvac_env.leaderboard import suite
+from gridhvac_env.leaderboard import probe, suite
 from gridhvac_env.leaderboard.evaluate import evaluate, write_entry
 from gridhvac_env.leaderboard.render import entries_dir, render
-from gridhvac_env.leaderboard.schema import (MAX_ENTRY_BYTES, EntryError, entry_schema, metrics_hash,
-                                             schema_path, schema_text, validate_entry)
+from gridhvac_env.leaderboard.schema import (MAX_DEPTH, MAX_ENTRY_BYTES, EntryError, _nesting_depth, entry_schema,
+                                             metrics_hash, schema_path, schema_text, validate_entry)
 from gridhvac_env.leaderboard.score import cell_score
 from gridhvac_env.leaderboard.verify import load_entry, static_check, verify_entry
 
@@ -36,8 +36,10 @@ OFF = f"{__name__}:AlwaysOffAgent"
 
 @pytest.fixture()
 def short_suite(monkeypatch):
-    """One env id, one day and one home seed per track, 20-minute episodes."""
+    """One env id, one day and one home seed per track, 20-minute episodes (the autonomy probe's
+    too: its power is tested in test_leaderboard_probe.py)."""
     monkeypatch.setattr(suite, "EPISODE_MINUTES", 20)
+    monkeypatch.setattr(probe, "PROBE_EPISODE_MINUTES", 20)
     monkeypatch.setattr(suite, "HOME_SEEDS", (0,))
     env_id = suite.SUITE["paper"].env_ids[0]
     monkeypatch.setitem(suite.SUITE, "paper", suite.Layout("paper", (env_id,), suite.SUITE_DAYS[:1]))
@@ -120,7 +122,8 @@ def _bump_env_version(e):
      "headline.paper.dithered.comfort_hot_deg_h"),
     (lambda e: e["score"]["deadband"].update(paper=e["score"]["deadband"]["paper"] + 1.0), "score.deadband.paper"),
     (lambda e: e["score"].update(ranking=e["score"]["ranking"] + 1.0), "score.ranking"),
-    (lambda e: e.update(track="coordinated"), "track"),
+    (lambda e: e.update(track="coordinated"), "autonomy_probe"),
+    (lambda e: e.update(track="coordinated", autonomy_probe=None), "track"),
     (lambda e: e["score"].update(definition="higher is better"), "score.definition"),
     (lambda e: e["suite"].update(id="gridhvac-suite-v0"), "suite.id"),
     (lambda e: e["suite"].update(episode_minutes=10), "suite.episode_minutes"),
@@ -260,6 +263,28 @@ def test_verify_list_checks_every_entry_and_fails_if_any_does(entry_file, tmp_pa
     assert "Traceback" not in out.err and out.err.count("\n") == 1
 
 
+def test_a_deeply_nested_entry_is_rejected_by_name_and_the_next_one_is_still_checked(entry_file, tmp_path,
+                                                                                     capsys):
+    path, entry = entry_file
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)                  # 200 KB of nested brackets
+    b = _write(tmp_path, copy.deepcopy(entry), "b.json")
+    code = main(["leaderboard", "verify", str(path), str(deep), str(b), "--agent", OFF, "--quiet"])
+    out = capsys.readouterr()
+    assert code == 1
+    lines = out.out.splitlines()
+    assert lines[1] == (f"REJECTED {deep}: (file): nested 100000 levels deep, over the limit of "
+                        f"{MAX_DEPTH} (a valid entry is 5 deep)")
+    assert lines[0].startswith(f"OK {path}:") and lines[2].startswith(f"OK {b}:") and len(lines) == 3
+    assert "Traceback" not in out.err and out.err.count("\n") == 1
+    # brackets inside strings are not nesting; a valid entry is within the limit
+    assert _nesting_depth('{"a": "[[[[{{{{"}') == 1 and _nesting_depth(path.read_text()) == 5
+    nested = tmp_path / "nested.json"
+    nested.write_text('{"name": ' + "[" * (MAX_DEPTH + 1) + "]" * (MAX_DEPTH + 1) + "}")
+    report = verify_entry(nested, progress=False)
+    assert report.stage == "file" and "over the limit" in report.problems[0]
+
+
 def test_verify_missing_path_is_a_usage_error_after_the_others(entry_file, tmp_path, capsys):
     path, _ = entry_file
     missing = tmp_path / "missing.json"
@@ -332,9 +357,11 @@ def test_render_ranks_each_track_lists_oracles_and_partial_entries_apart_and_ref
     write_entry(entry, folder / "a.json")
     oracle = copy.deepcopy(entry)
     oracle["name"], oracle["agent"], oracle["track"] = "mpc-oracle", "mpc", "oracle"
+    oracle["autonomy_probe"] = None                                # only autonomous entries record one
     write_entry(oracle, folder / "oracle.json")
     coordinated = copy.deepcopy(entry)
     coordinated["name"], coordinated["agent"], coordinated["track"] = "coord", "coordinator", "coordinated"
+    coordinated["autonomy_probe"] = None
     write_entry(coordinated, folder / "coord.json")
     lying = copy.deepcopy(entry)
     lying["name"], lying["agent"] = "liar", "coordinator"           # coordinator declares coordinated
@@ -348,8 +375,11 @@ def test_render_ranks_each_track_lists_oracles_and_partial_entries_apart_and_ref
     with pytest.raises(ValueError, match="score.ranking"):
         render(out=tmp_path / "README.md", folder=folder)
     (folder / "b.json").unlink()
-    # the entries cover the only layout of this suite: complete, so ranked
+    # the entries cover the only layout of this suite: complete, so ranked (the probe of a
+    # one-layout suite draws one cell)
     monkeypatch.delitem(suite.SUITE, "individual")
+    entry["autonomy_probe"] = probe.draw_probe(entry["autonomy_probe"]["seed"]).record()
+    write_entry(entry, folder / "a.json")
     text = render(out=tmp_path / "README.md", folder=folder).read_text()
     auto = text[text.index("## Track `autonomous`"):text.index("## Track `coordinated`")]
     coord = text[text.index("## Track `coordinated`"):text.index("## Reference: oracles")]

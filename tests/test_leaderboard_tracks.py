@@ -1,5 +1,5 @@
-"""Leaderboard tracks: agents declare them, the autonomy probe tests an `autonomous` claim,
-evaluate and verify refuse a false one; the coordinator's PV nameplate comes from the feeder
+"""Leaderboard tracks: agents declare them, evaluate and verify refuse a false one (the autonomy
+probe itself: test_leaderboard_probe.py); the coordinator's PV nameplate comes from the feeder
 its homes' loads belong to (IEEE 34 and IEEE 123); shipped entries re-run (slow)."""
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from gridhvac_env.agents.base import TRACKS, BatchAgent, agent_track
 from gridhvac_env.agents.coordinator import CoordinatorAgent, feeder_of_loads, feeder_pv_kw
 from gridhvac_env.agents.registry import env_agent_metadata
 from gridhvac_env.evaluation import env_id_for, make_env
-from gridhvac_env.leaderboard import suite
+from gridhvac_env.leaderboard import probe, suite
 from gridhvac_env.leaderboard.evaluate import evaluate, evaluate_to_file, write_entry
 from gridhvac_env.leaderboard.schema import metrics_hash
-from gridhvac_env.leaderboard.tracks import ENTRY_TRACKS, autonomy_probe, builtin_controllers, track_of
+from gridhvac_env.leaderboard.tracks import ENTRY_TRACKS, builtin_controllers, track_of
 from gridhvac_env.leaderboard.verify import verify_entry
 
 
@@ -56,31 +56,23 @@ def test_tracks_are_declared_on_the_class():
     assert track_of("mpc") == "oracle"
 
 
-@pytest.mark.parametrize("agent", ["deadband", "dithered", "slotted", "dpc"])
-def test_autonomous_built_in_agents_pass_the_probe(agent):
-    assert autonomy_probe(agent) == []
-
-
-@pytest.mark.slow
-def test_ppo_passes_the_probe():
-    assert autonomy_probe("ppo") == []
-
-
-def test_the_probe_catches_a_coordinated_controller_on_both_layouts():
-    for layout in ("paper", "individual"):
-        problems = autonomy_probe("coordinator", env_id_for("sync", layout))
-        assert problems and "among all homes" in problems[0] and "alone" in problems[0]
-
-
 @pytest.fixture()
 def short_suite(monkeypatch):
+    """One cell of 10 minutes; the autonomy probe's episodes too, but for the tests that need
+    its power (whole days: :func:`whole_day_probe`)."""
     monkeypatch.setattr(suite, "EPISODE_MINUTES", 10)
+    monkeypatch.setattr(probe, "PROBE_EPISODE_MINUTES", 10)
     monkeypatch.setattr(suite, "HOME_SEEDS", (0,))
     env_id = suite.SUITE["paper"].env_ids[0]
     monkeypatch.setitem(suite.SUITE, "paper", suite.Layout("paper", (env_id,), suite.SUITE_DAYS[:1]))
 
 
-def test_a_false_or_unknown_track_is_refused_before_any_output(short_suite, tmp_path, cli_error):
+@pytest.fixture()
+def whole_day_probe(short_suite, monkeypatch):
+    monkeypatch.setattr(probe, "PROBE_EPISODE_MINUTES", None)
+
+
+def test_a_false_or_unknown_track_is_refused_before_any_output(whole_day_probe, tmp_path, cli_error):
     out = tmp_path / "liar.json"
     with pytest.raises(ValueError, match="declared 'autonomous', but .* autonomy probe"):
         evaluate_to_file(LIAR, out, layouts=("paper",), progress=False)
@@ -91,7 +83,7 @@ def test_a_false_or_unknown_track_is_refused_before_any_output(short_suite, tmp_
     assert not list(tmp_path.iterdir())
 
 
-def test_verify_checks_the_track_of_the_agent_it_re_runs(short_suite, tmp_path):
+def test_verify_checks_the_track_of_the_agent_it_re_runs(whole_day_probe, tmp_path):
     entry = evaluate(OFF, name="off", layouts=("paper",), progress=False)
     assert entry["track"] == "autonomous"
     path = write_entry(entry, tmp_path / "off.json")
@@ -103,6 +95,7 @@ def test_verify_checks_the_track_of_the_agent_it_re_runs(short_suite, tmp_path):
     # an entry whose track is not the agent's declaration
     forged = copy.deepcopy(entry)
     forged["track"] = "coordinated"
+    forged["autonomy_probe"] = None
     forged["metrics_hash"] = metrics_hash(forged["results"])
     report = verify_entry(write_entry(forged, tmp_path / "forged.json"), agent=OFF, progress=False)
     assert not report.ok and report.problems[0].startswith("track: the entry says 'coordinated'")

@@ -41,8 +41,10 @@ def _verify(args: argparse.Namespace) -> int:
         report = verify_entry(path, agent=args.agent, progress=not args.quiet,
                               trust_entry_agent=args.trust_entry_agent, runner=runner)
         if report.ok:
+            probed = (f" (autonomy probe seeds {report.probe_seeds[0]}, recorded, and {report.probe_seeds[1]}, "
+                      "fresh)" if report.probe_seeds else "")
             print(f"OK {path}: {report.cells_checked} cells re-run with agent {report.agent!r}, "
-                  "every metric and field matches", flush=True)
+                  f"every metric and field matches{probed}", flush=True)
             continue
         (missing if report.missing_file else rejected).append(path)
         print(f"REJECTED {path}: {report.problems[0]}", flush=True)
