@@ -406,3 +406,22 @@ def test_shipped_readme_is_what_render_writes(tmp_path):
     fresh = render(out=tmp_path / "README.md").read_text()
     assert (leaderboard_dir() / "README.md").read_text() == fresh, \
         "leaderboard/README.md is stale: run `gridhvac leaderboard render`"
+
+
+def test_verify_and_evaluate_do_not_import_each_other():
+    import ast
+    import inspect
+
+    from gridhvac_env.leaderboard import evaluate as ev
+    from gridhvac_env.leaderboard import verify as ve
+
+    def imported(module):
+        tree = ast.parse(inspect.getsource(module))
+        return {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+
+    assert "gridhvac_env.leaderboard.verify" not in imported(ev)
+    assert "gridhvac_env.leaderboard.evaluate" not in imported(ve)
+    from gridhvac_env.leaderboard.suite import suite_block
+    from gridhvac_env.leaderboard.tracks import check_track
+
+    assert ev.suite_block is suite_block and ve.check_track is check_track      # old names still work

@@ -99,7 +99,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Run the fixed suite for AGENT (and the references deadband and "
                                     "dithered on every cell) and write a versioned entry JSON with "
                                     "the agent's declared track, metrics, scores against both "
-                                    "references, wall time and a metrics hash.")
+                                    "references, wall time and a metrics hash. An 'autonomous' "
+                                    "agent must first pass the autonomy probe (whole suite days "
+                                    "drawn from a fresh seed, each home compared with itself in "
+                                    "random other populations; the entry records the draw).")
     e.add_argument("agent", nargs="?", default="deadband", type=agent_arg,
                    help="a built-in agent (deadband, dithered, dpc, ppo, slotted, coordinator, mpc, ...) "
                         "or 'module:Class' (a module.py in the current directory is found first, as "
@@ -119,9 +122,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     v = lsub.add_parser(
         "verify", formatter_class=fmt, help="check every field of entries and re-run them",
-        description="Check each entry (file size and encoding, JSON Schema, suite block, cells, "
-                    "metrics hash, score, headline, package version, wall times) and re-run "
-                    "every cell, agent and base case, comparing every metric. Prints one OK or "
+        description="Check each entry (file size, encoding and nesting, JSON Schema, suite block, "
+                    "cells, metrics hash, score, headline, package version, wall times), run an "
+                    "autonomous agent's autonomy probe (the entry's recorded seed and a fresh one) "
+                    "and re-run every cell, agent and base case, comparing every metric. Prints one OK or "
                     "REJECTED line per entry and goes on with the next; exit 0 if all are OK, 1 "
                     "if any is rejected, 2 if a file does not exist. An entry naming "
                     "'module:Class' is re-run only with --agent or --trust-entry-agent: that "
