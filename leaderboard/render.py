@@ -19,6 +19,7 @@ from gridhvac_env.leaderboard.probe import PROBE_SINGLES
 from gridhvac_env.leaderboard.schema import MAX_DEPTH, MAX_ENTRY_BYTES, SCHEMA_FILE, EntryError
 from gridhvac_env.leaderboard.score import SCORE_DEFINITION
 from gridhvac_env.leaderboard.suite import BASELINE_AGENT, SUITE, SUITE_ID
+from gridhvac_env.leaderboard.suite import cells as suite_cells
 from gridhvac_env.leaderboard.tracks import ORACLE
 from gridhvac_env.leaderboard.verify import WALL_TIME_FACTOR, WALL_TIME_SLACK_S, load_entry, static_check
 
@@ -154,6 +155,7 @@ this grid score. It runs the `paper` layout only (a day of the `individual` layo
 about ten minutes of search).
 """ if oracles else ""
     partial = partial_table(entries)
+    cells_per_layout = len(suite_cells((next(iter(SUITE)),)))
     partial_part = f"""
 ## Partial entries (not ranked)
 
@@ -285,14 +287,15 @@ recorded one), and the full run is a suite cell itself, so an agent cannot tell 
 observations that it is being probed. A rule that couples homes only at some times of day
 (say after minute 740), only in large populations (say above 100 homes), or only in one
 scenario, layout or day of the suite is caught whenever the draw includes that condition:
-every minute of both layouts is compared, the populations range from 1 to n - 1 homes on
-both sides of any size threshold, and the full run of the `individual` layout has 477.
+every minute of both layouts is compared, and every probe has populations below any size
+threshold (homes alone, subsets of random sizes from 2 to n - 1) and above it (the full run of
+the `individual` layout has 477 homes).
 
 What it cannot guarantee:
 
 * it is a test, not a proof: a coupling that acts only on suite cells the draw left out (one
-  of the 20 cells per layout is drawn per probe), or only on homes and minutes where it changes
-  no action of a probed home, passes that probe;
+  of the {cells_per_layout} cells per layout is drawn per probe), or only on homes and minutes where it
+  changes no action of a probed home, passes that probe;
 * all copies of the agent run in one Python process: an agent that shares state between its
   instances (class attributes, module globals, files) or inspects its caller can make the
   copies agree or recognise them; only reading the code rules that out;
