@@ -33,6 +33,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "gridhvac_env.cli.compare_cmd",    # gridhvac compare
     "gridhvac_env.cli.leaderboard_cmd",  # gridhvac leaderboard evaluate|verify|render|schema
     "gridhvac_env.cli.bench_cmd",      # gridhvac bench feeder|homes|env|dpc
+    "gridhvac_env.cli.agents_cmd",     # gridhvac agents
 )
 
 USER_ERRORS: tuple[type[BaseException], ...] = (
