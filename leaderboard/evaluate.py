@@ -16,6 +16,7 @@ from gridhvac_env.leaderboard.suite import SUITE, ReferenceRuns, run_suite_timed
 from gridhvac_env.leaderboard.suite import env_versions  # noqa: F401 - also importable from here
 from gridhvac_env.leaderboard.tracks import check_track, track_of
 from gridhvac_env.outputs import OutputClaim
+from gridhvac_env.provenance import library_versions
 
 
 def build_entry(name: str, agent: str, rows: list[dict[str, Any]], layouts: tuple[str, ...],
@@ -31,6 +32,7 @@ def build_entry(name: str, agent: str, rows: list[dict[str, Any]], layouts: tupl
         "track": track_of(agent) if track is None else track,
         "autonomy_probe": autonomy_probe,
         "package_version": __version__,
+        "versions": library_versions(),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "suite": suite_block(layouts),
         "results": rows,

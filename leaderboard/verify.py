@@ -235,6 +235,20 @@ def wall_time_problem(stored_s: float, rerun_s: float, where: str) -> str | None
             f"a factor {WALL_TIME_FACTOR:g} plus {WALL_TIME_SLACK_S:g} s)")
 
 
+def versions_note(recorded: dict[str, str] | None) -> str:
+    """Which library versions of this process differ from those the entry was made with
+    (said where a re-run's metrics do not match the stored ones)."""
+    from gridhvac_env.provenance import version_differences
+
+    if not recorded:
+        return "versions: the entry records no library versions to compare with"
+    diff = version_differences(recorded)
+    if not diff:
+        return "versions: the same library versions as the entry's"
+    return "versions differ from the entry's: " + ", ".join(
+        f"{name} {was} -> {now}" for name, (was, now) in diff.items())
+
+
 def _agent_to_run(entry: dict[str, Any], agent: str | None, trust_entry_agent: bool) -> str:
     """The spec to re-run; EntryError where the entry alone would make verify import code or
     where a non-built-in agent is privileged."""
@@ -298,6 +312,8 @@ def verify_entry(path: str | Path, agent: str | None = None, progress: bool = Tr
     except ValueError as exc:  # a cell could not be run (the agent's or the env's error)
         report.problems.append(f"re-run failed at cell {report.cells_checked}: {exc}")
         return report
+    if any("re-run gives" in p for p in report.problems):
+        report.problems.append(versions_note(entry.get("versions")))
     report.stage = "done"
     return report
 
