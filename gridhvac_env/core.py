@@ -40,7 +40,8 @@ from gridhvac_env.feeder import Feeder, FeederError, FeederTables
 from gridhvac_env.forecast import NoisyForecast
 from gridhvac_env.homes import HomePopulation
 from gridhvac_env.metrics import comfort_distance_c, pv_by_load
-from gridhvac_env.rewards import REWARD_FORMS, FormReward, RewardFn, RewardInputs, resolve_reward
+from gridhvac_env.rewards import (REWARD_FORMS, FormReward, RewardFn, RewardInputs, load_step_inputs,
+                                  resolve_reward)
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, check_forecast, data_options_dict
 from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
                                     check_episode_window)
@@ -440,12 +441,9 @@ class CoSimulation:
         ri.pv_signal_prev = self._pvs_home[:, prev]
         ri.comfort_violation_c = self.comfort_violation_c
         ri.v_bus_pu = self.v_home_pu
-        net_kw = residential_kw - self._pv_load_kw[m]                     # (n_loads,)
-        ri.load_net_step_kw = (net_kw - self._net_kw_prev).take(self.load_index)
-        ac_kw = hvac_kw * self.weight                                      # (n,)
-        ac_kw_prev = self._ac_kw_prev if self._ac_kw_prev is not None else ac_kw * ac_prev
-        ri.home_ac_step_kw = ac_kw - ac_kw_prev
-        self._net_kw_prev, self._ac_kw_prev = net_kw, ac_kw
+        ri.load_net_step_kw, ri.home_ac_step_kw, self._net_kw_prev, self._ac_kw_prev = load_step_inputs(
+            residential_kw, self._pv_load_kw[m], self._net_kw_prev, hvac_kw, self.weight, self.load_index,
+            self._ac_kw_prev, ac_prev)
         rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
         if rewards.shape != applied.shape:   # a scalar (checked at reset)
             rewards = np.full(self.n_homes, float(rewards))

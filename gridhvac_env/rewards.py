@@ -217,6 +217,30 @@ class FormReward:
         return np.subtract(e, p)
 
 
+def load_step_inputs(residential_kw: np.ndarray, pv_load_kw: np.ndarray, net_kw_prev: np.ndarray,
+                     hvac_kw: np.ndarray, weight: np.ndarray, load_index: np.ndarray,
+                     ac_kw_prev: np.ndarray | None = None, ac_on_prev: np.ndarray | None = None,
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The load-step fields of :class:`RewardInputs` for one minute, the rule both cores use.
+
+    Arrays may carry leading batch axes (``...``): `residential_kw` and `pv_load_kw`
+    (..., n_loads) kW sent to / produced at each feeder load this minute, `net_kw_prev`
+    (..., n_loads) each load's net kW (residential - PV) the minute before, `hvac_kw` (..., n) one
+    home's HVAC electrical kW this minute, `weight` (n,) homes per modeled home, `load_index` (n,)
+    each home's load, `ac_kw_prev` (..., n) each home's weighted AC kW the minute before (None:
+    unknown, taken as this minute's AC kW times `ac_on_prev`, the AC state the minute before).
+
+    Returns ``(load_net_step_kw, home_ac_step_kw, net_kw, ac_kw)``: the two fields (..., n) and
+    this minute's net kW per load (..., n_loads) and weighted AC kW per home (..., n), the next
+    minute's `net_kw_prev` and `ac_kw_prev`."""
+    net_kw = residential_kw - pv_load_kw
+    load_net_step_kw = (net_kw - net_kw_prev).take(load_index, axis=-1)
+    ac_kw = hvac_kw * weight
+    if ac_kw_prev is None:
+        ac_kw_prev = ac_kw * ac_on_prev
+    return load_net_step_kw, ac_kw - ac_kw_prev, net_kw, ac_kw
+
+
 def load_step_share(inputs: RewardInputs) -> np.ndarray:
     """(n,) what each home's switch added to its load's squared net step, per kW of the switch,
     over P_REF_KW: ``du * (2 * dL - dh) / P_REF_KW`` = ``(dL**2 - (dL - dh)**2) / (|dh| * P_REF_KW)``

@@ -43,8 +43,8 @@ from gridhvac_env.core import EpisodeRecord
 from gridhvac_env.daysource import OBS_EXOGENOUS
 from gridhvac_env.feeder import Feeder, FeederError
 from gridhvac_env.homes import EtpHomes, HomeParams, HomePopulation, ThermalDay
-from gridhvac_env.metrics import comfort_distance_c
-from gridhvac_env.rewards import RewardFn, RewardInputs, resolve_reward
+from gridhvac_env.metrics import comfort_distance_c, pv_by_load
+from gridhvac_env.rewards import RewardFn, RewardInputs, load_step_inputs, resolve_reward
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, data_options_dict
 from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout
 from gridhvac_env.torchfeeder import BatchedFeeder, TorchFeederError
@@ -164,7 +164,8 @@ class BatchedCoSimulation:
         self.reward_mean = np.zeros(b)
         self.comfort_violation_c = np.zeros((b, n))
         self.overridden = np.zeros((b, n), dtype=bool)
-        self.reward_inputs = RewardInputs(*(np.zeros((b, n)) for _ in range(7)), np.ones((b, n)))
+        self.reward_inputs = RewardInputs(*(np.zeros((b, n)) for _ in range(7)), np.ones((b, n)),
+                                          load_net_step_kw=np.zeros((b, n)), home_ac_step_kw=np.zeros((b, n)))
         self.days_now: tuple[str, ...] = tuple(c.days[0] for c in configs)
         self.record: BatchedRecord | None = None
         self._combos: list[tuple[int, str]] | None = None
@@ -222,9 +223,11 @@ class BatchedCoSimulation:
             acs.append(ac)
         state = tuple(np.concatenate([s[j] for s in states]) for j in range(len(states[0])))   # (B * n,) each
         ac_on = np.concatenate(acs)                                                 # (B * n,)
-        feeder_kw0 = self.homes.step(day_view, state, ac_on, m0)[2]
+        _, hvac_kw0, feeder_kw0 = self.homes.step(day_view, state, ac_on, m0)
         res0 = self._residential_kw(feeder_kw0)
-        pv_kw = self._pv_table(datas, combo)
+        pv_kw = self._day_rows([d.pv_kw for d in datas], combo)                  # minute -> (B, n_pv)
+        pv_load_kw = self._day_rows([pv_by_load(d.pv_kw, self.tables.pv_load_index, self.n_loads)
+                                     for d in datas], combo)                     # minute -> (B, n_loads)
         self._check_reward_fn()
         record = (BatchedRecord.allocate(self.episode_minutes, b, len(self.reference.node_names),
                                          len(self.reference.regulator_names), self.n_homes, self._v_dtype)
@@ -238,6 +241,11 @@ class BatchedCoSimulation:
         n = self.n_homes
         self._prepared = prepared
         self._datas, self._thermal, self._combo, self._day_view, self._pv_kw = datas, thermal, combo, day_view, pv_kw
+        # each load's net kW and each home's weighted AC kW at the last solve (as CoSimulation.reset):
+        # the previous minute of the load-step reward inputs
+        self._pv_load_kw = pv_load_kw
+        self._net_kw_prev = res0 - pv_load_kw(m0)                                  # (B, n_loads)
+        self._ac_kw_prev = hvac_kw0.reshape(b, n) * self.weight                      # (B, n)
         self.days_now = tuple(days)
         self.home_state = state
         self.ac_on = ac_on.reshape(b, n)
@@ -260,11 +268,13 @@ class BatchedCoSimulation:
         self.episode += 1
         self._combos = uniq
 
-    def _pv_table(self, datas: list[DayData], combo: np.ndarray):
-        """minute -> (B, n_pv) PV kW of every sub-env's day."""
-        if len(datas) == 1:
-            return lambda m: np.repeat(datas[0].pv_kw[m][None, :], len(combo), axis=0)
-        return lambda m: np.stack([d.pv_kw[m] for d in datas]).take(combo, axis=0)
+    @staticmethod
+    def _day_rows(tables: list[np.ndarray], combo: np.ndarray):
+        """minute -> (B, k) row m of every sub-env's day's (T + H, k) table (`tables`: one per
+        distinct day, `combo` (B,) each sub-env's)."""
+        if len(tables) == 1:
+            return lambda m: np.repeat(tables[0][m][None, :], len(combo), axis=0)
+        return lambda m: np.stack([t[m] for t in tables]).take(combo, axis=0)
 
     def _residential_kw(self, feeder_kw: np.ndarray) -> np.ndarray:
         """(B, n_loads) kW per feeder load: each sub-env's ``np.bincount`` (same order of sums)."""
@@ -350,6 +360,9 @@ class BatchedCoSimulation:
         ri.pv_signal, ri.pv_signal_prev = self._per_day(self._pvs, m), self._per_day(self._pvs, prev)
         ri.comfort_violation_c = viol
         ri.v_bus_pu = self._v_load_pu.take(self.load_index, axis=1)
+        ri.load_net_step_kw, ri.home_ac_step_kw, self._net_kw_prev, self._ac_kw_prev = load_step_inputs(
+            residential_kw, self._pv_load_kw(m), self._net_kw_prev, hvac_kw.reshape(b, n), self.weight,
+            self.load_index, self._ac_kw_prev)
         rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
         if rewards.shape != (b, n):
             rewards = np.full((b, n), float(rewards))

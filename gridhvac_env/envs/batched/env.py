@@ -218,6 +218,25 @@ class BatchedGridHVACVectorEnv(VectorEnv):
             self._autoreset_pending = True
         return obs, core.reward_mean.copy(), np.zeros(b, bool), truncations, info
 
+    def step_tensors(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, bool]:
+        """One minute of every sub-env for a torch trainer: `actions` a (num_envs, n_homes) bool
+        CPU tensor -> (observations (num_envs, n_homes, 155) float32, every home's reward
+        (num_envs, n_homes) float64, truncated). The tensors share memory with the env's own
+        buffers (no copy, no conversion; the observations are overwritten by the next step); no
+        infos, no autoreset (reset() once truncated). The sub-envs advance exactly as by step()."""
+        core = self.core
+        if not core.ready:
+            raise gymnasium.error.ResetNeeded("call reset() (successfully) before step_tensors()")
+        if core.done or self._autoreset_pending:
+            raise EpisodeOverError(f"the episodes ended after {core.steps_done} steps; call reset() first")
+        if not isinstance(actions, torch.Tensor) or actions.dtype != torch.bool \
+                or tuple(actions.shape) != (self.num_envs, self.n_agents) or actions.device.type != "cpu":
+            raise ValueError(f"actions must be a ({self.num_envs}, {self.n_agents}) bool CPU tensor, got "
+                             f"{type(actions).__name__} {getattr(actions, 'dtype', '')} "
+                             f"{tuple(getattr(actions, 'shape', ()))}")
+        core.step(actions.numpy())
+        return torch.from_numpy(core.write_observation()), torch.from_numpy(core.rewards), core.done
+
     def _obs(self) -> np.ndarray:
         if not self.copy:
             return self.core.write_observation()
