@@ -62,9 +62,10 @@ class WoodburyCache:
         if not bool(hit.all()):
             miss = ~hit
             first = torch.zeros_like(uniq).scatter_(0, inverse, torch.arange(len(keys), device=keys.device))
-            new = pf.woodbury(self.ops, taps[first[miss]])
-            if len(self._keys) + int(miss.sum()) > self.size:
+            if len(self._keys) + int(miss.sum()) > self.size:     # full: start over from this call's vectors
                 self._keys, self._values = self._keys[:0], self._values[:0]
+                miss = torch.ones_like(hit)
+            new = pf.woodbury(self.ops, taps[first[miss]])
             keys_all = torch.cat([self._keys, uniq[miss]])
             order = torch.argsort(keys_all)
             self._keys, self._values = keys_all[order], torch.cat([self._values, new])[order]

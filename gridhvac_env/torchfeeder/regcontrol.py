@@ -33,7 +33,11 @@ import torch
 
 from gridhvac_env.torchfeeder.network import Regulators
 
-QUEUE_SLOTS = 4
+QUEUE_SLOTS = 16
+"""Queued actions per regulator (OpenDSS's queue is unbounded). A follow-up tap at
+``now + tapdelay`` waits for the next minute's solve, so a minute in which the loop runs several
+taps leaves as many queued: a policy switching half the homes at random every minute left 4
+(IEEE 34, B = 32, minute 32); 16 leaves room for that."""
 
 
 @dataclass(frozen=True)
