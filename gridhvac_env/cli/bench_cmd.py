@@ -1,4 +1,4 @@
-"""`gridhvac bench feeder|homes|env|dpc`: speed benchmarks, printed as JSON."""
+"""`gridhvac bench feeder|homes|env|dpc|batched|vec|train`: speed benchmarks, printed as JSON."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ _BENCHES = {
     "dpc": "batched DPC decision for all homes vs one MILP MPC decision (HiGHS)",
     "batched": "env-steps/s of the batched env (B torch feeders) at B = 1, 64, 1024 vs the OpenDSS env, same run",
     "vec": "env-steps/s of 1, 2 and 4 envs in parallel processes, memory per env process",
+    "train": "training home-steps/s of the batched PPO trainer vs SB3 PPO on the OpenDSS env, same run",
 }
 
 

@@ -1,4 +1,5 @@
-"""`gridhvac train dpc|ppo`: the package's own training commands (delegates to the agents)."""
+"""`gridhvac train dpc|ppo|ppo-batched`: the package's own training commands (delegates to the agents;
+each agent module's arguments are read without importing torch)."""
 
 from __future__ import annotations
 
@@ -14,10 +15,11 @@ def _delegate(module: str, func: str):
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train a controller (DPC per archetype, or PPO)",
+    p = sub.add_parser("train", help="train a controller (DPC per archetype, PPO, or PPO on the batched env)",
                        description="Train a controller with the package's own pipeline.")
     tsub = p.add_subparsers(dest="what", metavar="WHAT", required=True)
-    for name, module in (("dpc", "gridhvac_env.agents.dpc.train"), ("ppo", "gridhvac_env.agents.ppo")):
+    for name, module in (("dpc", "gridhvac_env.agents.dpc.train"), ("ppo", "gridhvac_env.agents.ppo"),
+                         ("ppo-batched", "gridhvac_env.agents.ppo_batched")):
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:
