@@ -36,6 +36,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dpc-stochastic": "gridhvac_env.agents.dpc.variant_agents:DPCStochasticAgent",
     "dpc-grid": "gridhvac_env.agents.dpc.variant_agents:DPCGridAgent",
     "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
+    "ppo-batched": "gridhvac_env.agents.ppo_batched:PPOBatchedAgent",
 }
 """Built-in agent names -> ``module:Class``."""
 

@@ -129,3 +129,20 @@ def test_bench_train_reports_both_trainers_and_their_ratio(capsys):
     assert set(rates) == {"batched", "sb3_opendss"} and min(rates.values()) > 0
     assert out["ratio"] == pytest.approx(rates["batched"] / rates["sb3_opendss"], abs=0.051)
     assert out["detail"]["batched"]["feeders_per_step"] == 3
+
+
+def test_the_shipped_policy_loads_acts_in_the_batched_env_and_passes_the_autonomy_probe():
+    from gridhvac_env.agents.ppo_batched import load_card, shipped_model_dir
+    from gridhvac_env.agents.registry import make_agent
+    from gridhvac_env.leaderboard.tracks import autonomy_probe
+
+    card = load_card()
+    assert card["command"].startswith("gridhvac train ppo-batched") and card["home_steps"] > 0
+    assert card["validation"]["final"] is not None and (shipped_model_dir() / CURVE_FILE).is_file()
+    vec = BatchedGridHVACVectorEnv(2, start_minute=960, episode_minutes=2)
+    agent = make_agent("ppo-batched", vec)
+    obs, _ = vec.reset(seed=0)
+    actions = np.stack([agent.act_array(o) for o in obs])
+    assert actions.shape == (2, vec.n_agents) and set(np.unique(actions)) <= {0, 1}
+    vec.close()
+    assert autonomy_probe("ppo-batched") == []

@@ -14,7 +14,8 @@ after the other in this process (SB3 first), with the same torch thread count:
   after its first reset (no validation), until ``--seconds`` have passed.
 
 Construction and the first reset (the day's data, for B sub-envs) are not timed on either side.
-Reported: ``home_steps_per_s`` of each, their ``ratio`` (batched / SB3), and what each ran.
+``--layout individual`` runs both on the one-house-per-home layout (477 homes per feeder instead of
+66). Reported: ``home_steps_per_s`` of each, their ``ratio`` (batched / SB3), and what each ran.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="B of the batched trainer (default: gridhvac train ppo-batched's)")
     parser.add_argument("--seed", type=int, default=0, help="seed of both trainers (default: 0)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of both (default: 1)")
+    parser.add_argument("--layout", choices=("paper", "individual"), default="paper",
+                        help="home layout of both (default: paper, both commands' default)")
 
 
 def _defaults(add_arguments_of) -> argparse.Namespace:
@@ -40,7 +43,7 @@ def _defaults(add_arguments_of) -> argparse.Namespace:
     return p.parse_args([])
 
 
-def sb3_opendss(seconds: float, seed: int, threads: int, reward: str = "load_step") -> dict:
+def sb3_opendss(seconds: float, seed: int, threads: int, reward: str = "load_step", layout: str = "paper") -> dict:
     """SB3 PPO as ``gridhvac train ppo`` builds it, on `reward`, for about `seconds`."""
     import torch
     from stable_baselines3 import PPO
@@ -52,7 +55,7 @@ def sb3_opendss(seconds: float, seed: int, threads: int, reward: str = "load_ste
 
     a = _defaults(ppo.add_train_arguments)
     torch.set_num_threads(threads)
-    penv = GridHVACParallelEnv(scenario=a.scenario, layout=a.layout, day="training", reward=reward)
+    penv = GridHVACParallelEnv(scenario=a.scenario, layout=layout, day="training", reward=reward)
     venv = ppo.SharedPolicyVecEnv(penv, seed=seed)
     n = venv.num_envs
     model = PPO("MlpPolicy", VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=a.gamma),
@@ -79,13 +82,13 @@ def sb3_opendss(seconds: float, seed: int, threads: int, reward: str = "load_ste
 
 
 def batched(seconds: float, seed: int, threads: int, num_envs: int | None = None,
-            reward: str = "load_step") -> dict:
+            reward: str = "load_step", layout: str = "paper") -> dict:
     """The batched trainer with ``gridhvac train ppo-batched``'s defaults, for about `seconds`."""
     from gridhvac_env.agents.ppo_batched import add_train_arguments
     from gridhvac_env.agents.ppo_batched_train import config_from_args, timed_home_steps_per_s
 
     a = _defaults(add_train_arguments)
-    a.seed, a.threads, a.reward = seed, threads, reward
+    a.seed, a.threads, a.reward, a.layout = seed, threads, reward, layout
     if num_envs is not None:
         a.num_envs = num_envs
     cfg = config_from_args(a)
@@ -98,12 +101,12 @@ def run(args: argparse.Namespace) -> dict:
     """Both trainers' home-steps/s, measured in this run, and their ratio."""
     seconds = float(getattr(args, "seconds", 25.0))
     seed, threads = int(getattr(args, "seed", 0)), int(getattr(args, "threads", 1))
-    num_envs = getattr(args, "num_envs", None)
+    num_envs, layout = getattr(args, "num_envs", None), getattr(args, "layout", "paper")
     if seconds <= 0 or threads < 1 or (num_envs is not None and num_envs < 1):
         raise ValueError("--seconds must be > 0 and --threads, --num-envs >= 1")
-    sb3 = sb3_opendss(seconds, seed, threads)
-    fast = batched(seconds, seed, threads, num_envs)
+    sb3 = sb3_opendss(seconds, seed, threads, layout=layout)
+    fast = batched(seconds, seed, threads, num_envs, layout=layout)
     ratio = fast["home_steps_per_s"] / sb3["home_steps_per_s"]
     return {"home_steps_per_s": {"batched": fast["home_steps_per_s"], "sb3_opendss": sb3["home_steps_per_s"]},
             "ratio": round(ratio, 1), "target_ratio": TARGET_RATIO, "meets_target": ratio >= TARGET_RATIO,
-            "reward": "load_step", "torch_threads": threads, "detail": {"batched": fast, "sb3_opendss": sb3}}
+            "reward": "load_step", "layout": layout, "torch_threads": threads, "detail": {"batched": fast, "sb3_opendss": sb3}}
