@@ -238,8 +238,8 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     d = PPOConfig()
     p.formatter_class = argparse.ArgumentDefaultsHelpFormatter
     p.add_argument("--home-steps", type=int, default=d.home_steps, help="home-steps to train (env steps x homes)")
-    p.add_argument("--time-limit-s", type=float, default=d.time_limit_s,
-                   help="stop after this many wall seconds (whichever of the two comes first)")
+    p.add_argument("--time-limit-s", type=float, default=argparse.SUPPRESS,
+                   help="stop after this many wall seconds, whichever of the two comes first (default: no limit)")
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the policy, the sampling and the env's day draws")
     p.add_argument("--out", default="runs/ppo_batched",
                    help=f"folder for {WEIGHTS_FILE}, {CARD_FILE} and {CURVE_FILE} (shipped: agents/{MODEL_DIR})")
@@ -267,7 +267,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="training days held out for validation (the last ones of the training list)")
     p.add_argument("--validations", type=int, default=d.validations, help="validations over the run (plus one before)")
     p.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", default=argparse.SUPPRESS, help="no progress bar")
 
 
 def train_from_args(args: argparse.Namespace) -> int:

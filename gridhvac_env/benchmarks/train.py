@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of both trainers (default: 0)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads of both (default: 1)")
     parser.add_argument("--layout", choices=("paper", "individual"), default="paper",
-                        help="home layout of both (default: paper, both commands' default)")
+                        help="home layout of both (default: paper, as both train commands)")
 
 
 def _defaults(add_arguments_of) -> argparse.Namespace:
