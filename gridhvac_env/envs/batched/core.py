@@ -1,4 +1,4 @@
-"""B co-simulations in lockstep over arrays: ``(B, n)`` homes on B torch feeders (issue 14).
+"""B co-simulations in lockstep over arrays: ``(B, n)`` homes on B torch feeders.
 
 :class:`BatchedCoSimulation` is the batched counterpart of :class:`gridhvac_env.core.CoSimulation`:
 B sub-environments of one scenario row (each with its own day, home seed and reset generator)
@@ -14,7 +14,8 @@ The physics is the OpenDSS env's, reused rather than rewritten: the lockout is
 side by side (one ``(B * n,)`` population) on a day whose per-minute selection rows are gathered
 from each sub-env's :class:`~gridhvac_env.homes.ThermalDay`, the observation columns are
 ``observation.normalize_*`` and the day's precomputed exogenous block, rewards are
-:mod:`gridhvac_env.rewards`' functions and the metrics :func:`gridhvac_env.envs.episode.episode_metrics_of`
+:mod:`gridhvac_env.rewards`' functions (their load-step inputs by ``rewards.load_step_inputs``, the
+rule the OpenDSS core calls) and the metrics :func:`gridhvac_env.envs.episode.episode_metrics_of`
 on a per-sub-env view. Only the feeder differs: the torch power flow with OpenDSS's load models
 and RegControl logic (docs/torch_feeder.md). Sub-env ``i`` is therefore the OpenDSS env with the same
 kwargs reset with the same generator, but for the feeder's 1e-5 p.u.-level differences.
