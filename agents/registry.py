@@ -59,6 +59,7 @@ AGENT_KINDS: dict[str, str] = {
     "dpc-stochastic": LEARNED,
     "dpc-grid": LEARNED,
     "ppo-grid": LEARNED,
+    "ppo-batched": LEARNED,
 }
 """The kind (:data:`AGENT_KINDS_ALL`) of every built-in agent, beside its track (the class's
 own ``track`` attribute, :func:`~gridhvac_env.leaderboard.tracks.track_of`)."""
