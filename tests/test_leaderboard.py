@@ -331,8 +331,17 @@ def test_verify_does_not_import_the_entry_module_unless_asked(entry_file, tmp_pa
     assert not report.ok and report.cells_checked == 0
     assert report.problems[0].startswith("agent: names code") and "--agent" in report.problems[0]
     assert not marker.exists() and module not in sys.modules
-    assert main(["leaderboard", "verify", str(path), "--quiet"]) == 1
+    capsys.readouterr()
+    assert main(["leaderboard", "verify", str(path), "--quiet"]) == 1      # not verified: not OK
+    out = capsys.readouterr()
+    assert out.out.startswith(f"NOT RE-RUN {path}: every static check passes") and "REJECTED" not in out.out
+    assert f"--agent {module}:Off" in out.out and "not re-run" in out.err and "rejected" not in out.err
     assert not marker.exists()
+    # a tampered entry naming code is still REJECTED (its static checks fail first)
+    tampered = copy.deepcopy(bad)
+    tampered["score"]["ranking"] += 1.0
+    assert main(["leaderboard", "verify", str(_write(tmp_path, tampered, "tampered.json")), "--quiet"]) == 1
+    assert capsys.readouterr().out.startswith("REJECTED")
     # asked explicitly: it runs, and the always-off metrics reproduce
     assert main(["leaderboard", "verify", str(path), "--trust-entry-agent", "--quiet"]) == 0
     assert marker.exists()
