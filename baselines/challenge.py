@@ -113,14 +113,16 @@ def _stats(paired: Mapping[str, Any], ref: str, env_id: str, agent: str, metric:
 
 
 def verdicts(paired: Mapping[str, Any], agents: Sequence[str], tracks: Mapping[str, str],
-             groups: Mapping[str, str] | None = None) -> dict[str, Any]:
+             groups: Mapping[str, str] | None = None, scenarios: Sequence[str] = SCENARIOS) -> dict[str, Any]:
     """The challenge's verdicts from compare.json's ``paired`` block (``{reference: {env_id:
     {agent: {metric: stats}}}}``) for `agents` (the deadband base case is left out: it is the
     yardstick); `tracks` gives each agent's track. Returns ``{"targets": definitions,
     "groups": {group: env id}, "tracks": {agent: track}, "agents": {agent: {"track", "groups": {group: {target: check}},
     "sync_taps": {layout: {"sync", "nosync", "met"}}, "meets", "moonshot", "missed"}},
-    "met_by_track": {track: [agents]}}``; a group that did not run meets nothing."""
-    groups = dict(groups or group_env_ids())
+    "met_by_track": {track: [agents]}}``; a group that did not run meets nothing. `scenarios`: the
+    no-sync and the sync scenario of the groups (another feeder's pair, e.g. IEEE 123's), whose
+    tap changes the sync target compares; `groups` defaults to theirs in both layouts."""
+    groups = dict(groups or group_env_ids(scenarios))
     layouts = list(dict.fromkeys(g.split("/")[1] for g in groups))
     out: dict[str, Any] = {}
     for agent in agents:
@@ -134,7 +136,7 @@ def verdicts(paired: Mapping[str, Any], agents: Sequence[str], tracks: Mapping[s
             missed += [(t.name, group) for t in TARGETS if per_group[group][t.name]["met"] is False]
         sync = {}
         for lay in layouts:
-            ns, sy = (per_group.get(f"{s}/{lay}", {}).get("taps", {}).get("value") for s in SCENARIOS)
+            ns, sy = (per_group.get(f"{s}/{lay}", {}).get("taps", {}).get("value") for s in scenarios)
             ok = ns is not None and sy is not None and sy <= ns
             sync[lay] = {"sync": sy, "nosync": ns, "met": bool(ok)}
             if not ok:

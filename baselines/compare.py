@@ -24,6 +24,37 @@ from gridhvac_env.scenarios import get_variant
 SCENARIOS: tuple[str, ...] = ("nosync", "sync")
 """The paper's two scenarios, compared by default."""
 
+DEFAULT_FEEDER = "ieee34"
+"""The feeder compared by default (the paper's)."""
+
+
+def _scenario_pair(feeder: str) -> tuple[str, str] | None:
+    from gridhvac_env.scenarios import SCENARIOS as TABLE, scenario_names
+
+    rows = [TABLE[n] for n in scenario_names(feeder=feeder, pv_timing="paper")]
+    nosync = [r.name for r in rows if r.pv_stagger_min > 0]
+    sync = [r.name for r in rows if r.pv_stagger_min == 0]
+    return (nosync[0], sync[0]) if len(nosync) == 1 and len(sync) == 1 else None
+
+
+def compare_feeders() -> tuple[str, ...]:
+    """Feeders with a no-sync and a sync scenario in the scenario table (``--feeder`` choices)."""
+    from gridhvac_env.scenarios import SCENARIOS as TABLE
+
+    return tuple(f for f in dict.fromkeys(r.feeder for r in TABLE.values()) if _scenario_pair(f))
+
+
+def feeder_scenarios(feeder: str = DEFAULT_FEEDER) -> tuple[str, str]:
+    """The no-sync and the sync scenario of `feeder`, in that order, from the scenario table
+    (its rows of the paper's PV timing: staggered, then synchronized irradiance); ValueError
+    naming the feeders that have both."""
+    pair = _scenario_pair(feeder)
+    if pair is None:
+        raise ValueError(f"no no-sync/sync scenario pair for feeder {feeder!r} in the scenario table; "
+                         f"feeders: {', '.join(compare_feeders())}")
+    return pair
+
+
 COMPARE_REWARD = "dpc_objective"
 """Env reward of every compare cell: its return gives ``dpc_objective_per_home``."""
 

@@ -10,21 +10,26 @@ from gridhvac_env.cli.runner_args import add_runner_arguments, runner_from_args
 from gridhvac_env.provenance import library_versions
 from gridhvac_env.days import DEFAULT_DAY, PAIRED_EVALUATION_DAYS
 from gridhvac_env.evaluation import BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, REFERENCE_AGENTS
-from gridhvac_env.scenarios import LAYOUTS
+from gridhvac_env.scenarios import LAYOUTS, SCENARIOS
+
+FEEDERS: tuple[str, ...] = tuple(dict.fromkeys(s.feeder for s in SCENARIOS.values()))
+"""Feeders of the scenario table (``--feeder`` choices)."""
 
 DEFAULT_AGENTS = ("deadband", "dpc", "ppo")
 FAST_AGENTS = ("deadband", "dpc", "ppo")
 
 
-def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], list[str], list]:
+def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], list[str], list, tuple[str, str]]:
     """Validate every argument (before any output exists): agents, days, home seeds, layouts,
-    cells. The references (deadband, dithered) are always run, first."""
+    cells, the feeder's (no-sync, sync) scenarios. The references (deadband, dithered) are
+    always run, first."""
     from gridhvac_env.agents.registry import resolve_agent_class
-    from gridhvac_env.baselines.compare import COMPARE_REWARD, SCENARIOS, comparison_order, scenario_env_ids
+    from gridhvac_env.baselines.compare import COMPARE_REWARD, comparison_order, feeder_scenarios, scenario_env_ids
     from gridhvac_env.core import check_episode_window
     from gridhvac_env.days import parse_day
     from gridhvac_env.evaluation import paired_cells
 
+    scenarios = feeder_scenarios(args.feeder)
     if args.challenge:
         from gridhvac_env.baselines.challenge import LAYOUTS as CHALLENGE_LAYOUTS
         from gridhvac_env.leaderboard.tracks import builtin_controllers
@@ -57,10 +62,10 @@ def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], li
         home_seeds = list(dict.fromkeys(PAIRED_HOME_SEEDS if args.home_seeds is None else args.home_seeds))
     if args.minutes is not None or args.start_minute:
         check_episode_window(args.start_minute, args.minutes)
-    env_ids = [e for layout in layouts for e in scenario_env_ids(layout, SCENARIOS)]
+    env_ids = [e for layout in layouts for e in scenario_env_ids(layout, scenarios)]
     cells = paired_cells(env_ids, days, home_seeds, args.seed, reward=COMPARE_REWARD,
                          start_minute=args.start_minute, episode_minutes=args.minutes)
-    return agents, days, home_seeds, layouts, cells
+    return agents, days, home_seeds, layouts, cells, scenarios
 
 
 def _preflight(agents: list[str], cells: list) -> None:
@@ -86,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
     from gridhvac_env.baselines.compare import aggregate, format_table, run_comparison
     from gridhvac_env.outputs import OutputClaim, json_text
 
-    agents, days, home_seeds, layouts, cells = _plan(args)
+    agents, days, home_seeds, layouts, cells, scenarios = _plan(args)
     runner = runner_from_args(args, progress=not args.quiet)
     claim = OutputClaim(args.out, overwrite=args.overwrite).claim()    # refused before any run
     figures = not args.no_figures
@@ -99,7 +104,7 @@ def _run(args: argparse.Namespace) -> int:
         n_cells = len(days) * len(home_seeds)
         result["config"] = {
             "agents": agents, "references": [r for r in REFERENCE_AGENTS if r in agents],
-            "env_ids": list(per_cell), "days": days, "home_seeds": home_seeds,
+            "feeder": args.feeder, "scenarios": list(scenarios), "env_ids": list(per_cell), "days": days, "home_seeds": home_seeds,
             "seed": args.seed, "layouts": layouts, "challenge": bool(args.challenge),
             "fast": bool(args.fast), "start_minute": args.start_minute, "episode_minutes": args.minutes, "cells_per_env": n_cells,
             "reward": cells[0].reward, "wall_time_s": round(time.perf_counter() - t0, 1),
@@ -111,10 +116,12 @@ def _run(args: argparse.Namespace) -> int:
         text = format_table(result, n_cells, note)
         shown = text
         if args.challenge:
-            from gridhvac_env.baselines.challenge import challenge_markdown, format_challenge, verdicts
+            from gridhvac_env.baselines.challenge import LAYOUTS as CHALLENGE_LAYOUTS
+            from gridhvac_env.baselines.challenge import challenge_markdown, format_challenge, group_env_ids, verdicts
             from gridhvac_env.leaderboard.tracks import track_of
 
-            result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents})
+            result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents},
+                                           groups=group_env_ids(scenarios, CHALLENGE_LAYOUTS), scenarios=scenarios)
             shown = format_challenge(result)
         with claim as tmp:
             (tmp / "compare.json").write_text(json_text(result, indent=1))
@@ -187,7 +194,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="agents vs the deadband and dithered references on paired days x home seeds, with "
              "95 %% CIs; --challenge: the headline challenge",
         description=(
-            "Run agents x scenarios (no-sync and sync) x paired cells (held-out days "
+            "Run agents x scenarios (no-sync and sync of --feeder: the paper's IEEE 34 by default, "
+            "or IEEE 123, from the scenario table) x paired cells (held-out days "
             f"{days} x home seeds {' '.join(map(str, PAIRED_HOME_SEEDS))}, reset seed "
             f"{PAIRED_RESET_SEED}); every agent runs the same cells as the two references, "
             f"{' and '.join(REFERENCE_AGENTS)} (the plain and the desynchronized thermostat; "
@@ -223,6 +231,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--home-seeds", type=int, nargs="+", default=None,
                    help=f"home (population) seeds (default: {' '.join(map(str, PAIRED_HOME_SEEDS))})")
     p.add_argument("--layout", default=None, choices=LAYOUTS, help="home layout (default: paper)")
+    p.add_argument("--feeder", default="ieee34", choices=FEEDERS,
+                   help="feeder whose no-sync and sync scenarios are compared (with --challenge too)")
     p.add_argument("--challenge", action="store_true",
                    help="the headline challenge: both layouts, every built-in controller, the "
                         "targets met or missed per agent (use with --ray; ~500 day-episodes)")
