@@ -134,9 +134,19 @@ def _table(track: str, first: str, rows: Sequence[tuple[str, Mapping[str, Any]]]
             + "\n".join(body) + "\n</tbody></table></div>\n")
 
 
-def _verdict_html(challenge: Mapping[str, Any] | None, agent: str) -> str:
+def _run_text(result: Mapping[str, Any]) -> str:
+    """Which ``compare --challenge`` run: feeder, days, home seeds, episode window."""
+    c = result.get("config", {})
+    window = ("" if c.get("episode_minutes") is None else
+              f", minutes {c.get('start_minute', 0)}-{c.get('start_minute', 0) + c['episode_minutes']} only")
+    return (f"<code>gridhvac compare --challenge</code> on feeder {_e(c.get('feeder', 'ieee34'))}, "
+            f"days {_e(', '.join(c.get('days', [])))}, home seeds {_e(', '.join(map(str, c.get('home_seeds', []))))}"
+            f"{_e(window)}")
+
+
+def _verdict_html(result: Mapping[str, Any] | None, agent: str) -> str:
     """The entry's agent's challenge verdict (empty if no challenge result names it)."""
-    v = (challenge or {}).get("agents", {}).get(agent)
+    v = (result or {}).get("challenge", {}).get("agents", {}).get(agent)
     if v is None:
         return ""
     if v["meets"]:
@@ -145,11 +155,11 @@ def _verdict_html(challenge: Mapping[str, Any] | None, agent: str) -> str:
         missed = ", ".join(_e(m) for m in v["missed"]) or "(not applicable: a reference)"
         text = f"<span class=\"missed\">misses the challenge</span>: {missed}"
     return (f"<h2>Challenge verdict</h2>\n<p id=\"challenge-verdict\" data-meets=\"{str(bool(v['meets'])).lower()}\">"
-            f"{text}</p>\n")
+            f"{text}</p>\n<p class=\"note\">From {_run_text(result)}.</p>\n")
 
 
 def index_html(ranked: Mapping[str, list], oracles: list, partial: list, slugs: Mapping[int, str],
-               challenge: Mapping[str, Any] | None = None, figure: str | None = None) -> str:
+               result: Mapping[str, Any] | None = None, figure: str | None = None) -> str:
     """The text of ``index.html``."""
     titles = {"autonomous": "each home decides from its own observation",
               "coordinated": "one controller per feeder load sees all its homes"}
@@ -173,11 +183,12 @@ def index_html(ranked: Mapping[str, list], oracles: list, partial: list, slugs: 
         parts.append("<h2 id=\"partial\">Partial entries (not ranked)</h2>\n<p class=\"note\">These "
                      "entries miss a layout of the suite.</p>\n")
         parts.append(_table("partial", "track", [(e["track"], e) for e in partial], slugs))
-    if challenge is not None:
-        met = challenge.get("met_by_track", {})
+    if result is not None:
+        met = result["challenge"].get("met_by_track", {})
         lines = "".join(f"<li>track <code>{_e(t)}</code>: {_e(', '.join(met.get(t, [])) or 'none')}</li>"
                         for t in TRACKS)
-        parts.append(f"<h2 id=\"challenge\">The grid challenge</h2>\n<p>Controllers that meet it:</p>\n"
+        parts.append(f"<h2 id=\"challenge\">The grid challenge</h2>\n<p class=\"note\">From {_run_text(result)}."
+                     "</p>\n<p>Controllers that meet it:</p>\n"
                      f"<ul>{lines}</ul>\n")
         if figure:
             parts.append(f"<img src=\"{_e(figure)}\" alt=\"challenge figure: each agent's paired changes "
@@ -185,7 +196,7 @@ def index_html(ranked: Mapping[str, list], oracles: list, partial: list, slugs: 
     return _page("GridHVAC leaderboard", "".join(parts))
 
 
-def entry_html(e: Mapping[str, Any], challenge: Mapping[str, Any] | None = None) -> str:
+def entry_html(e: Mapping[str, Any], result: Mapping[str, Any] | None = None) -> str:
     """The text of one entry's page."""
     probe = e.get("autonomy_probe")
     fields = [("agent", f"<code>{_e(e['agent'])}</code>"), ("track", _e(e["track"])),
@@ -197,7 +208,7 @@ def entry_html(e: Mapping[str, Any], challenge: Mapping[str, Any] | None = None)
     parts = [f"<p><a href=\"../index.html\">← leaderboard</a></p>\n<h1>Entry {_e(e['name'])}</h1>\n"
              "<table id=\"fields\"><tbody>\n"
              + "\n".join(f"<tr><th class=\"t\">{k}</th><td class=\"t\">{v}</td></tr>" for k, v in fields)
-             + "\n</tbody></table>\n", _verdict_html(challenge, e["agent"])]
+             + "\n</tbody></table>\n", _verdict_html(result, e["agent"])]
     heads = ("score", "VFI %", "taps %", "net energy %", "hot °C·h/home (ref)")
     rows = []
     for layout in e["headline"]:
@@ -241,7 +252,6 @@ def write_site(entries: list[dict[str, Any]], out: Path, challenge_result: Mappi
 
     ranked, oracles, partial = split_entries(entries)
     slugs = _slugs(entries)
-    challenge = None if challenge_result is None else challenge_result["challenge"]
     written = []
     figure = None
     if challenge_result is not None:
@@ -250,11 +260,11 @@ def write_site(entries: list[dict[str, Any]], out: Path, challenge_result: Mappi
         paths = save_challenge_figure(challenge_result, out)
         figure = Path(paths[0]).name if paths else None
         written += [Path(p).name for p in paths]
-    (out / "index.html").write_text(index_html(ranked, oracles, partial, slugs, challenge, figure), encoding="utf-8")
+    (out / "index.html").write_text(index_html(ranked, oracles, partial, slugs, challenge_result, figure), encoding="utf-8")
     written.append("index.html")
     (out / "entries").mkdir(exist_ok=True)
     for e in entries:
         name = f"entries/{slugs[id(e)]}.html"
-        (out / name).write_text(entry_html(e, challenge), encoding="utf-8")
+        (out / name).write_text(entry_html(e, challenge_result), encoding="utf-8")
         written.append(name)
     return written
