@@ -337,6 +337,10 @@ def test_verify_does_not_import_the_entry_module_unless_asked(entry_file, tmp_pa
     assert out.out.startswith(f"NOT RE-RUN {path}: every static check passes") and "REJECTED" not in out.out
     assert f"--agent {module}:Off" in out.out and "not re-run" in out.err and "rejected" not in out.err
     assert not marker.exists()
+    with pytest.raises(SystemExit):                                  # the help says the same
+        main(["leaderboard", "verify", "--help"])
+    verify_help = " ".join(capsys.readouterr().out.split())
+    assert "reported NOT RE-RUN" in verify_help and "1 if any is rejected or not re-run" in verify_help
     # a tampered entry naming code is still REJECTED (its static checks fail first)
     tampered = copy.deepcopy(bad)
     tampered["score"]["ranking"] += 1.0

@@ -256,7 +256,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "--out writes it to a file, --readme rewrites the shipped "
                                     "leaderboard/README.md; --html OUT/ writes a static site "
                                     "(OUT/index.html: the ranked table per track with scores and "
-                                    "95 %% CIs; OUT/entries/NAME.html: each entry's fields, scores, "
+                                    "95 % CIs; OUT/entries/NAME.html: each entry's fields, scores, "
                                     "cells and, with --challenge, its challenge verdict; inline "
                                     "CSS, no script, nothing outside OUT).")
     r.add_argument("--entries", default=None, help="folder of entries (default: the shipped ones)")
@@ -264,7 +264,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     target.add_argument("--out", default=None, help="write the Markdown README to this file")
     target.add_argument("--readme", action="store_true",
                         help="rewrite the shipped leaderboard/README.md (maintainers, after an entry is merged)")
-    r.add_argument("--html", default=None, metavar="OUT", help="write the static site into this folder")
+    r.add_argument("--html", default=None, metavar="DIR", help="write the static site into this folder")
     r.add_argument("--overwrite", action="store_true", help="replace an existing --html folder")
     r.add_argument("--challenge", default=None, metavar="COMPARE_JSON",
                    help="a `gridhvac compare --challenge` run (its folder or compare.json): adds each "
