@@ -17,6 +17,7 @@ EXTRA_OF_MODULE: dict[str, str] = {
     "ray": "ray",
     "ochre": "ochre",
     "pyarrow": "parquet",
+    "helics": "helics",
 }
 """Top-level module -> the extra of pyproject.toml that installs it."""
 
