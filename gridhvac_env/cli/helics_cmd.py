@@ -13,8 +13,10 @@ from pathlib import Path
 from gridhvac_env.rewards import DEFAULT_REWARD
 from gridhvac_env.scenarios import DEFAULT_ENV_ID, MAKEABLE_ENV_IDS
 
-DEFAULT_STALL_TIMEOUT_S = 120.0
-"""--stall-timeout-s default (the same as gridhvac_env.cosim.run's)."""
+DEFAULT_STALL_TIMEOUT_S = 60.0
+"""--stall-timeout-s default (gridhvac_env.cosim.run.DEFAULT_STALL_TIMEOUT_S)."""
+DEFAULT_STARTUP_TIMEOUT_S = 300.0
+"""--startup-timeout-s default (gridhvac_env.cosim.run.DEFAULT_STARTUP_TIMEOUT_S)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,9 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
             "in their own processes, in one-minute lockstep; write OUT/metrics.json, OUT/run.json "
             "and OUT/timeseries.csv as `gridhvac simulate` does; then run the in-process env on "
             "the same day and seeds and report whether the metrics are equal (integers exactly, "
-            "floats within 1e-9 relative). A federate that dies ends the run at once, one that "
-            "sends nothing for --stall-timeout-s seconds ends it then: one line naming it, exit "
-            "1, OUT not written."))
+            "floats within 1e-9 relative). A federate that dies ends the run at once (within a "
+            "second), one that sends nothing for --stall-timeout-s seconds (or has not started "
+            "within --startup-timeout-s) ends it then: one line naming it, exit 1, OUT not written."))
     r.add_argument("--env", default=DEFAULT_ENV_ID, choices=MAKEABLE_ENV_IDS, metavar="ENV_ID",
                    help=f"registered env id (default: {DEFAULT_ENV_ID})")
     r.add_argument("--agent", default="deadband", help="controller (as simulate's --agent)")
@@ -44,7 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--start-minute", type=int, default=0, help="first minute of day (default: 0)")
     r.add_argument("--episode-minutes", type=int, default=None, help="minutes to simulate (default: to midnight)")
     r.add_argument("--stall-timeout-s", type=float, default=DEFAULT_STALL_TIMEOUT_S,
-                   help="a federate silent this long (s, start-up included) ends the run")
+                   help="a federate silent this long (s) between two exchanges ends the run")
+    r.add_argument("--startup-timeout-s", type=float, default=DEFAULT_STARTUP_TIMEOUT_S,
+                   help="a federate without its first exchange this long (s) after its start ends the run")
     r.add_argument("--no-compare", action="store_true", help="skip the in-process run")
     r.add_argument("--json", action="store_true", help="print the comparison as JSON")
     r.set_defaults(func=helics_run_from_args, timeseries_format=None)
@@ -62,8 +66,9 @@ def helics_run_from_args(args: argparse.Namespace) -> int:
     from gridhvac_env.outputs import OutputClaim, json_text
     from gridhvac_env.provenance import library_versions
 
-    if not args.stall_timeout_s > 0:
-        raise ValueError(f"--stall-timeout-s must be > 0, got {args.stall_timeout_s}")
+    for flag in ("stall_timeout_s", "startup_timeout_s"):
+        if not getattr(args, flag) > 0:
+            raise ValueError(f"--{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
     cell = check_args(args)
     broker_executable()                          # the extra, before OUT is touched
     import helics
@@ -74,7 +79,8 @@ def helics_run_from_args(args: argparse.Namespace) -> int:
               "seed": cell.seed, "timeseries_homes": "sample"}
     try:
         with claim as tmp:
-            fed = run_federation(config, tmp, stall_timeout_s=args.stall_timeout_s)
+            fed = run_federation(config, tmp, stall_timeout_s=args.stall_timeout_s,
+                                 startup_timeout_s=args.startup_timeout_s)
             result = json.loads((tmp / "result.json").read_text())
             (tmp / "result.json").unlink()
             metrics = json.loads((tmp / "metrics.json").read_text())

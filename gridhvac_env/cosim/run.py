@@ -7,8 +7,8 @@ TCP port), then the feeder and homes federates (:mod:`~gridhvac_env.cosim.federa
 - a process that exits with an error, or is killed, ends the run at once: the others are
   killed and :class:`FederateFailed` names it (its exit status or signal and the last line it
   wrote on stderr);
-- a federate that sends no heartbeat (one per exchange) for ``stall_timeout_s`` s (start-up
-  included) is "not answering": the same, naming it.
+- a federate that sends no heartbeat (one per exchange) for ``stall_timeout_s`` s (or none
+  within ``startup_timeout_s`` s of its start) is "not answering": the same, naming it.
 
 So a dead federate ends the run within ``POLL_S`` plus the time to kill the others (well
 under a second), a stuck one within ``stall_timeout_s``; the caller writes nothing on either.
@@ -34,8 +34,10 @@ from gridhvac_env.cosim.messages import FEDERATES
 
 POLL_S = 0.05
 """How often the processes are checked (s)."""
-DEFAULT_STALL_TIMEOUT_S = 120.0
-"""A federate silent this long (s; start-up included) is declared not answering."""
+DEFAULT_STALL_TIMEOUT_S = 60.0
+"""A federate silent this long (s) between two exchanges is declared not answering."""
+DEFAULT_STARTUP_TIMEOUT_S = 300.0
+"""A federate whose first exchange takes longer (s, from its start) is declared not answering."""
 EXIT_GRACE_S = 30.0
 """How long the broker and the feeder may take to leave after the homes federate finished (s)."""
 
@@ -112,7 +114,8 @@ class _Child:
 
 
 def run_federation(config: Mapping[str, Any], work_dir: Path, *,
-                   stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S) -> dict[str, Any]:
+                   stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S,
+                   startup_timeout_s: float = DEFAULT_STARTUP_TIMEOUT_S) -> dict[str, Any]:
     """Run the episode of `config` (``env_id``, ``make_kwargs``, ``agent``, ``seed``) as a
     federation; the homes federate writes its outputs into `work_dir`. Returns
     ``{"wall_s", "broker_port", "exchanges"}``; :class:`FederateFailed` on a fault."""
@@ -130,7 +133,7 @@ def run_federation(config: Mapping[str, Any], work_dir: Path, *,
         for name in FEDERATES:
             children.append(_Child(name, [sys.executable, "-m", "gridhvac_env.cosim.federates", name,
                                           json.dumps(base)], logs, heartbeat=True))
-        _watch(children, stall_timeout_s)
+        _watch(children, stall_timeout_s, startup_timeout_s)
     finally:
         for c in children:
             c.kill()
@@ -139,7 +142,7 @@ def run_federation(config: Mapping[str, Any], work_dir: Path, *,
     return {"wall_s": time.perf_counter() - t0, "broker_port": port, "exchanges": homes.beats}
 
 
-def _watch(children: list[_Child], stall_timeout_s: float) -> None:
+def _watch(children: list[_Child], stall_timeout_s: float, startup_timeout_s: float) -> None:
     """Until every child exited 0 (FederateFailed on the first fault, see module docstring)."""
     done_at: float | None = None
     while True:
@@ -150,10 +153,12 @@ def _watch(children: list[_Child], stall_timeout_s: float) -> None:
                 what = "the HELICS broker" if c.name == "broker" else f"helics federate '{c.name}'"
                 raise FederateFailed(f"{what} {c.failure()} (after {c.beats} exchanges); the run "
                                      "was stopped and nothing was written")
-            if rc is None and c.name != "broker" and now - c.last_beat > stall_timeout_s:
-                raise FederateFailed(f"helics federate '{c.name}' stopped answering: no exchange for "
-                                     f"{stall_timeout_s:g} s (after {c.beats}); the run was stopped and "
-                                     "nothing was written")
+            limit = stall_timeout_s if c.beats else startup_timeout_s
+            if rc is None and c.name != "broker" and now - c.last_beat > limit:
+                what = "no exchange for" if c.beats else "no first exchange within"
+                raise FederateFailed(f"helics federate '{c.name}' stopped answering: {what} {limit:g} s "
+                                     f"(after {c.beats} exchanges); the run was stopped and nothing "
+                                     "was written")
         codes = {c.name: c.proc.returncode for c in children}
         if codes["homes"] == 0:
             if all(v == 0 for v in codes.values()):
@@ -202,8 +207,7 @@ def compare_metrics(a: Any, b: Any, rtol: float = 1e-9, path: str = "") -> tuple
             return False, 0.0, [f"{path}: lengths {len(a)} != {len(b)}"]
         out = [compare_metrics(x, y, rtol, f"{path}[{i}]") for i, (x, y) in enumerate(zip(a, b))]
     elif isinstance(a, float) or isinstance(b, float):
-        if isinstance(a, bool) or isinstance(b, bool) or not isinstance(a, (int, float)) \
-                or not isinstance(b, (int, float)):
+        if not (isinstance(a, float) and isinstance(b, float)):     # an int is not a float
             return False, 0.0, [path]
         fa, fb = float(a), float(b)
         if fa != fa and fb != fb:
