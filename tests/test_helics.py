@@ -43,6 +43,20 @@ def _cli(*args: str, env: dict[str, str] | None = None, timeout: float = 600) ->
                           env=env or ENV, timeout=timeout)
 
 
+def _start_and_wait_for_exchanges(tmp_path: Path, *args: str, n: int = 5) -> subprocess.Popen:
+    """`gridhvac helics run --out TMP/out ARGS` running, past its `n`-th exchange."""
+    cli = subprocess.Popen([sys.executable, "-c", CLI, "helics", "run", "--out", str(tmp_path / "out"), *args],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and cli.poll() is None:
+        counts = [int(p.read_text() or 0) for p in tmp_path.glob(".out.tmp-*/.logs/exchanges")]
+        if counts and counts[0] >= n:
+            return cli
+        time.sleep(0.2)
+    cli.kill()
+    raise AssertionError(f"the run never reached exchange {n}: {cli.communicate()}")
+
+
 def _procs_mentioning(text: str) -> list[int]:
     """Pids of live processes whose command line contains `text` (leftover federates)."""
     out = []
@@ -91,18 +105,10 @@ def test_a_45_minute_federation_equals_the_in_process_env(tmp_path):
 @pytest.mark.parametrize("victim", ["feeder", "homes"])
 def test_a_killed_federate_ends_the_run_at_once_naming_it(tmp_path, victim):
     out = tmp_path / "out"
-    cli = subprocess.Popen([sys.executable, "-c", CLI, "helics", "run", "--out", str(out),
-                            "--episode-minutes", "1000"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    cli = _start_and_wait_for_exchanges(tmp_path, "--episode-minutes", "1400")
     try:
-        deadline = time.monotonic() + 120
-        pids: list[int] = []
-        while not pids and time.monotonic() < deadline and cli.poll() is None:
-            time.sleep(0.2)
-            pids = child_pids_of(victim, parent=cli.pid)
-        assert pids, "the federate never started"
-        time.sleep(8)                          # into the lockstep (start-up takes a few seconds)
-        assert cli.poll() is None, cli.communicate()
+        pids = child_pids_of(victim, parent=cli.pid)
+        assert len(pids) == 1
         os.kill(pids[0], signal.SIGKILL)
         t_kill = time.monotonic()
         _, err = cli.communicate(timeout=60)
@@ -113,7 +119,8 @@ def test_a_killed_federate_ends_the_run_at_once_naming_it(tmp_path, victim):
     assert cli.returncode == 1
     assert ended_s < DEATH_TIMEOUT_S, ended_s
     assert err.count("\n") == 1 and err.startswith("gridhvac: error: ")
-    assert f"helics federate '{victim}' was killed by signal 9" in err
+    assert f"helics federate '{victim}' was killed by signal 9 (after " in err
+    assert " 0 exchanges" not in err                                  # killed in the lockstep
     assert not out.exists()
     assert not list(tmp_path.glob(".out.*")), list(tmp_path.iterdir())   # no partial folder, no lock
     time.sleep(4 * POLL_S)
@@ -123,18 +130,10 @@ def test_a_killed_federate_ends_the_run_at_once_naming_it(tmp_path, victim):
 @requires_helics
 def test_a_federate_that_stops_answering_ends_the_run_after_the_stall_timeout(tmp_path):
     out = tmp_path / "out"
-    cli = subprocess.Popen([sys.executable, "-c", CLI, "helics", "run", "--out", str(out),
-                            "--episode-minutes", "1000", "--stall-timeout-s", "5"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    cli = _start_and_wait_for_exchanges(tmp_path, "--episode-minutes", "1400", "--stall-timeout-s", "5")
     try:
-        deadline = time.monotonic() + 120
-        pids: list[int] = []
-        while not pids and time.monotonic() < deadline and cli.poll() is None:
-            time.sleep(0.2)
-            pids = child_pids_of("feeder", parent=cli.pid)
-        assert pids
-        time.sleep(8)
-        assert cli.poll() is None, cli.communicate()
+        pids = child_pids_of("feeder", parent=cli.pid)
+        assert len(pids) == 1
         os.kill(pids[0], signal.SIGSTOP)       # alive, but silent
         t_stop = time.monotonic()
         _, err = cli.communicate(timeout=60)

@@ -12,6 +12,8 @@ TCP port), then the feeder and homes federates (:mod:`~gridhvac_env.cosim.federa
 
 So a dead federate ends the run within ``POLL_S`` plus the time to kill the others (well
 under a second), a stuck one within ``stall_timeout_s``; the caller writes nothing on either.
+While it runs, ``WORK_DIR/.logs/exchanges`` holds the homes federate's exchange count (rewritten
+about once a second) and ``.logs/NAME.stderr`` each process's stderr.
 The children die with this process (Linux: ``PR_SET_PDEATHSIG``).
 """
 
@@ -145,8 +147,13 @@ def run_federation(config: Mapping[str, Any], work_dir: Path, *,
 def _watch(children: list[_Child], stall_timeout_s: float, startup_timeout_s: float) -> None:
     """Until every child exited 0 (FederateFailed on the first fault, see module docstring)."""
     done_at: float | None = None
+    homes = next(c for c in children if c.name == "homes")
+    progress, shown, shown_at = homes.stderr_path.parent / "exchanges", -1, 0.0
     while True:
         now = time.monotonic()
+        if homes.beats != shown and now - shown_at >= 1.0:
+            shown, shown_at = homes.beats, now
+            progress.write_text(f"{shown}\n")
         for c in children:
             rc = c.proc.poll()
             if rc is not None and rc != 0:
