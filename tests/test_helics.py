@@ -17,6 +17,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -206,3 +207,39 @@ def test_a_whole_day_federation_equals_the_in_process_env(tmp_path):
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     assert report["metrics_equal_in_process"] is True, report
+
+
+@requires_helics
+def test_an_external_federate_in_the_homes_place_drives_the_feeder_federate_bit_for_bit(tmp_path):
+    """examples/helics_external_homes.py (HELICS and the message names only) against an
+    in-process Feeder stepped on the same injections."""
+    from gridhvac_env.cosim.run import run_federation
+    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.feeders import feeder_spec
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+    try:
+        from helics_external_homes import load_profile_kw
+    finally:
+        sys.path.pop(0)
+    feeder = Feeder(feeder_spec("ieee34"))
+    t = feeder.tables
+    m0, minutes = 720, 40
+    config = {"env_id": "GridHVAC-NoSync-v1", "make_kwargs": {"day": "07-15"}, "start_minute": m0,
+              "minutes": minutes, "load_names": list(t.load_names), "pv_names": list(t.pv_names)}
+    example = Path(__file__).resolve().parents[1] / "examples" / "helics_external_homes.py"
+    fed = run_federation(config, tmp_path, homes_argv=[sys.executable, str(example)])
+    assert fed["exchanges"] == minutes + 1
+    got = np.load(tmp_path / "node_v_pu.npy")
+    report = json.loads((tmp_path / "external.json").read_text())
+
+    pv0 = np.zeros(len(t.pv_names))
+    feeder.reset(load_profile_kw(len(t.load_names), m0), pv0, start_minute=m0)
+    want, taps = [feeder.voltages_pu()], [feeder.tap_positions()]
+    for j in range(1, minutes + 1):
+        feeder.step(load_profile_kw(len(t.load_names), m0 + j - 1), pv0)
+        want.append(feeder.voltages_pu())
+        taps.append(feeder.tap_positions())
+    np.testing.assert_array_equal(got, np.asarray(want))
+    assert report["tap_changes_total"] == int(np.abs(np.diff(np.asarray(taps), axis=0)).sum())
+    assert 0.9 < report["load_v_min_pu"] <= report["load_v_max_pu"] < 1.1

@@ -28,7 +28,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -117,10 +117,15 @@ class _Child:
 
 def run_federation(config: Mapping[str, Any], work_dir: Path, *,
                    stall_timeout_s: float = DEFAULT_STALL_TIMEOUT_S,
-                   startup_timeout_s: float = DEFAULT_STARTUP_TIMEOUT_S) -> dict[str, Any]:
+                   startup_timeout_s: float = DEFAULT_STARTUP_TIMEOUT_S,
+                   homes_argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the episode of `config` (``env_id``, ``make_kwargs``, ``agent``, ``seed``) as a
     federation; the homes federate writes its outputs into `work_dir`. Returns
-    ``{"wall_s", "broker_port", "exchanges"}``; :class:`FederateFailed` on a fault."""
+    ``{"wall_s", "broker_port", "exchanges"}``; :class:`FederateFailed` on a fault.
+
+    `homes_argv`: another program in the homes federate's place (an external building
+    simulator, docs/helics.md), started as ``homes_argv + [config JSON]``; it must print
+    ``tick <j>`` per exchange and end the run with ``stop``."""
     exe = broker_executable()
     port = free_port()
     t0 = time.perf_counter()
@@ -133,8 +138,10 @@ def run_federation(config: Mapping[str, Any], work_dir: Path, *,
                                           "--local_interface=127.0.0.1", f"--port={port}",
                                           "--loglevel=error"], logs, heartbeat=False))
         for name in FEDERATES:
-            children.append(_Child(name, [sys.executable, "-m", "gridhvac_env.cosim.federates", name,
-                                          json.dumps(base)], logs, heartbeat=True))
+            argv = [sys.executable, "-m", "gridhvac_env.cosim.federates", name]
+            if name == "homes" and homes_argv is not None:
+                argv = list(homes_argv)
+            children.append(_Child(name, [*argv, json.dumps(base)], logs, heartbeat=True))
         _watch(children, stall_timeout_s, startup_timeout_s)
     finally:
         for c in children:
