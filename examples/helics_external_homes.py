@@ -43,11 +43,11 @@ def main(config: dict) -> None:
             "--local_interface=127.0.0.1")
     h.helicsFederateInfoSetFlagOption(fi, h.HELICS_FLAG_UNINTERRUPTIBLE, True)
     fed = h.helicsCreateValueFederate("homes", fi)
-    meta_in = h.helicsFederateRegisterSubscription(fed, msg.META, "")
-    h.helicsFederateEnterInitializingMode(fed)
-    # the names come from the feeder federate (META is published in initializing mode, so a
-    # federate that registers its outputs first needs them ahead: here, from the config)
+    # every input and output is registered before initializing mode: HELICS derives the time
+    # dependencies from them (one registered later is not waited for). So the names are known
+    # ahead (here from the config) and checked against the feeder federate's META.
     loads, pvs = config["load_names"], config["pv_names"]
+    meta_in = h.helicsFederateRegisterSubscription(fed, msg.META, "")
     cmd = h.helicsFederateRegisterGlobalTypePublication(fed, msg.COMMAND, "string", "")
     kw = [h.helicsFederateRegisterGlobalTypePublication(fed, msg.load_kw(n), "double", "kW") for n in loads]
     pv = [h.helicsFederateRegisterGlobalTypePublication(fed, msg.pv_kw(n), "double", "kW") for n in pvs]
@@ -55,6 +55,7 @@ def main(config: dict) -> None:
     node_v = h.helicsFederateRegisterSubscription(fed, msg.NODE_V_PU, "")
     taps_in = h.helicsFederateRegisterSubscription(fed, msg.TAP_POSITIONS, "")
     v_load = [h.helicsFederateRegisterSubscription(fed, msg.load_v_pu(n), "") for n in loads]
+    h.helicsFederateEnterInitializingMode(fed)
     h.helicsFederateEnterExecutingMode(fed)
     meta = json.loads(h.helicsInputGetString(meta_in))
     assert meta["load_names"] == loads and meta["pv_names"] == pvs, "another feeder"

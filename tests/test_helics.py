@@ -125,7 +125,7 @@ def test_a_killed_federate_ends_the_run_at_once_naming_it(tmp_path, victim):
     assert not out.exists()
     assert not list(tmp_path.glob(".out.*")), list(tmp_path.iterdir())   # no partial folder, no lock
     time.sleep(4 * POLL_S)
-    assert _procs_mentioning(str(out)) == []                            # no federate left behind
+    assert _procs_mentioning(str(tmp_path)) == []                       # no federate left behind
 
 
 @requires_helics
@@ -147,7 +147,7 @@ def test_a_federate_that_stops_answering_ends_the_run_after_the_stall_timeout(tm
     assert "helics federate 'feeder' stopped answering: no exchange for 5 s (after" in err
     assert err.count("\n") == 1
     assert not out.exists()
-    assert _procs_mentioning(str(out)) == []
+    assert _procs_mentioning(str(tmp_path)) == []
 
 
 BLOCK_HELICS = textwrap.dedent("""

@@ -22,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -146,7 +147,7 @@ def run_federation(config: Mapping[str, Any], work_dir: Path, *,
     finally:
         for c in children:
             c.kill()
-    _remove_tree(logs)
+    shutil.rmtree(logs)
     homes = next(c for c in children if c.name == "homes")
     return {"wall_s": time.perf_counter() - t0, "broker_port": port, "exchanges": homes.beats}
 
@@ -183,12 +184,6 @@ def _watch(children: list[_Child], stall_timeout_s: float, startup_timeout_s: fl
                 raise FederateFailed(f"{', '.join(late)} did not leave within {EXIT_GRACE_S:g} s of the "
                                      "homes federate's end; nothing was written")
         time.sleep(POLL_S)
-
-
-def _remove_tree(path: Path) -> None:
-    for p in sorted(path.rglob("*"), reverse=True):
-        p.rmdir() if p.is_dir() else p.unlink()
-    path.rmdir()
 
 
 def child_pids_of(name: str, parent: int | None = None) -> list[int]:
