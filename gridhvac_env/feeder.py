@@ -4,7 +4,8 @@
 (``DSS.NewContext()``), so many feeders can live in one process. Each `step` sets the kW of the
 residential loads and of the PV systems in bulk (DSS C-API batch setters on pre-resolved element
 pointers), solves one 1-minute time step in daily mode with ``ControlMode=TIME`` and caches the
-readings (node voltages, regulator taps, substation power, losses) read in bulk. No text command
+readings (node voltages, regulator taps, substation power, losses; under an inverter control
+also every PV inverter's kW and kvar, kept per step with the losses) read in bulk. No text command
 and no name lookup happens per step. OpenDSS errors, and solutions with a node voltage outside
 the physical range `V_PHYSICAL_PU` ([0.65, 1.35] p.u.), raise `FeederError` naming the cause
 and the step; a failed step leaves the feeder exactly as it was before the step (OpenDSS re-run from the last reset
@@ -32,6 +33,7 @@ from gridhvac_env.feeder_build import (
     load_feeder_tables,
     read_network,
 )
+from gridhvac_env.inverters import check_inverter_control
 from gridhvac_env.types import FeederSpec
 
 __all__ = ["Feeder", "FeederError", "FeederTableError", "FeederTables", "ImplausibleSolution",
@@ -151,15 +153,20 @@ class Feeder:
     when a tap moves), `max_iterations` the power-flow iterations per solution; exceeding either
     raises `FeederError`. `regulator_delay_s` ``{bank: seconds}`` overrides the first-tap delay
     of the named regulator banks (keys: ``regulator_banks``; default: the tables' ``delay_s``).
+    `inverter_control` (:data:`gridhvac_env.inverters.INVERTER_CONTROLS`): ``"none"`` builds the
+    PV as unity-pf OpenDSS Generators whose kW is set each step; any other mode as PVSystems
+    (Pmpp = the kW rating) under an InvControl, whose irradiance is set each step to kW /
+    rating, so the same `pv_kw` input means the same available kW.
     Input order: ``tables.load_names`` (kW per residential load, pf 0.9) and ``tables.pv_names``
-    (kW per PV system, unity pf).
+    (kW per PV system available from the sun; unity pf under ``"none"``).
     """
 
     def __init__(self, feeder: str | FeederSpec = "ieee34", *, modified: bool = True,
                  max_control_iter: int = DEFAULT_MAX_CONTROL_ITER, max_iterations: int = DEFAULT_MAX_ITERATIONS,
-                 regulator_delay_s: Mapping[str, float] | None = None):
+                 regulator_delay_s: Mapping[str, float] | None = None, inverter_control: str = "none"):
         if max_control_iter < 1 or max_iterations < 1:
             raise ValueError("max_control_iter and max_iterations must be >= 1")
+        self.inverter_control: str = check_inverter_control(inverter_control)
         self.spec: FeederSpec = as_spec(feeder)
         self.name, self.modified = self.spec.name, modified
         self.tables: FeederTables = load_feeder_tables(self.spec)
@@ -172,7 +179,7 @@ class Feeder:
         self._dss = _DSS_PRIME.NewContext()
         self._dss.AllowForms = False
         self._dss.AllowChangeDir = False  # OpenDSS would move the process to its first cwd
-        self._dss.Text.Commands(circuit_commands(self.spec, modified=modified))
+        self._dss.Text.Commands(circuit_commands(self.spec, modified=modified, inverter_control=inverter_control))
         self._circuit = self._dss.ActiveCircuit
         self._solution = self._circuit.Solution
         self._solution.MaxIterations = self._max_iterations
@@ -200,7 +207,13 @@ class Feeder:
         n_load = len(self.tables.load_names) if modified else 0
         n_pv = len(self.tables.pv_names) if modified else 0
         self._loads = _Batch(self._dss, "Load", self.tables.load_names[:n_load], "kW")
-        self._pvs = _Batch(self._dss, "Generator", self.tables.pv_names[:n_pv], "kW")
+        smart = inverter_control != "none" and n_pv > 0
+        if smart and not (self.tables.pv_kw_rated > 0).all():
+            raise ValueError(f"inverter_control={inverter_control!r} needs every PV system's kW rating > 0")
+        self._pvs = (_Batch(self._dss, "PVSystem", self.tables.pv_names, "irradiance") if smart else
+                     _Batch(self._dss, "Generator", self.tables.pv_names[:n_pv], "kW"))
+        self._pv_per_kw = 1.0 / self.tables.pv_kw_rated if smart else None   # (n_pv,) irradiance per kW
+        self._pq_out, self._pq_dims = (self._ffi.new("double**"), self._ffi.new("int32_t[4]")) if smart else (None, None)
         self._regs = _Batch(self._dss, "RegControl", self._regulator_elements, "TapNum")
         self._load_node_weights = self._load_node_matrix(n_load)          # (n_loads, n_nodes)
         self._res_limit_kw = INJECTION_LIMIT_FACTOR * self.tables.max_load_kw[:n_load]   # (n_loads,)
@@ -217,7 +230,12 @@ class Feeder:
         # What the last reset settled on and every step since (rows), to re-run after a failure.
         # The rows are also what OpenDSS is set from (C pointers to them, `_history_pointers`).
         self._hist_res = np.zeros((STEPS_PER_DAY, n_load))                # (rows, n_loads)
-        self._hist_pv = np.zeros((STEPS_PER_DAY, n_pv))                   # (rows, n_pv)
+        self._hist_pv = np.zeros((STEPS_PER_DAY, n_pv))                   # (rows, n_pv) kW or irradiance
+        # What each solved step gave (rows as above): losses, and the inverters' kW and kvar.
+        self._hist_losses_kw = np.zeros(STEPS_PER_DAY)                     # (rows,)
+        self._hist_pv_out_kw = np.zeros((STEPS_PER_DAY, n_pv))            # (rows, n_pv)
+        self._hist_pv_kvar = np.zeros((STEPS_PER_DAY, n_pv))              # (rows, n_pv) + = injected
+        self._pv_out_kw, self._pv_kvar = np.zeros(n_pv), np.zeros(n_pv)   # (n_pv,) last solve
         self._history_pointers()
         self._gr_seen, self._gr_view = None, None    # the GR buffer as an array, while it stays
         self._reset_inputs = (np.zeros(n_load), np.zeros(n_pv))
@@ -286,7 +304,19 @@ class Feeder:
         self._power = (-ptr[0][0], -ptr[0][1])
         lib.Circuit_Get_Losses_GR()               # W, var
         self._losses_kw = ptr[0][0] / 1000.0
+        if self._pq_out is not None:
+            self._read_inverters()
         self._circuit._check_for_error()  # noqa: SLF001 - raises DSSException like the properties
+
+    def _read_inverters(self) -> None:
+        """Each PVSystem's kW and kvar delivered (one batch read of the elements' total
+        powers, which OpenDSS gives as absorbed: the signs are turned)."""
+        out, dims = self._pq_out, self._pq_dims
+        self._lib.Alt_CEBatch_Get_TotalPowers(out, dims, self._pvs.ptr, self._pvs.n)
+        n = self._pvs.n
+        pq = np.frombuffer(self._ffi.buffer(out[0], 2 * n * 8), np.float64)   # (P0, Q0, P1, Q1, ...)
+        np.negative(pq[0::2], out=self._pv_out_kw)
+        np.negative(pq[1::2], out=self._pv_kvar)
 
     def _check_voltage_range(self, step: int | None) -> None:
         """ImplausibleSolution if a node voltage is outside `V_PHYSICAL_PU` (or NaN); the test
@@ -370,7 +400,10 @@ class Feeder:
             self._grow_history()
         # recorded first (for a retry), and OpenDSS is set from the recorded rows
         np.copyto(self._hist_res[i], res)
-        np.copyto(self._hist_pv[i], pv)
+        if self._pv_per_kw is None:
+            np.copyto(self._hist_pv[i], pv)
+        else:                                         # PVSystems: irradiance = kW / rating
+            np.multiply(pv, self._pv_per_kw, out=self._hist_pv[i])
         self._loads.set_from(self._hist_res_c + i * self._loads.n)
         self._pvs.set_from(self._hist_pv_c + i * self._pvs.n)
         try:
@@ -386,6 +419,10 @@ class Feeder:
             err = FeederError(str(exc), k)
             self._restore(err)
             raise err from exc
+        self._hist_losses_kw[i] = self._losses_kw
+        if self._pq_out is not None:
+            np.copyto(self._hist_pv_out_kw[i], self._pv_out_kw)
+            np.copyto(self._hist_pv_kvar[i], self._pv_kvar)
         self.step_count = k + 1
 
     def voltages_pu(self) -> np.ndarray:
@@ -422,10 +459,34 @@ class Feeder:
         """Total active losses of the circuit at the last solved step (kW)."""
         return self._losses_kw
 
+    def pv_output_kw(self) -> np.ndarray:
+        """(n_pv,) kW each PV system delivered at the last solved step: under an inverter
+        control what the PVSystem gave (after volt-watt and the kVA limit), else the kW set."""
+        if self._pq_out is not None:
+            return self._pv_out_kw.copy()
+        i = self.step_count - self._start_step - 1
+        return self._hist_pv[i].copy() if i >= 0 else self._reset_inputs[1].copy()
+
+    def pv_kvar(self) -> np.ndarray:
+        """(n_pv,) kvar each PV inverter injected at the last solved step (absorbed: negative;
+        zeros under ``inverter_control="none"``)."""
+        return self._pv_kvar.copy()
+
+    def step_history(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Of every step since the last reset: losses (steps,) kW, PV output (steps, n_pv) kW
+        and inverter kvar (steps, n_pv), injected positive (under ``"none"``: the kW set and
+        zeros). Copies."""
+        n = self.step_count - self._start_step
+        pv_kw = self._hist_pv_out_kw[:n] if self._pq_out is not None else self._hist_pv[:n]
+        return self._hist_losses_kw[:n].copy(), pv_kw.copy(), self._hist_pv_kvar[:n].copy()
+
     def close(self) -> None:
         """Release the C-API batches (the context itself is freed with the object)."""
         for b in (self._loads, self._pvs, self._regs):
             b.dispose()
+        if self._pq_out is not None and self._pq_out[0] != self._ffi.NULL:
+            self._lib.DSS_Dispose_PDouble(self._pq_out)
+        self._pq_out = None
 
     def __del__(self) -> None:  # pragma: no cover - best effort
         try:
@@ -459,7 +520,7 @@ class Feeder:
         """Set `res`, `pv`, taps to neutral, STATIC daily solve at `start_step`; TIME mode, the
         per-step iteration limits and the clock are restored whatever happens."""
         self._loads.set(res)
-        self._pvs.set(pv)
+        self._pvs.set(pv if self._pv_per_kw is None else pv * self._pv_per_kw)
         sol = self._solution
         self._set_taps(np.zeros(len(self._regulator_elements), dtype=np.int64))  # identical resets
         try:
@@ -497,6 +558,9 @@ class Feeder:
     def _grow_history(self) -> None:
         self._hist_res = np.concatenate([self._hist_res, np.zeros_like(self._hist_res)])
         self._hist_pv = np.concatenate([self._hist_pv, np.zeros_like(self._hist_pv)])
+        self._hist_losses_kw = np.concatenate([self._hist_losses_kw, np.zeros_like(self._hist_losses_kw)])
+        self._hist_pv_out_kw = np.concatenate([self._hist_pv_out_kw, np.zeros_like(self._hist_pv_out_kw)])
+        self._hist_pv_kvar = np.concatenate([self._hist_pv_kvar, np.zeros_like(self._hist_pv_kvar)])
         self._history_pointers()
 
     def _history_pointers(self) -> None:

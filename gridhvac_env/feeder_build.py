@@ -5,9 +5,10 @@ checks every table at load time (required columns, parsable and finite numbers i
 `FeederTableError` naming the file, the column and the row), and turns the tables into the list
 of OpenDSS commands that defines the circuit: either the unmodified feeder, or the modified one
 (residential loads driven per step, each keeping ``1 - residential_fraction`` of its load as
-non-residential, PV systems as generators). Anything particular to one feeder comes from its
-`FeederSpec` (``spec.prepare_network``), never from here. Text commands are used only here, at
-construction; the per-step path (:mod:`gridhvac_env.feeder`) never sends text.
+non-residential, PV systems as generators, or as PVSystems under an InvControl when an
+``inverter_control`` other than ``"none"`` is asked: :mod:`gridhvac_env.inverters`). Anything
+particular to one feeder comes from its `FeederSpec` (``spec.prepare_network``), never from
+here. Text commands are used only here, at construction; the per-step path (:mod:`gridhvac_env.feeder`) never sends text.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from gridhvac_env.constants import RESIDENTIAL_POWER_FACTOR
+from gridhvac_env.inverters import check_inverter_control, invcontrol_commands, pvsystem_command
 from gridhvac_env.types import FeederSpec
 
 _OMEGA_60HZ = 2.0 * math.pi * 60.0
@@ -409,12 +411,15 @@ def _transformer_command(t: pd.Series) -> str:
             f"kvs=({t['kv_high']} {t['kv_low']}) kvas=({t['kva']} {t['kva']}) %rs=({t['r_pct']} {t['r_pct']})")
 
 
-def circuit_commands(feeder: str | FeederSpec = "ieee34", *, modified: bool = True) -> list[str]:
+def circuit_commands(feeder: str | FeederSpec = "ieee34", *, modified: bool = True,
+                     inverter_control: str = "none") -> list[str]:
     """OpenDSS commands defining `feeder`: the unmodified feeder, or the modified one.
 
     Order: source, substation, line codes, lines, switches, transformers, capacitors,
-    regulators, loads (and PV generators), voltage bases.
+    regulators, loads (and PV: generators under ``inverter_control="none"``, else PVSystems
+    and their InvControl), voltage bases.
     """
+    check_inverter_control(inverter_control)
     spec = as_spec(feeder)
     net = read_network(spec)
     if spec.prepare_network is not None:
@@ -458,13 +463,14 @@ def circuit_commands(feeder: str | FeederSpec = "ieee34", *, modified: bool = Tr
         cmds.append(f"new regcontrol.{rg['regcontrol']} transformer={rg['regulator']} winding=2 "
                     f"vreg={rg['vreg_v']} band={rg['band_v']} ptratio={rg['pt_ratio']} ctprim={rg['ct_primary_a']} "
                     f"R={rg['r_v']} X={rg['x_v']} delay={rg['delay_s']} tapdelay={rg['tap_delay_s']}")
-    cmds += _load_commands(spec, net, modified, vmin)
+    cmds += _load_commands(spec, net, modified, vmin, inverter_control)
     bases = ", ".join(str(v) for v in c["solution"]["voltage_bases_kv"])
     cmds += [f"set voltagebases=[{bases}]", "calcvoltagebases"]
     return cmds
 
 
-def _load_commands(spec: FeederSpec, net: FeederNetwork, modified: bool, vmin: float) -> list[str]:
+def _load_commands(spec: FeederSpec, net: FeederNetwork, modified: bool, vmin: float,
+                   inverter_control: str = "none") -> list[str]:
     ieee = net.loads.set_index("load")
     if not modified:
         return [_load_command(n, r, float(r["kw"]), float(r["kvar"]), int(r["model"]), vmin, DEFAULT_DAILY_SHAPE)
@@ -489,8 +495,15 @@ def _load_commands(spec: FeederSpec, net: FeederNetwork, modified: bool, vmin: f
         # residential: constant PQ at pf 0.9, kW set every step, no load shape
         cmds.append(_load_command(f"{RESIDENTIAL_LOAD_PREFIX}{tables.load_names[i]}", r, 0.0, None, 1, vmin, None)
                     + f" vmaxpu={RESIDENTIAL_VMAXPU}")
+    line_to_line = {}                      # single-phase delta PV: monitored line to line
     for j, pv in enumerate(tables.pv_names):
         r = ieee.loc[tables.ieee_load[tables.pv_load_index[j]]]
-        cmds.append(f"new generator.{pv} bus1={_bus(r['bus'], r['nodes'])} phases={_phases(r['nodes'])} "
-                    f"conn={r['conn']} kv={r['kv']} kW=0 pf=1 model=1 vminpu={vmin} vmaxpu=1.2")
-    return cmds
+        if _phases(r["nodes"]) == 1 and r["conn"] == "delta":
+            line_to_line[pv] = (_bus(r["bus"], r["nodes"]), float(r["kv"]))
+        if inverter_control == "none":
+            cmds.append(f"new generator.{pv} bus1={_bus(r['bus'], r['nodes'])} phases={_phases(r['nodes'])} "
+                        f"conn={r['conn']} kv={r['kv']} kW=0 pf=1 model=1 vminpu={vmin} vmaxpu=1.2")
+        else:
+            cmds.append(pvsystem_command(pv, _bus(r["bus"], r["nodes"]), _phases(r["nodes"]), r["conn"], r["kv"],
+                                         float(tables.pv_kw_rated[j]), vmin))
+    return cmds + invcontrol_commands(inverter_control, tables.pv_names, line_to_line=line_to_line)
