@@ -3,7 +3,7 @@
 :func:`compose` is the one place that turns names into parts (docs/extending.md):
 
 1. the feeder: ``feeders.feeder_spec(row.feeder)`` -> :class:`~gridhvac_env.feeder.Feeder`
-   (its own OpenDSS context; ``regulator_delay_s`` applied);
+   (its own OpenDSS context; ``regulator_delay_s`` and ``inverter_control`` applied);
 2. the population of homes on the feeder's residential loads (``layout``, home seed), its
    weights re-sized under ``load_sizing="table_iv"``;
 3. the home model: :data:`scenarios.HOME_MODELS` ``[home_model](population)``;
@@ -87,7 +87,8 @@ def compose(config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any) 
     if hasattr(home_cls, "require"):       # an optional extra: a clear error before anything is built
         home_cls.require()
     feeder = Feeder(feeder_spec(config.scenario_row.feeder), regulator_delay_s=(
-        None if options.regulator_delay_s is None else dict(options.regulator_delay_s)))
+        None if options.regulator_delay_s is None else dict(options.regulator_delay_s)),
+        inverter_control=config.inverter_control_name)
     population = make_population_of(config, feeder)
     homes = make_home_model(config.home_model_name, population)
     days = make_day_source(config, feeder, population)

@@ -46,6 +46,16 @@ with the state at reset.
   over loads and steps; ``minutes_with_25pct_switching``: Σ over loads of the steps in which
   at least 25 % of the load's homes switch; ``residential_step_kw_total`` =
   Σ_{i≥2} Σ_loads |P_i − P_{i−1}| of the residential kW sent to the feeder.
+
+Inverters (:func:`inverter_metrics`; reported only by the configurations whose PV inverters
+run a control, ``inverter_control`` other than ``none``, so the other ids' metrics stay v1's):
+
+- ``inverter_kvarh`` = Σ_t Σ_pv |Q|·Δt, the reactive energy the inverters exchanged (kvarh,
+  either direction); ``inverter_kvarh_absorbed`` = Σ max(−Q, 0)·Δt (Q injected positive);
+- ``pv_curtailed_kwh`` = Σ max(P_available − P_delivered, 0)·Δt: PV energy not delivered
+  (volt-watt, or the kVA limit under reactive-power priority); the energy keys above use the
+  available PV, as for every id;
+- ``losses_kwh`` = Σ_t P_loss·Δt, the feeder's active losses (kWh).
 """
 
 from __future__ import annotations
@@ -61,7 +71,7 @@ __all__ = [
     "vfi_by_node", "vfi_by_bus", "vfi_tap_minutes_share", "tap_changes", "pv_by_load",
     "net_energy_kwh", "pv_exported_kwh", "self_consumption", "comfort_distance_c", "comfort_hot_cold_deg_h",
     "comfort_violation_deg_h", "hvac_energy_kwh", "switches", "switching_homes_by_load",
-    "synchrony", "episode_metrics", "SWITCHING_SHARE_THRESHOLD",
+    "synchrony", "episode_metrics", "inverter_metrics", "SWITCHING_SHARE_THRESHOLD",
 ]
 
 SWITCHING_SHARE_THRESHOLD: float = 0.25
@@ -377,6 +387,26 @@ def _weighted_mean(x: np.ndarray, weights: np.ndarray | None) -> float:
     if w.shape != x.shape or w.sum() <= 0:
         raise ValueError(f"weights must have shape {x.shape} and a positive sum")
     return float((x * w).sum() / w.sum())
+
+
+def inverter_metrics(pv_kvar: np.ndarray, pv_available_kw: np.ndarray, pv_delivered_kw: np.ndarray,
+                     losses_kw: np.ndarray, step_minutes: float = STEP_MINUTES) -> dict[str, float]:
+    """``inverter_kvarh``, ``inverter_kvarh_absorbed``, ``pv_curtailed_kwh`` and ``losses_kwh``
+    (module docstring) from the inverters' kvar (T, n_pv; injected positive), the available
+    and delivered PV kW (T, n_pv) and the feeder's losses (T,) kW."""
+    q = _as_2d(pv_kvar, "pv_kvar")
+    avail, out = _as_2d(pv_available_kw, "pv_available_kw"), _as_2d(pv_delivered_kw, "pv_delivered_kw")
+    loss = _as_2d(np.reshape(losses_kw, (-1, 1)), "losses_kw")
+    if not q.shape == avail.shape == out.shape or loss.shape[0] != q.shape[0]:
+        raise ValueError(f"inverter arrays disagree in shape: kvar {q.shape}, available {avail.shape}, "
+                         f"delivered {out.shape}, losses ({loss.shape[0]},)")
+    h = step_minutes / 60.0
+    return {
+        "inverter_kvarh": float(np.abs(q).sum() * h),
+        "inverter_kvarh_absorbed": float(np.maximum(-q, 0.0).sum() * h),
+        "pv_curtailed_kwh": float(np.maximum(avail - out, 0.0).sum() * h),
+        "losses_kwh": float(loss.sum() * h),
+    }
 
 
 def episode_metrics(

@@ -8,7 +8,9 @@ irradiance shifted by 0, 3 and 6 minutes), ``sync`` (IV-C.3: no shift anywhere, 
 case) and ``spread`` (every home's rooftop sees its load's irradiance shifted by its own
 offset, drawn once from 0..``pv_spread_max_min`` minutes: a cloud front crossing a
 neighbourhood); ``ieee123_nosync`` / ``ieee123_sync`` are the first two on the IEEE 123
-feeder. A *layout* says how homes are instantiated (``paper``: the feeder table's
+feeder. The ``*_voltvar`` rows are those scenarios with the PV inverters on IEEE 1547-2018
+Category B volt-var (``inverter_control``, :mod:`gridhvac_env.inverters`; every other row:
+``none``, unity power factor, today's dynamics). A *layout* says how homes are instantiated (``paper``: the feeder table's
 building-model instances, each representing ``scaling`` homes; ``individual``: every
 represented home simulated).
 
@@ -28,16 +30,17 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 import numpy as np
 
 from gridhvac_env.constants import LAYOUTS, PV_RESOLUTIONS, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, parse_day
+from gridhvac_env.inverters import INVERTER_CONTROLS, check_inverter_control
 from gridhvac_env.rewards import DEFAULT_REWARD
 
-__all__ = ["LAYOUTS", "PV_RESOLUTIONS"]  # re-exported (defined in constants); the rest below
+__all__ = ["INVERTER_CONTROLS", "LAYOUTS", "PV_RESOLUTIONS"]  # re-exported; the rest below
 
 ENV_VERSION: int = 1
 """Version of the current ids. v1 changed the metrics (bus 800 is no customer node, over /
@@ -108,6 +111,8 @@ class Scenario:
     """Seed of the home population (archetypes, setpoints, parameters)."""
     weather_seed: int = 0
     """Seed of the generated 1-minute cloud irradiance (same for every controller)."""
+    inverter_control: str = "none"
+    """Default of the ``inverter_control`` kwarg (:data:`INVERTER_CONTROLS`)."""
 
     def pv_offsets(self, pv_loads: Sequence[str]) -> np.ndarray:
         """(n_pv,) int minutes of delay of each PV system, from the load each sits on
@@ -137,6 +142,17 @@ SCENARIOS: dict[str, Scenario] = {
     "ieee123_sync": Scenario(name="ieee123_sync", id_name="IEEE123-Sync", feeder="ieee123",
                              description=f"IEEE 123: {_SYNC}"),
 }
+INVERTER_SCENARIOS: dict[str, tuple[str, str]] = {"voltvar": ("volt-var", "VoltVar")}
+"""Inverter-control variants of rows: suffix -> (``inverter_control``, id suffix)."""
+INVERTER_BASE_SCENARIOS: tuple[str, ...] = ("nosync", "sync")
+"""The rows that get an inverter-control variant (``<row>_<suffix>``, id ``<Id>-<IdSuffix>``)."""
+SCENARIOS.update({
+    f"{base}_{suffix}": replace(
+        SCENARIOS[base], name=f"{base}_{suffix}", id_name=f"{SCENARIOS[base].id_name}-{tag}",
+        inverter_control=mode,
+        description=f"{SCENARIOS[base].description}; PV inverters on IEEE 1547-2018 Category B {mode}")
+    for suffix, (mode, tag) in INVERTER_SCENARIOS.items() for base in INVERTER_BASE_SCENARIOS
+})
 """Every named scenario, by name (a new scenario is one row; its ids follow)."""
 
 PAPER_SCENARIOS: tuple[str, ...] = ("nosync", "sync")
@@ -196,9 +212,11 @@ TORCH_FEEDERS: tuple[str, ...] = ("ieee34",)
 BATCHED_ENV_VARIANTS: tuple[EnvVariant, ...] = tuple(
     EnvVariant(f"GridHVAC-Batched-{v.env_id.removeprefix('GridHVAC-')}", v.scenario, v.layout)
     for v in ENV_VARIANTS if SCENARIOS[v.scenario].feeder in TORCH_FEEDERS
+    and SCENARIOS[v.scenario].inverter_control == "none"
 )
 """``GridHVAC-Batched-<id>``: the rows of :data:`ENV_VARIANTS` whose feeder is in
-:data:`TORCH_FEEDERS` (``gym.make`` gives one env, ``gym.make_vec(..., num_envs=B)`` B at once)."""
+:data:`TORCH_FEEDERS` and whose PV runs at unity power factor (the torch feeder has no
+inverter control) (``gym.make`` gives one env, ``gym.make_vec(..., num_envs=B)`` B at once)."""
 BATCHED_ENV_IDS: tuple[str, ...] = tuple(v.env_id for v in BATCHED_ENV_VARIANTS)
 
 
@@ -417,6 +435,9 @@ class EnvConfig:
     """None: :data:`DEFAULT_PV_SPREAD_MAX_MIN` under spread timing (refused otherwise)."""
     metrics_version: int = ENV_VERSION
     """The metric definitions reported (:data:`METRICS_VERSIONS`; the v0 ids set 0)."""
+    inverter_control: str | None = None
+    """None: the scenario's (``none`` but on the ``*_voltvar`` rows): the PV inverters' control,
+    one of :data:`INVERTER_CONTROLS` (:mod:`gridhvac_env.inverters`)."""
 
     def __post_init__(self) -> None:
         from gridhvac_env.rewards import resolve_reward
@@ -453,6 +474,10 @@ class EnvConfig:
         if spread is not None and not 0 <= spread <= MAX_PV_SPREAD_MIN:
             raise ValueError(f"pv_spread_max_min must be in [0, {MAX_PV_SPREAD_MIN}] minutes, "
                              f"got {spread}")
+        if self.inverter_control is not None:
+            check_inverter_control(self.inverter_control)
+            if self.inverter_control != "none" and self.metrics_version == 0:
+                raise ValueError("inverter_control needs the v1 metrics (metrics_version=1)")
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
@@ -478,6 +503,11 @@ class EnvConfig:
     @property
     def scenario_row(self) -> Scenario:
         return SCENARIOS[self.scenario]
+
+    @property
+    def inverter_control_name(self) -> str:
+        """The PV inverters' control of this configuration (the kwarg, else the scenario's)."""
+        return self.inverter_control or self.scenario_row.inverter_control
 
     @property
     def home_model_name(self) -> str:

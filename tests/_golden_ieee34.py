@@ -51,7 +51,9 @@ def ieee34_ids() -> tuple[str, ...]:
 
 
 def feeder_ids(feeder: str) -> tuple[str, ...]:
-    """The registered ids whose env runs on `feeder`."""
+    """The registered ids whose env runs on `feeder` with unity-pf PV (``inverter_control``
+    ``none``: the dynamics the fixtures store; the inverter-control ids are tested in
+    tests/test_inverter_control.py)."""
     import gymnasium as gym
 
     import gridhvac_env  # noqa: F401 - registers the ids
@@ -60,7 +62,8 @@ def feeder_ids(feeder: str) -> tuple[str, ...]:
     out = []
     for env_id in ENV_IDS:
         env = gym.make(env_id, episode_minutes=2)
-        if env.unwrapped.core.feeder.name == feeder:
+        f = env.unwrapped.core.feeder
+        if f.name == feeder and f.inverter_control == "none":
             out.append(env_id)
         env.close()
     return tuple(out)

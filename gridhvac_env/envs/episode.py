@@ -25,6 +25,9 @@ column                       meaning
 ``t_in_c:<agent>``           indoor temperature of sampled homes, °C (``homes="all"``: all)
 ``ac_on:<agent>``            their AC state (0/1)
 ``hvac_kw:<agent>``          their HVAC power (one home), kW
+``pv_out_kw:<pv system>``    (inverter-control ids only) PV kW delivered after the control
+``inverter_kvar:<pv system>`` (inverter-control ids only) kvar injected (absorbed: < 0)
+``losses_kw``                (inverter-control ids only) feeder active losses, kW
 ===========================  ===========================================================
 
 ``DataFrame.attrs`` carries what is constant over the episode: ``initial_taps`` (taps
@@ -81,6 +84,10 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
     minutes = rec.minute[:k]
     if getattr(core, "metrics_version", 1) == 0:
         return _episode_metrics_v0(core, k)
+    extra: dict[str, Any] = {}
+    if getattr(f, "inverter_control", "none") != "none":       # gated: v1's keys otherwise
+        losses, pv_out, kvar = _inverter_rows(core, k)
+        extra = gm.inverter_metrics(kvar, core.data.pv_kw[minutes], pv_out, losses, STEP_MINUTES)
     return {**gm.episode_metrics(
         voltages_pu=rec.node_v_pu[:k],
         node_bus_index=f.node_bus_index,
@@ -102,7 +109,16 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
         initial_ac_on=core.initial_ac_on,
         home_load_index=core.load_index,
         step_minutes=STEP_MINUTES,
-    ), "data_options": core.data_options}
+    ), **extra, "data_options": core.data_options}
+
+
+def _inverter_rows(core: CoSimulation, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Losses (k,) kW, delivered PV (k, n_pv) kW and inverter kvar (k, n_pv) of the episode's
+    first `k` minutes, from the feeder's per-step history since the episode's reset."""
+    losses, pv_out, kvar = core.feeder.step_history()
+    if losses.shape[0] < k:
+        raise ValueError(f"the feeder holds {losses.shape[0]} steps, the episode {k}")
+    return losses[:k], pv_out[:k], kvar[:k]
 
 
 def _episode_metrics_v0(core: CoSimulation, k: int) -> dict[str, Any]:
@@ -167,6 +183,10 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         _block("ac_on", names, rec.ac_on[:k, idx].astype(np.int8)),
         _block("hvac_kw", names, rec.hvac_kw[:k, idx]),
     ]
+    if getattr(f, "inverter_control", "none") != "none":
+        losses, pv_out, kvar = _inverter_rows(core, k)
+        blocks += [_block("pv_out_kw", t.pv_names, pv_out), _block("inverter_kvar", t.pv_names, kvar),
+                   pd.DataFrame({"losses_kw": losses})]
     frame = pd.concat(blocks, axis=1)
     frame.index = pd.Index(minutes, name="minute")
     frame.attrs.update({
@@ -174,6 +194,8 @@ def timeseries_of(core: CoSimulation, homes: str = "sample") -> pd.DataFrame:
         "scenario": core.scenario.name,
         "layout": core.layout,
         "data_options": core.data_options,
+        **({"inverter_control": f.inverter_control}
+           if getattr(f, "inverter_control", "none") != "none" else {}),
         "feeder": f.name,
         "panel_load": f.spec.panel_load,
         "homes": homes,
@@ -267,6 +289,11 @@ def metrics_of_timeseries(frame: pd.DataFrame) -> dict[str, Any]:
         initial_taps=np.array([a["initial_taps"][r] for r in columns(frame, "tap").columns]),
         step_minutes=STEP_MINUTES,
     )
+    extra: dict[str, Any] = {}
+    if "losses_kw" in frame.columns:                       # an inverter-control id's series
+        extra = gm.inverter_metrics(columns(frame, "inverter_kvar")[list(pv.columns)].to_numpy(), pv.to_numpy(),
+                                    columns(frame, "pv_out_kw")[list(pv.columns)].to_numpy(),
+                                    frame["losses_kw"].to_numpy(), STEP_MINUTES)
     if a["homes"] == "all":
         homes = list(columns(frame, "t_in_c").columns)
         kwargs.update(
@@ -279,7 +306,7 @@ def metrics_of_timeseries(frame: pd.DataFrame) -> dict[str, Any]:
             initial_ac_on=np.array([a["initial_ac_on"][h] for h in homes], dtype=bool),
             home_load_index=np.array([load_names.index(a["home_load"][h]) for h in homes]),
         )
-        return {**gm.episode_metrics(**kwargs), "data_options": a["data_options"]}
+        return {**gm.episode_metrics(**kwargs), **extra, "data_options": a["data_options"]}
     out = gm.episode_metrics(**kwargs)
     hours = STEP_MINUTES / 60.0
     hot = float(frame["comfort_hot_c"].sum() * hours)
@@ -291,7 +318,7 @@ def metrics_of_timeseries(frame: pd.DataFrame) -> dict[str, Any]:
                                np.array([a["load_homes"][n] for n in load_names]),
                                kwargs["residential_kw"], load_names),
     )
-    return {**out, "data_options": a["data_options"]}
+    return {**out, **extra, "data_options": a["data_options"]}
 
 
 def _plain(obj: Any) -> Any:
