@@ -43,6 +43,10 @@ TAP_STEP_PU = 0.00625          # 5/8 % per regulator step
 DEFAULT_MAX_CONTROL_ITER = 100
 DEFAULT_MAX_ITERATIONS = 30          # power-flow iterations per solution
 RESET_MAX_CONTROL_ITER = 100         # the STATIC settling solve of reset() may need many
+INVERTER_MAX_CONTROL_ITER = 1000
+"""Control iterations per solution (step and reset) under an inverter control: each tap move
+restarts the InvControls' iteration onto their curves (measured on IEEE 34 at noon: up to 89 in
+the reset's settling solve, where the 100 of unity pf is too tight)."""
 INJECTION_LIMIT_FACTOR = 10.0        # step(validate=True) refuses kW above this x the rating
 V_PHYSICAL_PU = (0.65, 1.35)
 """A solved node voltage outside this range (p.u.) is not a state the feeder can be in: the
@@ -151,7 +155,8 @@ class Feeder:
     its residential loads and PV (else the unmodified IEEE one, whose `step` takes arrays of
     length 0); `max_control_iter` bounds OpenDSS control iterations per step (TIME mode needs 2
     when a tap moves), `max_iterations` the power-flow iterations per solution; exceeding either
-    raises `FeederError`. `regulator_delay_s` ``{bank: seconds}`` overrides the first-tap delay
+    raises `FeederError` (default: `DEFAULT_MAX_CONTROL_ITER`, or `INVERTER_MAX_CONTROL_ITER`
+    under an inverter control, which also bounds its reset). `regulator_delay_s` ``{bank: seconds}`` overrides the first-tap delay
     of the named regulator banks (keys: ``regulator_banks``; default: the tables' ``delay_s``).
     `inverter_control` (:data:`gridhvac_env.inverters.INVERTER_CONTROLS`): ``"none"`` builds the
     PV as unity-pf OpenDSS Generators whose kW is set each step; any other mode as PVSystems
@@ -162,11 +167,15 @@ class Feeder:
     """
 
     def __init__(self, feeder: str | FeederSpec = "ieee34", *, modified: bool = True,
-                 max_control_iter: int = DEFAULT_MAX_CONTROL_ITER, max_iterations: int = DEFAULT_MAX_ITERATIONS,
+                 max_control_iter: int | None = None, max_iterations: int = DEFAULT_MAX_ITERATIONS,
                  regulator_delay_s: Mapping[str, float] | None = None, inverter_control: str = "none"):
+        self.inverter_control: str = check_inverter_control(inverter_control)
+        smart = inverter_control != "none"
+        if max_control_iter is None:
+            max_control_iter = INVERTER_MAX_CONTROL_ITER if smart else DEFAULT_MAX_CONTROL_ITER
         if max_control_iter < 1 or max_iterations < 1:
             raise ValueError("max_control_iter and max_iterations must be >= 1")
-        self.inverter_control: str = check_inverter_control(inverter_control)
+        self._reset_max_control_iter = INVERTER_MAX_CONTROL_ITER if smart else RESET_MAX_CONTROL_ITER
         self.spec: FeederSpec = as_spec(feeder)
         self.name, self.modified = self.spec.name, modified
         self.tables: FeederTables = load_feeder_tables(self.spec)
@@ -179,7 +188,8 @@ class Feeder:
         self._dss = _DSS_PRIME.NewContext()
         self._dss.AllowForms = False
         self._dss.AllowChangeDir = False  # OpenDSS would move the process to its first cwd
-        self._dss.Text.Commands(circuit_commands(self.spec, modified=modified, inverter_control=inverter_control))
+        self._commands = circuit_commands(self.spec, modified=modified, inverter_control=inverter_control)
+        self._dss.Text.Commands(self._commands)
         self._circuit = self._dss.ActiveCircuit
         self._solution = self._circuit.Solution
         self._solution.MaxIterations = self._max_iterations
@@ -202,7 +212,8 @@ class Feeder:
         self.regulator_elements: tuple[str, ...] = self._regulator_elements
         """OpenDSS RegControl element names, `regulator_names` order."""
         self.capacitor_names: tuple[str, ...] = tuple(net.capacitors["capacitor"])
-        self._apply_delays(regulator_delay_s or {})
+        self._delay_overrides = dict(regulator_delay_s or {})
+        self._apply_delays(self._delay_overrides)
 
         n_load = len(self.tables.load_names) if modified else 0
         n_pv = len(self.tables.pv_names) if modified else 0
@@ -215,6 +226,8 @@ class Feeder:
         self._pv_per_kw = 1.0 / self.tables.pv_kw_rated if smart else None   # (n_pv,) irradiance per kW
         self._pq_out, self._pq_dims = (self._ffi.new("double**"), self._ffi.new("int32_t[4]")) if smart else (None, None)
         self._regs = _Batch(self._dss, "RegControl", self._regulator_elements, "TapNum")
+        self._batch_args = (n_load, n_pv, smart)
+        self._fresh = True                # the circuit as built: no solution since
         self._load_node_weights = self._load_node_matrix(n_load)          # (n_loads, n_nodes)
         self._res_limit_kw = INJECTION_LIMIT_FACTOR * self.tables.max_load_kw[:n_load]   # (n_loads,)
         self._pv_limit_kw = INJECTION_LIMIT_FACTOR * self.tables.pv_kw_rated[:n_pv]      # (n_pv,)
@@ -364,6 +377,7 @@ class Feeder:
         start_step = int(start_minute) // STEP_MINUTES
         self._needs_reset = True                  # until this reset has succeeded
         try:
+            self._rebuild_if_inverters()
             self._settle(res, pv, start_step)
             self.step_count = start_step
             self._read_state()
@@ -526,7 +540,7 @@ class Feeder:
         try:
             self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=static"
             self._circuit.CtrlQueue.ClearQueue()
-            sol.MaxControlIterations = RESET_MAX_CONTROL_ITER
+            sol.MaxControlIterations = self._reset_max_control_iter
             sol.MaxIterations = self._max_iterations
             self._set_clock(start_step)
             self._solve(step=None)
@@ -544,6 +558,7 @@ class Feeder:
         only). If even that fails, the feeder needs a reset (noted on `error`)."""
         n = self.step_count - self._start_step
         try:
+            self._rebuild_if_inverters()
             self._settle(*self._reset_inputs, self._start_step)
             self._read_state()
             for i in range(n):
@@ -554,6 +569,28 @@ class Feeder:
         except (FeederError, DSSException) as exc:
             self._needs_reset = True
             error.add_note(f"the feeder could not be restored ({exc}): call reset() before step()")
+
+    def _rebuild_if_inverters(self) -> None:
+        """Under an inverter control, the circuit anew in this context before a settling solve
+        (not the first after construction): OpenDSS's InvControl keeps state between solutions
+        (its last kvar and voltages) that no API or ``reset`` command sets back, and a reset
+        must give what a fresh feeder gives, bit for bit (about 0.1 s, once per reset)."""
+        if self._pv_per_kw is None:
+            return
+        if self._fresh:
+            self._fresh = False
+            return
+        for b in (self._loads, self._pvs, self._regs):
+            b.dispose()
+        self._dss.Text.Commands(self._commands)
+        self._circuit = self._dss.ActiveCircuit
+        self._solution = self._circuit.Solution
+        self._solution.MaxIterations = self._max_iterations
+        self._apply_delays(self._delay_overrides)
+        n_load, n_pv, _ = self._batch_args
+        self._loads = _Batch(self._dss, "Load", self.tables.load_names[:n_load], "kW")
+        self._pvs = _Batch(self._dss, "PVSystem", self.tables.pv_names, "irradiance")
+        self._regs = _Batch(self._dss, "RegControl", self._regulator_elements, "TapNum")
 
     def _grow_history(self) -> None:
         self._hist_res = np.concatenate([self._hist_res, np.zeros_like(self._hist_res)])

@@ -187,3 +187,24 @@ def test_volt_watt_curtailment_is_available_minus_delivered_pv():
     assert metrics["pv_curtailed_kwh"] == pytest.approx(np.maximum(avail - out, 0).sum() / 60.0)
     assert metrics["inverter_kvarh"] < 1e-3                   # volt-watt alone: unity pf (to noise)
     env.close()
+
+
+def _after_reset(f: Feeder) -> np.ndarray:
+    t = f.tables
+    f.reset(0.2 * t.max_load_kw, t.pv_kw_rated, start_minute=720)
+    out = [f.voltages_pu(), f.tap_positions().astype(float)]
+    for _ in range(4):
+        f.step(0.3 * t.max_load_kw, 0.9 * t.pv_kw_rated)
+        out += [f.voltages_pu(), f.pv_kvar(), f.pv_output_kw()]
+    return np.concatenate(out)
+
+
+def test_a_reset_under_volt_var_gives_what_a_fresh_feeder_gives_bit_for_bit():
+    fresh = _after_reset(Feeder("ieee34", inverter_control="volt-var"))
+    used = Feeder("ieee34", inverter_control="volt-var")
+    t, rng = used.tables, np.random.default_rng(0)
+    used.reset(0.5 * t.max_load_kw, 0.3 * t.pv_kw_rated, start_minute=600)
+    for _ in range(6):                       # the InvControls move away from the fresh state
+        used.step(t.max_load_kw * rng.uniform(0, 1, t.max_load_kw.shape),
+                  t.pv_kw_rated * rng.uniform(0, 1, t.pv_kw_rated.shape))
+    assert np.array_equal(_after_reset(used), fresh)
