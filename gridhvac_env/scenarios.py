@@ -8,7 +8,7 @@ irradiance shifted by 0, 3 and 6 minutes), ``sync`` (IV-C.3: no shift anywhere, 
 case) and ``spread`` (every home's rooftop sees its load's irradiance shifted by its own
 offset, drawn once from 0..``pv_spread_max_min`` minutes: a cloud front crossing a
 neighbourhood); ``ieee123_nosync`` / ``ieee123_sync`` are the first two on the IEEE 123
-feeder. The ``*_voltvar`` rows are those scenarios with the PV inverters on IEEE 1547-2018
+feeder. The ``*_voltvar`` rows are those four scenarios with the PV inverters on IEEE 1547-2018
 Category B volt-var (``inverter_control``, :mod:`gridhvac_env.inverters`; every other row:
 ``none``, unity power factor, today's dynamics). A *layout* says how homes are instantiated (``paper``: the feeder table's
 building-model instances, each representing ``scaling`` homes; ``individual``: every
@@ -144,7 +144,7 @@ SCENARIOS: dict[str, Scenario] = {
 }
 INVERTER_SCENARIOS: dict[str, tuple[str, str]] = {"voltvar": ("volt-var", "VoltVar")}
 """Inverter-control variants of rows: suffix -> (``inverter_control``, id suffix)."""
-INVERTER_BASE_SCENARIOS: tuple[str, ...] = ("nosync", "sync")
+INVERTER_BASE_SCENARIOS: tuple[str, ...] = ("nosync", "sync", "ieee123_nosync", "ieee123_sync")
 """The rows that get an inverter-control variant (``<row>_<suffix>``, id ``<Id>-<IdSuffix>``)."""
 SCENARIOS.update({
     f"{base}_{suffix}": replace(

@@ -139,7 +139,8 @@ def test_feeder_inverters_sit_on_the_curve_minute_by_minute():
 
 def test_inverter_ids_are_generated_and_not_batched():
     new = {"GridHVAC-NoSync-VoltVar-v1", "GridHVAC-Sync-VoltVar-v1",
-           "GridHVAC-NoSync-VoltVar-Individual-v1", "GridHVAC-Sync-VoltVar-Individual-v1"}
+           "GridHVAC-NoSync-VoltVar-Individual-v1", "GridHVAC-Sync-VoltVar-Individual-v1",
+           "GridHVAC-IEEE123-NoSync-VoltVar-v1", "GridHVAC-IEEE123-Sync-VoltVar-Individual-v1"}
     assert new <= set(ENV_IDS)
     assert not any("VoltVar" in i for i in BATCHED_ENV_IDS)
     assert EnvConfig(scenario="nosync_voltvar").inverter_control_name == "volt-var"

@@ -35,10 +35,12 @@ def test_ids_are_generated_from_the_table_and_found_by_helpers():
     assert ENV_IDS == ("GridHVAC-NoSync-v1", "GridHVAC-Sync-v1", "GridHVAC-Spread-v1",
                        "GridHVAC-IEEE123-NoSync-v1", "GridHVAC-IEEE123-Sync-v1",
                        "GridHVAC-NoSync-VoltVar-v1", "GridHVAC-Sync-VoltVar-v1",
+                       "GridHVAC-IEEE123-NoSync-VoltVar-v1", "GridHVAC-IEEE123-Sync-VoltVar-v1",
                        "GridHVAC-NoSync-Individual-v1", "GridHVAC-Sync-Individual-v1",
                        "GridHVAC-Spread-Individual-v1", "GridHVAC-IEEE123-NoSync-Individual-v1",
                        "GridHVAC-IEEE123-Sync-Individual-v1", "GridHVAC-NoSync-VoltVar-Individual-v1",
-                       "GridHVAC-Sync-VoltVar-Individual-v1")
+                       "GridHVAC-Sync-VoltVar-Individual-v1", "GridHVAC-IEEE123-NoSync-VoltVar-Individual-v1",
+                       "GridHVAC-IEEE123-Sync-VoltVar-Individual-v1")
     assert env_id("ieee123_nosync") == "GridHVAC-IEEE123-NoSync-v1"
     assert DEFAULT_ENV_ID == env_id() == "GridHVAC-NoSync-v1"
     assert env_id("spread", "individual") == "GridHVAC-Spread-Individual-v1"
