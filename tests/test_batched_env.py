@@ -72,7 +72,8 @@ def assert_metrics_match(m_b: dict, m_r: dict, v_tol: float = V_TOL_PU, tap_pct:
 def test_batched_ids_come_from_the_scenario_table():
     assert batched_env_id("nosync") == "GridHVAC-Batched-NoSync-v1"
     assert batched_env_id("sync") == "GridHVAC-Batched-Sync-v1"
-    assert len(BATCHED_ENV_IDS) == len([v for v in ENV_VARIANTS if "IEEE123" not in v.env_id])
+    assert len(BATCHED_ENV_IDS) == len([v for v in ENV_VARIANTS if "IEEE123" not in v.env_id
+                                        and "-VoltVar" not in v.env_id])   # torch: unity-pf PV only
     for name in BATCHED_ENV_IDS:
         spec = gym.spec(name)
         assert spec.vector_entry_point.endswith("BatchedGridHVACVectorEnv")

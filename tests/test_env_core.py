@@ -56,8 +56,12 @@ def test_metrics_equal_recomputation_from_timeseries(env_id):
         initial_ac_on=np.array([ts.attrs["initial_ac_on"][h] for h in homes], dtype=bool),
         home_load_index=np.array([list(t.load_names).index(ts.attrs["home_load"][h]) for h in homes]),
     )
+    extra = {}
+    if env.core.feeder.inverter_control != "none":   # the inverter-control ids add their keys
+        extra = gm.inverter_metrics(columns(ts, "inverter_kvar").to_numpy(), columns(ts, "pv_kw").to_numpy(),
+                                    columns(ts, "pv_out_kw").to_numpy(), ts["losses_kw"].to_numpy())
     # the env's metrics are the recomputation plus the episode's data options
-    assert info["metrics"] == {**recomputed, "data_options": env.data_options()} == env.metrics()
+    assert info["metrics"] == {**recomputed, **extra, "data_options": env.data_options()} == env.metrics()
     assert ts.attrs["data_options"] == env.data_options()
     assert set(recomputed) == {
         "net_energy_kwh", "net_energy_kwh_by_bus", "pv_exported_kwh", "self_consumption",

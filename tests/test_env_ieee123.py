@@ -11,7 +11,7 @@ import gridhvac_env  # noqa: F401 - registers the ids
 from gridhvac_env.agents.deadband import DeadbandAgent
 from gridhvac_env.scenarios import ENV_IDS, env_id, get_variant
 
-IDS = tuple(i for i in ENV_IDS if "IEEE123" in i)
+IDS = tuple(i for i in ENV_IDS if "IEEE123" in i and "-VoltVar" not in i)   # unity-pf PV rows
 
 
 def test_two_rows_give_four_ieee123_ids_on_the_ieee123_feeder():
