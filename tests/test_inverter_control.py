@@ -209,3 +209,22 @@ def test_a_reset_under_volt_var_gives_what_a_fresh_feeder_gives_bit_for_bit():
         used.step(t.max_load_kw * rng.uniform(0, 1, t.max_load_kw.shape),
                   t.pv_kw_rated * rng.uniform(0, 1, t.pv_kw_rated.shape))
     assert np.array_equal(_after_reset(used), fresh)
+
+
+def test_a_failed_step_under_volt_var_leaves_the_feeder_as_a_clean_run():
+    from gridhvac_env.feeder import FeederError
+
+    def run(fail_at: int | None) -> np.ndarray:
+        f = Feeder("ieee34", inverter_control="volt-var")
+        t = f.tables
+        f.reset(0.2 * t.max_load_kw, t.pv_kw_rated, start_minute=720)
+        out = []
+        for k in range(4):
+            if k == fail_at:
+                with pytest.raises(FeederError):
+                    f.step(np.full(len(t.load_names), 1e7), t.pv_kw_rated, validate=False)
+            f.step((0.2 + 0.1 * k) * t.max_load_kw, (1.0 - 0.1 * k) * t.pv_kw_rated)
+            out += [f.voltages_pu(), f.pv_kvar()]
+        return np.concatenate(out + [np.concatenate(f.step_history()[1:], axis=None)])
+
+    assert np.array_equal(run(2), run(None))
