@@ -175,7 +175,6 @@ class Feeder:
             max_control_iter = INVERTER_MAX_CONTROL_ITER if smart else DEFAULT_MAX_CONTROL_ITER
         if max_control_iter < 1 or max_iterations < 1:
             raise ValueError("max_control_iter and max_iterations must be >= 1")
-        self._reset_max_control_iter = INVERTER_MAX_CONTROL_ITER if smart else RESET_MAX_CONTROL_ITER
         self.spec: FeederSpec = as_spec(feeder)
         self.name, self.modified = self.spec.name, modified
         self.tables: FeederTables = load_feeder_tables(self.spec)
@@ -540,7 +539,8 @@ class Feeder:
         try:
             self._dss.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=static"
             self._circuit.CtrlQueue.ClearQueue()
-            sol.MaxControlIterations = self._reset_max_control_iter
+            sol.MaxControlIterations = (RESET_MAX_CONTROL_ITER if self._pv_per_kw is None
+                                        else INVERTER_MAX_CONTROL_ITER)
             sol.MaxIterations = self._max_iterations
             self._set_clock(start_step)
             self._solve(step=None)
