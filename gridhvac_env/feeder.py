@@ -156,8 +156,9 @@ class Feeder:
     length 0); `max_control_iter` bounds OpenDSS control iterations per step (TIME mode needs 2
     when a tap moves), `max_iterations` the power-flow iterations per solution; exceeding either
     raises `FeederError` (default: `DEFAULT_MAX_CONTROL_ITER`, or `INVERTER_MAX_CONTROL_ITER`
-    under an inverter control, which also bounds its reset). `regulator_delay_s` ``{bank: seconds}`` overrides the first-tap delay
-    of the named regulator banks (keys: ``regulator_banks``; default: the tables' ``delay_s``).
+    under an inverter control, which also bounds its reset). `regulator_delay_s` ``{bank:
+    seconds}`` overrides the first-tap delay of the named regulator banks (keys:
+    ``regulator_banks``; default: the tables' ``delay_s``).
     `inverter_control` (:data:`gridhvac_env.inverters.INVERTER_CONTROLS`): ``"none"`` builds the
     PV as unity-pf OpenDSS Generators whose kW is set each step; any other mode as PVSystems
     (Pmpp = the kW rating) under an InvControl, whose irradiance is set each step to kW /
