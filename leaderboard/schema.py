@@ -117,6 +117,13 @@ def _object(properties: dict[str, Any], required: list[str] | None = None, **ext
             "required": list(properties) if required is None else required, **extra}
 
 
+ENTRY_REQUIRED: tuple[str, ...] = (
+    "schema_version", "name", "agent", "track", "autonomy_probe", "package_version", "created_utc",
+    "suite", "results", "score", "headline", "wall_time_s", "metrics_hash",
+)
+"""Fields every entry has; ``versions`` is optional (entries made before it was recorded)."""
+
+
 def entry_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of an entry, from the current suite constants."""
     from gridhvac_env.leaderboard import suite as su
@@ -196,6 +203,11 @@ def entry_schema() -> dict[str, Any]:
             "autonomy_probe": {"anyOf": [{"type": "null"}, {"$ref": "#/$defs/probe"}]},
             "package_version": {"type": "string", "maxLength": 40,
                                 "pattern": r"^[0-9]+(\.[0-9]+)*[A-Za-z0-9.+-]*$"},
+            "versions": {"type": "object", "maxProperties": 40,
+                         "description": "library versions of the process that made the entry "
+                                        "(gridhvac_env.provenance); verify names those that differ "
+                                        "when a re-run does not match; absent in older entries",
+                         "additionalProperties": {"type": "string", "maxLength": 80}},
             "created_utc": {"type": "string",
                             "pattern": r"^[0-9]{4}-[0-9]{2}-[0-9]{2}T[0-9]{2}:[0-9]{2}:[0-9]{2}Z$"},
             "suite": {"$ref": "#/$defs/suite"},
@@ -207,7 +219,7 @@ def entry_schema() -> dict[str, Any]:
                          "additionalProperties": _object({r: {"$ref": "#/$defs/headline"} for r in refs})},
             "wall_time_s": nonneg,
             "metrics_hash": {"type": "string", "pattern": "^sha256:[0-9a-f]{64}$"},
-        }),
+        }, required=list(ENTRY_REQUIRED)),
         "$defs": {"suite": suite_block, "layout": layout_spec, "cell": cell, "metrics": metrics,
                   "reference_scores": ref_scores, "headline": headline, "probe": probe,
                   "probe_cell": probe_cell},
