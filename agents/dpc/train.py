@@ -49,7 +49,8 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "stochastic (run-time changes: records that they run the `dpc` policy), prop "
                         "(policy on the PV fraction) or grid (policies of a load trained jointly with a loss "
                         "on its aggregate step); prop and grid reuse the base NODE and classifier and train "
-                        "only the policy, into agents/dpc/weights/NAME unless --out")
+                        "only the policy, into agents/dpc/weights/NAME unless --out; feeder (one policy trained "
+                        "in closed loop through the batched torch feeder, agent dpc-feeder)")
     p.add_argument("--base", type=Path, default=None, metavar="DIR",
                    help="variants: folder of the `dpc` weights whose NODE and classifier are reused "
                         "(default: the shipped ones)")
@@ -57,8 +58,23 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="--variant grid: weight of the load's aggregate step term (default 5, = W2)")
     p.add_argument("--peak-weight", type=float, default=None, metavar="W",
                    help="--variant grid: weight of the load's largest step in the window (default 5)")
+    p.add_argument("--cpu-budget-s", type=float, default=None, metavar="S",
+                   help="--variant feeder: CPU seconds of training (default 1200)")
+    p.add_argument("--iterations", type=int, default=None, metavar="N",
+                   help="--variant feeder: stop after N training windows (default: the CPU budget only)")
+    p.add_argument("--feeders", type=int, default=None, metavar="B",
+                   help="--variant feeder: feeders per training window (default 8)")
+    p.add_argument("--vfi-weight", type=float, default=None, metavar="W",
+                   help="--variant feeder: weight of the feeder's voltage variation (default 2000; 0: none)")
+    p.add_argument("--band-weight", type=float, default=None, metavar="W",
+                   help="--variant feeder: weight of the regulators' band excursion (default 2; 0: none)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
+
+
+FEEDER_OPTIONS = (("--cpu-budget-s", "cpu_budget_s"), ("--iterations", "iterations"), ("--feeders", "feeders"),
+                  ("--vfi-weight", "vfi_weight"), ("--band-weight", "band_weight"))
+"""Options of `train dpc` that only ``--variant feeder`` takes (flag, attribute)."""
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -83,7 +99,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts.append("--straight-through")
     for flag, value in (("--base", getattr(args, "base", None)),
                         ("--aggregate-weight", getattr(args, "aggregate_weight", None)),
-                        ("--peak-weight", getattr(args, "peak_weight", None))):
+                        ("--peak-weight", getattr(args, "peak_weight", None)),
+                        *((f, getattr(args, a, None)) for f, a in FEEDER_OPTIONS)):
         if value is not None:
             parts += [flag, str(value)]
     return shlex.join(parts)
@@ -109,6 +126,23 @@ def train_from_args(args: argparse.Namespace) -> int:
     variant = get_variant(getattr(args, "variant", "default"))
     arch = check_archetypes(ALL_ARCHETYPES if args.archetypes is None else args.archetypes)
     progress = not args.no_progress
+    feeder_only = [f for f, a in FEEDER_OPTIONS if getattr(args, a, None) is not None]
+    if variant.name == "feeder":
+        from gridhvac_env.agents.dpc.feeder_train import train_feeder_variant
+
+        bad = [f for f, v in (("--archetypes", args.archetypes), ("--data", args.data), ("--node-epochs", args.node_epochs),
+                              ("--policy-epochs", args.policy_epochs), ("--base", getattr(args, "base", None)),
+                              ("--aggregate-weight", getattr(args, "aggregate_weight", None)),
+                              ("--peak-weight", getattr(args, "peak_weight", None))) if v is not None]
+        bad += ["--ghi/--no-ghi"] * (args.use_ghi != USE_GHI_DEFAULT) + ["--straight-through"] * args.straight_through
+        if bad:
+            raise ValueError(f"{', '.join(bad)} do not apply to --variant feeder (it trains one policy on the "
+                             "env's ETP homes through the torch feeder)")
+        torch.set_num_threads(args.threads)
+        print(json_text(train_feeder_variant(args, command_line(args), progress)), end="")
+        return 0
+    if feeder_only:
+        raise ValueError(f"{', '.join(feeder_only)} apply only to --variant feeder")
     if variant.name != "default":
         from gridhvac_env.agents.dpc.variant_train import check_variant_args, train_variant
 

@@ -15,6 +15,12 @@ A variant is the shipped DPC with one of these changes:
   (:mod:`gridhvac_env.agents.dpc.grid`): PV-fraction input as ``prop`` plus the home's present
   AC state; the loss adds a term on the load's aggregate AC step against its PV step and on
   the largest such step (and the per-home terms count the switch from the present state).
+* ``feeder`` — a new policy, shared by all homes, trained in closed loop over whole feeders
+  through the batched torch feeder (:mod:`gridhvac_env.agents.dpc.feeder_train`): the paper's
+  per-home objective plus the feeder's VFI and the regulators' band excursion; stochastic
+  actions (U < p, per-home uniforms) and clock / per-home phase inputs
+  (:mod:`gridhvac_env.agents.dpc.feeder_policy`). It runs on the env's ETP homes, not on the
+  NODE, so it reuses nothing of the default weights.
 
 Trained variants reuse the shipped NODE and classifier of every archetype (their sha256 is
 in the variant's cards and checked when the policy is loaded); only the policy is trained.
@@ -74,6 +80,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("grid", "dpc-grid", "policy trained for the homes of a load jointly, loss on the load's "
             "aggregate AC step vs its PV step; PV fraction and AC state as inputs",
             trains_policy=True, pv_input="fraction", ac_state_input=True, aggregate_loss=True),
+    Variant("feeder", "dpc-feeder", "one policy for all homes trained in closed loop through the batched "
+            "torch feeder (per-home DPC objective + VFI + regulator band excursion); stochastic actions, "
+            "clock and per-home phase inputs", trains_policy=True, pv_input="fraction", ac_state_input=True),
 )}
 """Every variant by name (``default`` is today's shipped DPC)."""
 

@@ -1,0 +1,516 @@
+"""Training of the ``feeder`` DPC variant: the policy in closed loop over whole feeders.
+
+One training sample is B feeders of one scenario row (``GridHVAC-Batched-*`` parts,
+:func:`gridhvac_env.envs.batched.core.compose_batched`), each on a training day with its own
+home population, run from ``start − burn_in`` to ``start + window`` minutes:
+
+1. *Burn-in* (no gradient): the policy acts on the env's observations, so the homes' states
+   at the window's start come from the policy itself.
+2. *Window*: every minute the policy acts on the env's observations (its indoor temperature
+   and AC-state inputs replaced by a differentiable copy of the same values); the request is
+   ``U < p`` (U uniform per home and minute, the agent's rule) with a straight-through
+   gradient through the binary-concrete relaxation ``σ((logit p − logit U) / τ)``; the env
+   (:class:`BatchedCoSimulation`: compressor lockout, ETP homes, the batched torch feeder with
+   its regulators) steps on the hard requests, while a torch shadow of the ETP step
+   (``x' = A x + c_off + u (c_on − c_off)``, the ThermalDay rows of the env itself) carries
+   the gradient from the applied AC states to the indoor temperatures and to the loads' kW.
+3. *Grid*: the window's residential kW of every feeder and minute, with the taps the
+   regulators actually took, go through one differentiable batch of power flows
+   (warm-started from the env's converged states; the chord step's derivative), giving node
+   voltages and the regulators' control voltages.
+
+Loss per represented home (weights: the population's ``weight``):
+
+    L = (1 / Σw) Σ_h w_h Σ_t J_h,t  +  W_VFI · Σ_t mean_i |V_t,i − V_t−1,i|  +  W_BAND · Σ_t Σ_r e_t,r
+
+J the paper's per-home DPC objective (:func:`gridhvac_env.rewards.dpc_objective`: binary PV
+signal, squared comfort in °C), i over the customer nodes, e_t,r = max(0, |Vc − Vreg| − half
+band) / half band the band excursion of regulator r's control voltage (what its time delay
+counts before a tap: the differentiable surrogate of tap moves). Grid terms are per feeder,
+averaged over the batch.
+
+Validation (selection of the snapshot): the numpy agent on fixed validation days *of the
+training list* and fixed home seeds, hard actions, the torch feeder's real control loop;
+VFI (mean over customer nodes of mean |ΔV|), tap changes and hot-side comfort (°C·h per
+home-day, weighted) against the deadband thermostat on the same cells.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from gridhvac_env import observation as ob
+from gridhvac_env.days import TRAINING_DAYS, check_training_days
+from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
+from gridhvac_env.thermostat import deadband_request
+from gridhvac_env.torchfeeder import powerflow as pf
+
+from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, HIDDEN, N_INPUTS, clock_one_hot,
+                                                    mlp_numpy, policy_input)
+
+VALIDATION_DAYS: tuple[str, ...] = ("07-13", "08-23")
+"""Validation days: inside the training list, never trained on."""
+TRAIN_HOME_SEED0, VAL_HOME_SEED0 = 1000, 2000
+"""Home populations of training and validation (apart from the evaluation's seeds 0, 1)."""
+
+
+@dataclass
+class FeederTrainConfig:
+    """What one training run does (the defaults are the shipped run)."""
+
+    scenarios: tuple[str, ...] = ("nosync", "sync")
+    layout: str = "paper"
+    feeders_per_batch: int = 8
+    burn_in_min: int = 40
+    window_min: int = 45
+    window_start_min: tuple[int, int] = (600, 1080)      # uniform window start (minute of day)
+    lr: float = 2e-3
+    w_vfi: float = 2000.0          # per p.u. of Σ_t mean_i |ΔV| per feeder (added to the per-home loss)
+    w_band: float = 2.0            # per unit of Σ_t Σ_r band excursion per feeder
+    relax_temperature: float = 1.0
+    init_steps: int = 300          # deadband-imitation steps that start the policy
+    init_target: tuple[float, float] = (0.03, 0.97)   # P(on) targets of the imitation
+    val_every: int = 10            # iterations between validations
+    val_window_min: tuple[int, int] = (660, 1080)     # validation: 11:00-18:00
+    val_days: tuple[str, ...] = VALIDATION_DAYS
+    val_home_seeds: tuple[int, ...] = (VAL_HOME_SEED0, VAL_HOME_SEED0 + 1)
+    comfort_slack_deg_h: float = 0.25                 # selection: allowed hot-side comfort over deadband
+    train_days: tuple[str, ...] = field(default_factory=lambda: tuple(d for d in TRAINING_DAYS
+                                                                        if d not in VALIDATION_DAYS))
+
+
+class Policy(nn.Module):
+    """N_INPUTS -> HIDDEN (ReLU) -> 1 (sigmoid): P(AC on); exported as numpy arrays."""
+
+    def __init__(self, seed: int):
+        super().__init__()
+        gen_state = torch.random.get_rng_state()
+        torch.manual_seed(seed)
+        sizes = (N_INPUTS, *HIDDEN, 1)
+        self.layers = nn.ModuleList(nn.Linear(a, b, dtype=torch.float64) for a, b in zip(sizes[:-1], sizes[1:]))
+        torch.random.set_rng_state(gen_state)
+
+    def logit(self, x: torch.Tensor) -> torch.Tensor:
+        for i, layer in enumerate(self.layers):
+            x = layer(x)
+            if i < len(self.layers) - 1:
+                x = torch.relu(x)
+        return x[:, 0]
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """``w0, b0, ...`` float32, w (fan_in, fan_out), as :func:`mlp_numpy` reads them."""
+        out = {}
+        for i, layer in enumerate(self.layers):
+            out[f"w{i}"] = layer.weight.detach().T.numpy().astype(np.float32).copy()
+            out[f"b{i}"] = layer.bias.detach().numpy().astype(np.float32).copy()
+        return out
+
+
+def _cat(xs: list[torch.Tensor]) -> torch.Tensor:
+    return torch.cat(xs, dim=1)
+
+
+def make_core(scenario: str, layout: str, home_seeds: list[int], dtype: torch.dtype = torch.float32):
+    """A BatchedCoSimulation of len(home_seeds) sub-envs (one population per seed), no record."""
+    from gridhvac_env.envs.batched.core import compose_batched
+    from gridhvac_env.scenarios import EnvConfig
+
+    configs = [EnvConfig(scenario=scenario, layout=layout, day=TRAINING_DAYS[0], home_seed=s) for s in home_seeds]
+    return compose_batched(configs, dtype=dtype, record=False)
+
+
+def _start(core, rng: np.random.Generator, days: list[str], first_minute: int, minutes: int) -> None:
+    """Reset every sub-env of `core` on `days` for `minutes` minutes from `first_minute`."""
+    core.start_minute, core.episode_minutes = int(first_minute), int(minutes)
+    core.reset([np.random.default_rng(int(s)) for s in rng.integers(2**31, size=core.batch_size)], days)
+
+
+def _offsets(core, rng: np.random.Generator) -> np.ndarray:
+    return rng.integers(0, CLOCK_PERIOD_MIN, size=core.batch_size * core.n_homes)
+
+
+def _act_numpy(arrays: dict[str, np.ndarray], core, offsets: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+    """Hard requests (B, n) of the numpy policy on the core's present observation."""
+    obs = core.write_observation().reshape(-1, ob.OBS_DIM)
+    x = policy_input(obs.astype(np.float64), clock_one_hot(core.minute, offsets))
+    return (uniform < mlp_numpy(arrays, x.astype(np.float32))).reshape(core.batch_size, core.n_homes)
+
+
+@dataclass
+class WindowLoss:
+    """The loss of one training sample and its parts (scalars)."""
+
+    total: torch.Tensor
+    homes: torch.Tensor     # mean per-home objective over the window
+    vfi: torch.Tensor       # Σ_t mean_i |ΔV| per feeder (p.u.)
+    band: torch.Tensor      # Σ_t Σ_r excursion per feeder
+    home_minutes: int
+    t_air_end_c: torch.Tensor   # (B n,) the shadow homes' indoor temperature after the window
+
+
+def solve_window(feeder, res_kw: torch.Tensor, pv_kw: torch.Tensor, minutes: torch.Tensor, taps: torch.Tensor,
+                 x0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(|V| (N, n_nodes) p.u., control voltage (N, R) V) of N power flows, differentiable in
+    `res_kw`; warm start x0 (N, state) from the feeder's converged states, taps (N, R) fixed."""
+    ops = feeder.ops
+    m = feeder._woodbury(taps)
+    y_nom = feeder.y_nom(res_kw.to(feeder.dtype), pv_kw.to(feeder.dtype), minutes)
+    chord = pf.chord_matrix(ops, y_nom.detach(), x0, m)
+    x, c, _ = pf.solve(ops, y_nom, m, x0, tol_pu=feeder.tol_pu, max_iter=feeder.max_iterations, chord=chord)
+    v = pf.magnitude_pu(pf.node_voltages_real(ops, c, m))
+    return v, feeder._v_ctrl(x, taps)
+
+
+def band_excursion(feeder, v_ctrl: torch.Tensor) -> torch.Tensor:
+    """(N, R) max(0, |Vc − Vreg| − half band) / half band of every regulator."""
+    p = feeder.params
+    return torch.relu((v_ctrl - p.vreg_v).abs() - p.half_band_v) / p.half_band_v
+
+
+def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Generator, days: list[str],
+                start: int, soft: bool = False, noise: torch.Generator | None = None) -> WindowLoss:
+    """Burn-in, then one differentiable window on `core` (module docstring). `soft`: the
+    relaxed action drives the shadow homes and the feeder's kW (forward smooth in the
+    policy's parameters, for the finite-difference check); the env still steps on the hard
+    requests, whose taps the solve uses."""
+    b, n = core.batch_size, core.n_homes
+    _start(core, rng, days, start - cfg.burn_in_min, cfg.burn_in_min + cfg.window_min)
+    offsets = _offsets(core, rng)
+    arrays = policy.arrays()
+    for _ in range(cfg.burn_in_min):
+        core.step(_act_numpy(arrays, core, offsets, rng.random(b * n)))
+    feeder = core.feeder
+    dt = torch.float64
+    homes_a = core.homes.thermal.a                                      # (B n, 2, 2)
+    a = {k: torch.as_tensor(homes_a[:, i, j]) for k, (i, j) in {"00": (0, 0), "01": (0, 1), "10": (1, 0),
+                                                                   "11": (1, 1)}.items()}
+    t_air = torch.as_tensor(core.home_state[0], dtype=dt)
+    t_mass = torch.as_tensor(core.home_state[1], dtype=dt)
+    u_prev = torch.as_tensor(core.ac_on.reshape(-1), dtype=dt)
+    pvs_prev = torch.as_tensor(core._per_day(core._pvs, core.minute - 1).reshape(-1), dtype=dt)
+    low = torch.as_tensor(core.comfort_low_c.reshape(-1), dtype=dt)
+    high = torch.as_tensor(core.comfort_high_c.reshape(-1), dtype=dt)
+    w_home = torch.as_tensor(np.tile(core.weight, b), dtype=dt)
+    flat_load = torch.as_tensor(core._flat_load)
+    v_before = feeder.voltages_pu().to(dt).clone()                       # (B, n_nodes)
+    res_all, pv_all, taps_all, x_all, minutes = [], [], [], [], []
+    j_sum = torch.zeros((), dtype=dt)
+    for _ in range(cfg.window_min):
+        m = core.minute
+        obs = torch.as_tensor(core.write_observation().reshape(-1, ob.OBS_DIM), dtype=dt)
+        locked = obs[:, ob.LOCKED] > 0.5
+        obs_in = torch.cat([obs[:, :ob.AC_ON], u_prev[:, None], obs[:, ob.AC_ON + 1:]], dim=1)
+        x = policy_input(obs_in, torch.as_tensor(clock_one_hot(m, offsets), dtype=dt), _cat, t_in_c=t_air)
+        logit_p = policy.logit(x)
+        unif = torch.rand(b * n, dtype=dt, generator=noise).clamp(1e-6, 1 - 1e-6)
+        relaxed = torch.sigmoid((logit_p - torch.logit(unif)) / cfg.relax_temperature)
+        hard = (unif < torch.sigmoid(logit_p)).to(dt).detach()
+        req = relaxed if soft else hard + relaxed - relaxed.detach()
+        u = torch.where(locked, u_prev, req)
+        core.step(hard.numpy().reshape(b, n) > 0.5)
+        on_rows = torch.as_tensor(core._day_view.sel_on[m])                # (4, B n)
+        off_rows = torch.as_tensor(core._day_view.sel_off[m])
+        d = on_rows - off_rows
+        t_air, t_mass = (a["00"] * t_air + a["01"] * t_mass + off_rows[0] + u * d[0],
+                         a["10"] * t_air + a["11"] * t_mass + off_rows[1] + u * d[1])
+        kw = off_rows[2] + u * d[2]
+        res_all.append(torch.zeros(b * core.n_loads, dtype=dt).index_add(0, flat_load, kw).view(b, -1))
+        pv_all.append(torch.as_tensor(core._pv_kw(m)))
+        taps_all.append(feeder.tap_positions())
+        x_all.append(feeder._v.detach().clone())
+        minutes.append(m)
+        pvs = torch.as_tensor(core._per_day(core._pvs, m).reshape(-1), dtype=dt)
+        viol = torch.relu(t_air - high) + torch.relu(low - t_air)
+        e = pv_tracking_error(u, u_prev, pvs, pvs_prev)
+        j_sum = j_sum + (w_home * weighted_sum(u, e * e, comfort_penalty(viol, "squared"))).sum()
+        u_prev, pvs_prev = u, pvs
+    homes = j_sum / (w_home.sum())
+    tw = cfg.window_min
+    res = torch.stack(res_all).reshape(tw * b, -1)
+    pv = torch.stack(pv_all).reshape(tw * b, -1)
+    taps = torch.stack(taps_all).reshape(tw * b, -1)
+    x0 = torch.stack(x_all).reshape(tw * b, -1)
+    mins = torch.as_tensor(np.repeat(minutes, b))
+    v, v_ctrl = solve_window(feeder, res, pv, mins, taps, x0)
+    mask = torch.as_tensor(feeder.customer_node_mask)
+    v = torch.cat([v_before[None], v.to(dt).view(tw, b, -1)])[:, :, mask]       # (T + 1, B, n_cust)
+    vfi = (v[1:] - v[:-1]).abs().mean(dim=2).sum(dim=0).mean()
+    band = band_excursion(feeder, v_ctrl).view(tw, b, -1).sum(dim=(0, 2)).mean().to(dt)
+    total = homes + cfg.w_vfi * vfi + cfg.w_band * band
+    return WindowLoss(total=total, homes=homes, vfi=vfi, band=band, home_minutes=tw * b * n,
+                      t_air_end_c=t_air.detach())
+
+
+def deadband_init(policy: Policy, cores: list, cfg: FeederTrainConfig, rng: np.random.Generator) -> dict:
+    """Start the policy as a noisy deadband thermostat: fit P(on) to ``init_target`` of the
+    deadband request on observations of deadband runs on training days (BCE, Adam)."""
+    feats, targets = [], []
+    lo, hi = cfg.init_target
+    for core in cores:
+        days = list(rng.choice(cfg.train_days, size=core.batch_size))
+        start = int(rng.integers(*cfg.window_start_min))
+        _start(core, rng, days, start - cfg.burn_in_min, cfg.burn_in_min + cfg.window_min)
+        offsets = _offsets(core, rng)
+        for _ in range(cfg.burn_in_min + cfg.window_min):
+            obs = core.write_observation().reshape(-1, ob.OBS_DIM).astype(np.float64)
+            t = obs[:, ob.T_IN] * (ob.T_MAX_C - ob.T_MIN_C)
+            req = deadband_request(t, core.comfort_low_c.reshape(-1), core.comfort_high_c.reshape(-1),
+                                   obs[:, ob.AC_ON] > 0.5)
+            feats.append(policy_input(obs, clock_one_hot(core.minute, offsets)))
+            targets.append(np.where(req, hi, lo))
+            core.step(req.reshape(core.batch_size, core.n_homes))
+    x = torch.as_tensor(np.concatenate(feats))
+    y = torch.as_tensor(np.concatenate(targets))
+    opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
+    gen = torch.Generator().manual_seed(int(rng.integers(2**31)))
+    loss = torch.zeros(())
+    for _ in range(cfg.init_steps):
+        idx = torch.randint(0, len(x), (2048,), generator=gen)
+        loss = nn.functional.binary_cross_entropy_with_logits(policy.logit(x[idx]), y[idx])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return {"steps": cfg.init_steps, "samples": int(len(x)), "final_bce": float(loss.detach())}
+
+
+def validate(act, cores: list, cfg: FeederTrainConfig, seed: int) -> dict[str, float]:
+    """VFI (p.u./min, mean over customer nodes), tap changes per feeder-window and hot-side
+    comfort (°C·h per home-day, weighted) of `act(core, offsets, uniform) -> (B, n)` on the
+    validation cells (every core: all validation days × home seeds)."""
+    first, last = cfg.val_window_min
+    vfi, taps, hot = [], [], []
+    for k, core in enumerate(cores):
+        rng = np.random.default_rng([seed, k])
+        days = [d for d in cfg.val_days for _ in cfg.val_home_seeds]
+        _start(core, rng, days, first, last - first)
+        offsets = _offsets(core, rng)
+        uniform = rng.random((last - first, core.batch_size * core.n_homes))
+        mask = core.feeder.customer_node_mask
+        v_prev = core.feeder.voltages_pu().double().numpy()[:, mask]
+        tap_prev = core.feeder.tap_positions().numpy()
+        dv = np.zeros(core.batch_size)
+        dtap = np.zeros(core.batch_size)
+        hot_c_min = np.zeros((core.batch_size, core.n_homes))
+        for i in range(last - first):
+            core.step(act(core, offsets, uniform[i]))
+            v = core.feeder.voltages_pu().double().numpy()[:, mask]
+            t = core.feeder.tap_positions().numpy()
+            dv += np.abs(v - v_prev).mean(axis=1)
+            dtap += np.abs(t - tap_prev).sum(axis=1)
+            v_prev, tap_prev = v, t
+            hot_c_min += np.maximum(core.home_state[0].reshape(core.batch_size, -1) - core.comfort_high_c, 0.0)
+        w = core.weight
+        vfi.append(dv / (last - first))
+        taps.append(dtap)
+        hot.append((hot_c_min * w).sum(axis=1) / w.sum() / 60.0)
+    return {"vfi_pu": float(np.mean(np.concatenate(vfi))), "taps": float(np.mean(np.concatenate(taps))),
+            "hot_deg_h": float(np.mean(np.concatenate(hot)))}
+
+
+def deadband_act(core, offsets: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+    """The deadband thermostat on the core's state (validation baseline)."""
+    return deadband_request(core.home_state[0].reshape(core.batch_size, -1), core.comfort_low_c,
+                            core.comfort_high_c, core.ac_on)
+
+
+def policy_act(arrays: dict[str, np.ndarray]):
+    """The numpy policy (the agent's arithmetic) as a validation actor."""
+    def act(core, offsets: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+        return _act_numpy(arrays, core, offsets, uniform)
+    return act
+
+
+def selection_score(m: dict[str, float], ref: dict[str, float], slack_deg_h: float) -> float:
+    """Lower is better: VFI and taps relative to deadband, plus 10 per °C·h of hot-side comfort
+    beyond deadband + slack."""
+    return (m["vfi_pu"] / ref["vfi_pu"] + m["taps"] / max(ref["taps"], 1e-9)
+            + 10.0 * max(0.0, m["hot_deg_h"] - ref["hot_deg_h"] - slack_deg_h))
+
+
+@dataclass
+class FitOutcome:
+    """Best snapshot, its validation metrics, the learning curve and the run's counts."""
+
+    arrays: dict[str, np.ndarray]
+    best: dict
+    deadband: dict[str, float]
+    curve: list[dict] = field(default_factory=list)
+    iterations: int = 0
+    home_steps: int = 0
+    init: dict = field(default_factory=dict)
+    cpu_s: float = 0.0
+    wall_s: float = 0.0
+
+
+def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, max_iterations: int | None = None,
+                      progress: bool = True) -> FitOutcome:
+    """Train until `cpu_budget_s` of this process's CPU time (or `max_iterations`) is spent."""
+    check_training_days(cfg.train_days + cfg.val_days)
+    t_wall, t_cpu = time.perf_counter(), time.process_time()
+    rng = np.random.default_rng(seed)
+    b = cfg.feeders_per_batch
+    cores = [make_core(s, cfg.layout, [TRAIN_HOME_SEED0 + 100 * k + i for i in range(b)])
+             for k, s in enumerate(cfg.scenarios)]
+    val_seeds = [s for _ in cfg.val_days for s in cfg.val_home_seeds]
+    val_cores = [make_core(s, cfg.layout, val_seeds) for s in cfg.scenarios]
+    policy = Policy(seed)
+    init = deadband_init(policy, cores, cfg, rng)
+    ref = validate(deadband_act, val_cores, cfg, seed)
+    opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
+    noise = torch.Generator().manual_seed(seed + 1)
+    home_steps, it = 0, 0
+
+    def evaluate_now() -> dict:
+        m = validate(policy_act(policy.arrays()), val_cores, cfg, seed)
+        m.update(iteration=it, home_steps=home_steps, cpu_s=round(time.process_time() - t_cpu, 1),
+                 score=selection_score(m, ref, cfg.comfort_slack_deg_h))
+        return m
+
+    first = evaluate_now()
+    curve = [first]
+    best, best_arrays = first, policy.arrays()
+    while time.process_time() - t_cpu < cpu_budget_s and (max_iterations is None or it < max_iterations):
+        core = cores[it % len(cores)]
+        days = list(rng.choice(cfg.train_days, size=core.batch_size))
+        start = int(rng.integers(*cfg.window_start_min))
+        wl = window_loss(policy, core, cfg, rng, days, start, noise=noise)
+        opt.zero_grad(set_to_none=True)
+        wl.total.backward()
+        nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
+        opt.step()
+        it += 1
+        home_steps += (cfg.burn_in_min + cfg.window_min) * core.batch_size * core.n_homes
+        if progress:
+            print(f"it {it} loss {float(wl.total):.2f} homes {float(wl.homes):.2f} vfi {float(wl.vfi):.4f} "
+                  f"band {float(wl.band):.3f} cpu {time.process_time() - t_cpu:.0f}s", flush=True)
+        if it % cfg.val_every == 0:
+            m = evaluate_now()
+            m.update(train_loss=float(wl.total), train_homes=float(wl.homes), train_vfi=float(wl.vfi),
+                     train_band=float(wl.band))
+            curve.append(m)
+            if progress:
+                print(f"  val {m}", flush=True)
+            if m["score"] < best["score"]:
+                best, best_arrays = m, policy.arrays()
+    if curve[-1]["iteration"] != it:
+        m = evaluate_now()
+        curve.append(m)
+        if m["score"] < best["score"]:
+            best, best_arrays = m, policy.arrays()
+    return FitOutcome(arrays=copy.deepcopy(best_arrays), best=best, deadband=ref, curve=curve, iterations=it,
+                      home_steps=home_steps, init=init, cpu_s=time.process_time() - t_cpu,
+                      wall_s=time.perf_counter() - t_wall)
+
+
+def config_dict(cfg: FeederTrainConfig) -> dict:
+    """The config as JSON-ready values."""
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()}
+
+
+# --- `gridhvac train dpc --variant feeder` ---------------------------------------------------------
+
+DEFAULT_CPU_BUDGET_S = 1200.0
+"""The shipped run's CPU budget: 20 minutes of this process's CPU time (1 torch thread)."""
+CURVE_FILE = "learning_curve.png"
+
+
+def plot_curve(path, curve: list[dict], ref: dict[str, float]) -> None:
+    """Validation VFI, taps and hot-side comfort against training home-steps (PNG), with the
+    deadband thermostat on the same validation cells."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = [c["home_steps"] for c in curve]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
+    for ax, key, label in zip(axes, ("vfi_pu", "taps", "hot_deg_h"),
+                              ("VFI (p.u./min, customer nodes)", "tap changes per feeder-window",
+                               "hot-side comfort (°C·h per home-day)")):
+        ax.plot(x, [c[key] for c in curve], marker=".", color="tab:blue", label="dpc-feeder")
+        ax.axhline(ref[key], color="tab:red", ls="--", label="deadband")
+        ax.set_xlabel("training home-steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle("dpc-feeder: validation (training-list days 07-13, 08-23; torch feeder) while training")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_feeder_readme(folder, card: dict) -> None:
+    """README.md of the weights folder, from the card."""
+    from pathlib import Path
+
+    run, best, ref = card["run"], card["validation"]["best"], card["validation"]["deadband"]
+    rel = lambda k: 100.0 * (best[k] / ref[k] - 1.0) if ref[k] else float("nan")  # noqa: E731
+    lines = ["# DPC variant `feeder` (agent `dpc-feeder`)", "", card["summary"], "",
+             "Generated from `card.json` by `gridhvac train dpc --variant feeder`.", "",
+             f"* command: `{run['command']}`", f"* seed: {run['seed']}", f"* started (UTC): {run['started_utc']}",
+             f"* CPU time: {run['cpu_s']:.0f} s, wall time {run['wall_s']:.0f} s, {run['threads']} torch thread(s)",
+             f"* training: {card['training']['iterations']} iterations, {card['training']['home_steps']:,} home-steps",
+             f"* selected snapshot: iteration {best['iteration']} ({best['home_steps']:,} home-steps)", "",
+             "Validation (torch feeder, training-list days, home seeds "
+             f"{card['config']['val_home_seeds']}, {card['config']['val_window_min']} minutes of day):", "",
+             "| | VFI (p.u./min) | taps per feeder-window | hot °C·h per home-day |", "|---|---:|---:|---:|",
+             f"| deadband | {ref['vfi_pu']:.3e} | {ref['taps']:.1f} | {ref['hot_deg_h']:.3f} |",
+             f"| dpc-feeder | {best['vfi_pu']:.3e} ({rel('vfi_pu'):+.1f} %) | {best['taps']:.1f} ({rel('taps'):+.1f} %) "
+             f"| {best['hot_deg_h']:.3f} |", "", f"Learning curve: `{CURVE_FILE}`."]
+    (Path(folder) / "README.md").write_text("\n".join(lines) + "\n")
+
+
+def train_feeder_variant(args, command: str, progress: bool) -> dict:
+    """Run `gridhvac train dpc --variant feeder`: fit, then write policy.npz, card.json,
+    the learning-curve PNG and README.md into ``--out`` (default: the shipped folder)."""
+    import datetime as dt
+    import json
+    import platform
+    from pathlib import Path
+
+    from gridhvac_env._version import __version__
+
+    from gridhvac_env.agents.dpc.feeder_policy import CARD_FILE, POLICY_FILE, shipped_feeder_dir
+    from gridhvac_env.agents.dpc.variants import get_variant
+
+    cfg = FeederTrainConfig()
+    if args.vfi_weight is not None:
+        cfg.w_vfi = float(args.vfi_weight)
+    if args.band_weight is not None:
+        cfg.w_band = float(args.band_weight)
+    if args.feeders is not None:
+        cfg.feeders_per_batch = int(args.feeders)
+    budget = DEFAULT_CPU_BUDGET_S if args.cpu_budget_s is None else float(args.cpu_budget_s)
+    if not budget > 0 or (args.iterations is not None and args.iterations < 0) or cfg.feeders_per_batch < 1:
+        raise ValueError("--cpu-budget-s must be > 0, --iterations >= 0 and --feeders >= 1")
+    if cfg.w_vfi < 0 or cfg.w_band < 0:
+        raise ValueError("--vfi-weight and --band-weight must be >= 0")
+    started = dt.datetime.now(dt.timezone.utc)
+    fit = fit_feeder_policy(cfg, args.seed, budget, args.iterations, progress)
+    out = Path(args.out) if args.out is not None else shipped_feeder_dir()
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / POLICY_FILE, **fit.arrays)
+    variant = get_variant("feeder")
+    card = {"variant": "feeder", "agent": variant.agent, "summary": variant.summary,
+            "policy": {"inputs": N_INPUTS, "hidden": list(HIDDEN), "output": "sigmoid: P(AC on); U < p"},
+            "config": config_dict(cfg), "init": {"deadband_imitation": fit.init},
+            "training": {"iterations": fit.iterations, "home_steps": fit.home_steps,
+                         "cpu_budget_s": budget, "max_iterations": args.iterations},
+            "validation": {"best": fit.best, "deadband": fit.deadband, "curve": fit.curve},
+            "run": {"command": command, "seed": args.seed, "started_utc": started.isoformat(timespec="seconds"),
+                    "cpu_s": round(fit.cpu_s, 1), "wall_s": round(fit.wall_s, 1), "threads": args.threads,
+                    "package_version": __version__, "torch_version": torch.__version__,
+                    "numpy_version": np.__version__, "python": platform.python_version(),
+                    "machine": platform.machine()}}
+    (out / CARD_FILE).write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
+    plot_curve(out / CURVE_FILE, fit.curve, fit.deadband)
+    write_feeder_readme(out, card)
+    return {"out": str(out), "variant": "feeder", "iterations": fit.iterations, "home_steps": fit.home_steps,
+            "cpu_s": round(fit.cpu_s, 1), "wall_s": round(fit.wall_s, 1), "validation_best": fit.best,
+            "validation_deadband": fit.deadband}
