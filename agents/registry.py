@@ -35,6 +35,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dpc-prop": "gridhvac_env.agents.dpc.variant_agents:DPCPropAgent",
     "dpc-stochastic": "gridhvac_env.agents.dpc.variant_agents:DPCStochasticAgent",
     "dpc-grid": "gridhvac_env.agents.dpc.variant_agents:DPCGridAgent",
+    "dpc-feeder": "gridhvac_env.agents.dpc.feeder_policy:DPCFeederAgent",
     "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
 }
 """Built-in agent names -> ``module:Class``."""

@@ -79,11 +79,12 @@ def _homes(n, archetype=3):
     return [HomeInfo(agent=f"h{i:03d}", load="S890", bus="890", archetype=archetype, weight=1.0) for i in range(n)]
 
 
-def _same_observations(n, minute=700):
+def _same_observations(n, minute=700, t_in_c=24.0):
     obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)
-    ob.build_observations(obs, t_in_c=np.full(n, 24.0), comfort_low_c=np.full(H, 23.0), comfort_high_c=np.full(H, 25.0),
-                          t_out_c=np.full(H, 30.0), pv_fraction=np.full(H, 0.5), pv_signal=np.zeros(H), minute=minute,
-                          ac_on=np.zeros(n), locked=np.zeros(n), v_bus_pu=np.ones(n))
+    ob.build_observations(obs, t_in_c=np.full(n, t_in_c), comfort_low_c=np.full(H, 23.0),
+                          comfort_high_c=np.full(H, 25.0), t_out_c=np.full(H, 30.0), pv_fraction=np.full(H, 0.5),
+                          pv_signal=np.zeros(H), minute=minute, ac_on=np.zeros(n), locked=np.zeros(n),
+                          v_bus_pu=np.ones(n))
     return obs
 
 
@@ -96,6 +97,98 @@ def test_policy_input_is_the_same_in_numpy_and_torch():
     assert x_np.shape == (5, N_INPUTS)
     np.testing.assert_allclose(x_t.numpy(), x_np, rtol=0, atol=1e-12)
     assert np.all(clock.sum(axis=1) == 2) and np.all(clock[:, 701 % 6] == 1)
+
+
+def test_identical_homes_act_differently_and_a_seed_repeats_its_actions():
+    homes = _homes(40)
+    agent = DPCFeederAgent(homes)
+    temps = np.linspace(22.5, 26.0, 36)                  # the off-state home from below to above its band
+    p = np.array([agent.probability(_same_observations(40, 700, t)).mean() for t in temps])
+    t_mid = float(temps[np.argmin(np.abs(p - 0.5))])
+    assert 0.05 < p[np.argmin(np.abs(p - 0.5))] < 0.95, p      # somewhere the policy is not sure
+    runs = []
+    for _ in range(2):
+        agent.reset(seed=11)
+        runs.append(np.stack([agent.act_array(_same_observations(40, m, t_mid)) for m in range(700, 730)]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert len({tuple(col) for col in runs[0].T}) > 1, "identical homes took identical actions every minute"
+
+
+# -- shipped weights -----------------------------------------------------------------------------
+def test_shipped_card_records_the_train_command_and_validation():
+    folder = shipped_feeder_dir()
+    card = json.loads((folder / CARD_FILE).read_text())
+    assert card["run"]["command"].startswith("gridhvac train dpc --variant feeder")
+    assert card["run"]["seed"] == 0 and card["run"]["cpu_s"] > 0 and card["training"]["home_steps"] > 0
+    for key in ("vfi_pu", "taps", "hot_deg_h"):
+        assert np.isfinite(card["validation"]["best"][key]) and np.isfinite(card["validation"]["deadband"][key])
+    assert not set(card["config"]["val_days"]) & set(card["config"]["train_days"])
+    from gridhvac_env.days import EVALUATION_DAYS, TRAINING_DAYS
+
+    assert set(card["config"]["val_days"]) <= set(TRAINING_DAYS)
+    assert not set(card["config"]["train_days"] + card["config"]["val_days"]) & set(EVALUATION_DAYS)
+    assert (folder / POLICY_FILE).is_file() and (folder / "learning_curve.png").is_file()
+
+
+def test_dpc_feeder_acts_in_the_gymnasium_form():
+    import gymnasium as gym
+
+    import gridhvac_env  # noqa: F401
+    from gridhvac_env.agents.registry import make_agent
+    from gridhvac_env.scenarios import env_id
+
+    env = gym.make(env_id("nosync", "paper"), day="07-15", start_minute=700, episode_minutes=6)
+    agent = make_agent("dpc-feeder", env)
+    agent.reset(seed=0)
+    obs, _ = env.reset(seed=0)
+    truncated, n = False, 0
+    while not truncated:
+        a = np.asarray(agent.act_array(obs))
+        assert a.shape == (obs.shape[0],) and set(np.unique(a)) <= {0, 1}
+        obs, _, _, truncated, _ = env.step(a)
+        n += 1
+    env.close()
+    assert n == 6
+
+
+def test_dpc_feeder_acts_in_the_pettingzoo_form():
+    from gridhvac_env.agents.registry import make_agent
+    from gridhvac_env.envs.parallel import GridHVACParallelEnv
+
+    env = GridHVACParallelEnv(day="07-15", start_minute=700, episode_minutes=4)
+    agent = make_agent("dpc-feeder", env)
+    agent.reset(seed=0)
+    obs, _ = env.reset(seed=0)
+    while env.agents:
+        actions = agent.act(obs)
+        assert set(actions) == set(obs) and set(actions.values()) <= {0, 1}
+        obs, *_ = env.step(actions)
+    env.close()
+
+
+def test_dpc_feeder_acts_in_the_batched_env():
+    import gymnasium as gym
+
+    import gridhvac_env  # noqa: F401
+    from gridhvac_env.scenarios import batched_env_id
+
+    env = gym.make_vec(batched_env_id("nosync"), num_envs=3, days=["07-15", "07-20", "07-15"],
+                       start_minute=700, episode_minutes=4)
+    agent = DPCFeederAgent(env.agent_metadata())
+    obs, _ = env.reset(seed=0)
+    for _ in range(4):
+        flat = obs.reshape(-1, obs.shape[-1])
+        a = np.stack([agent.act_array(o) for o in obs])                     # one sub-env at a time
+        assert a.shape == obs.shape[:-1] and set(np.unique(a)) <= {0, 1} and flat.shape[1] == ob.OBS_DIM
+        obs, rewards, _, truncated, _ = env.step(a)
+    assert truncated.all() and np.isfinite(rewards).all()
+    env.close()
+
+
+def test_dpc_feeder_passes_the_autonomy_probe():
+    from gridhvac_env.leaderboard.tracks import autonomy_probe
+
+    assert autonomy_probe("dpc-feeder") == []
 
 
 def test_train_feeder_rejects_options_of_other_variants(capsys):

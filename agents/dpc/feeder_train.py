@@ -21,10 +21,13 @@ home population, run from ``start − burn_in`` to ``start + window`` minutes:
 
 Loss per represented home (weights: the population's ``weight``):
 
-    L = (1 / Σw) Σ_h w_h Σ_t J_h,t  +  W_VFI · Σ_t mean_i |V_t,i − V_t−1,i|  +  W_BAND · Σ_t Σ_r e_t,r
+    L = (1 / Σw) Σ_h w_h Σ_t (J_h,t + W_HOT · hot_h,t)  +  W_VFI · Σ_t mean_i |V_t,i − V_t−1,i|
+        +  W_BAND · Σ_t Σ_r e_t,r
 
 J the paper's per-home DPC objective (:func:`gridhvac_env.rewards.dpc_objective`: binary PV
-signal, squared comfort in °C), i over the customer nodes, e_t,r = max(0, |Vc − Vreg| − half
+signal, squared comfort in °C), hot_h,t = max(0, T_air − high) (°C) a linear hot-side term (the
+evaluation's comfort metric: without it the grid terms bought VFI with comfort, the squared
+term alone being too weak for small excursions), i over the customer nodes, e_t,r = max(0, |Vc − Vreg| − half
 band) / half band the band excursion of regulator r's control voltage (what its time delay
 counts before a tap: the differentiable surrogate of tap moves). Grid terms are per feeder,
 averaged over the batch.
@@ -38,6 +41,7 @@ home-day, weighted) against the deadband thermostat on the same cells.
 from __future__ import annotations
 
 import copy
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -47,6 +51,7 @@ from torch import nn
 
 from gridhvac_env import observation as ob
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
+from gridhvac_env.feeder import FeederError
 from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 from gridhvac_env.thermostat import deadband_request
 from gridhvac_env.torchfeeder import powerflow as pf
@@ -70,13 +75,14 @@ class FeederTrainConfig:
     burn_in_min: int = 40
     window_min: int = 45
     window_start_min: tuple[int, int] = (600, 1080)      # uniform window start (minute of day)
-    lr: float = 2e-3
-    w_vfi: float = 2000.0          # per p.u. of Σ_t mean_i |ΔV| per feeder (added to the per-home loss)
-    w_band: float = 2.0            # per unit of Σ_t Σ_r band excursion per feeder
+    lr: float = 1e-3
+    w_vfi: float = 300.0           # per p.u. of Σ_t mean_i |ΔV| per feeder (added to the per-home loss)
+    w_band: float = 0.5            # per unit of Σ_t Σ_r band excursion per feeder
+    w_hot: float = 5.0             # per °C·minute above the band per home (linear, as the hot-side metric)
     relax_temperature: float = 1.0
     init_steps: int = 300          # deadband-imitation steps that start the policy
     init_target: tuple[float, float] = (0.03, 0.97)   # P(on) targets of the imitation
-    val_every: int = 10            # iterations between validations
+    val_every: int = 20            # iterations between validations
     val_window_min: tuple[int, int] = (660, 1080)     # validation: 11:00-18:00
     val_days: tuple[str, ...] = VALIDATION_DAYS
     val_home_seeds: tuple[int, ...] = (VAL_HOME_SEED0, VAL_HOME_SEED0 + 1)
@@ -228,7 +234,8 @@ def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Gen
         pvs = torch.as_tensor(core._per_day(core._pvs, m).reshape(-1), dtype=dt)
         viol = torch.relu(t_air - high) + torch.relu(low - t_air)
         e = pv_tracking_error(u, u_prev, pvs, pvs_prev)
-        j_sum = j_sum + (w_home * weighted_sum(u, e * e, comfort_penalty(viol, "squared"))).sum()
+        j = weighted_sum(u, e * e, comfort_penalty(viol, "squared")) + cfg.w_hot * torch.relu(t_air - high)
+        j_sum = j_sum + (w_home * j).sum()
         u_prev, pvs_prev = u, pvs
     homes = j_sum / (w_home.sum())
     tw = cfg.window_min
@@ -344,13 +351,15 @@ class FitOutcome:
     iterations: int = 0
     home_steps: int = 0
     init: dict = field(default_factory=dict)
+    skipped: list[dict] = field(default_factory=list)
     cpu_s: float = 0.0
     wall_s: float = 0.0
 
 
 def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, max_iterations: int | None = None,
-                      progress: bool = True) -> FitOutcome:
-    """Train until `cpu_budget_s` of this process's CPU time (or `max_iterations`) is spent."""
+                      progress: bool = True, wall_budget_s: float | None = None) -> FitOutcome:
+    """Train until `cpu_budget_s` of this process's CPU time, `wall_budget_s` of wall time or
+    `max_iterations` (each None: no limit but the CPU budget) is spent."""
     check_training_days(cfg.train_days + cfg.val_days)
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
@@ -365,6 +374,7 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
     noise = torch.Generator().manual_seed(seed + 1)
     home_steps, it = 0, 0
+    skipped: list[dict] = []
 
     def evaluate_now() -> dict:
         m = validate(policy_act(policy.arrays()), val_cores, cfg, seed)
@@ -375,11 +385,17 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
     first = evaluate_now()
     curve = [first]
     best, best_arrays = first, policy.arrays()
-    while time.process_time() - t_cpu < cpu_budget_s and (max_iterations is None or it < max_iterations):
+    while (time.process_time() - t_cpu < cpu_budget_s and (max_iterations is None or it < max_iterations)
+           and (wall_budget_s is None or time.perf_counter() - t_wall < wall_budget_s)):
         core = cores[it % len(cores)]
         days = list(rng.choice(cfg.train_days, size=core.batch_size))
         start = int(rng.integers(*cfg.window_start_min))
-        wl = window_loss(policy, core, cfg, rng, days, start, noise=noise)
+        try:
+            wl = window_loss(policy, core, cfg, rng, days, start, noise=noise)
+        except (RuntimeError, FeederError) as exc:      # e.g. the torch RegControl's action queue full
+            skipped.append({"iteration": it, "days": days, "start_minute": start, "error": str(exc)[:200]})
+            it += 1
+            continue
         opt.zero_grad(set_to_none=True)
         wl.total.backward()
         nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
@@ -388,14 +404,14 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
         home_steps += (cfg.burn_in_min + cfg.window_min) * core.batch_size * core.n_homes
         if progress:
             print(f"it {it} loss {float(wl.total):.2f} homes {float(wl.homes):.2f} vfi {float(wl.vfi):.4f} "
-                  f"band {float(wl.band):.3f} cpu {time.process_time() - t_cpu:.0f}s", flush=True)
+                  f"band {float(wl.band):.3f} cpu {time.process_time() - t_cpu:.0f}s", file=sys.stderr, flush=True)
         if it % cfg.val_every == 0:
             m = evaluate_now()
             m.update(train_loss=float(wl.total), train_homes=float(wl.homes), train_vfi=float(wl.vfi),
                      train_band=float(wl.band))
             curve.append(m)
             if progress:
-                print(f"  val {m}", flush=True)
+                print(f"  val {m}", file=sys.stderr, flush=True)
             if m["score"] < best["score"]:
                 best, best_arrays = m, policy.arrays()
     if curve[-1]["iteration"] != it:
@@ -404,7 +420,7 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
         if m["score"] < best["score"]:
             best, best_arrays = m, policy.arrays()
     return FitOutcome(arrays=copy.deepcopy(best_arrays), best=best, deadband=ref, curve=curve, iterations=it,
-                      home_steps=home_steps, init=init, cpu_s=time.process_time() - t_cpu,
+                      home_steps=home_steps, init=init, skipped=skipped, cpu_s=time.process_time() - t_cpu,
                       wall_s=time.perf_counter() - t_wall)
 
 
@@ -492,7 +508,10 @@ def train_feeder_variant(args, command: str, progress: bool) -> dict:
     if cfg.w_vfi < 0 or cfg.w_band < 0:
         raise ValueError("--vfi-weight and --band-weight must be >= 0")
     started = dt.datetime.now(dt.timezone.utc)
-    fit = fit_feeder_policy(cfg, args.seed, budget, args.iterations, progress)
+    wall = args.wall_budget_s
+    if wall is not None and not wall > 0:
+        raise ValueError("--wall-budget-s must be > 0")
+    fit = fit_feeder_policy(cfg, args.seed, budget, args.iterations, progress, wall)
     out = Path(args.out) if args.out is not None else shipped_feeder_dir()
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / POLICY_FILE, **fit.arrays)
@@ -501,7 +520,8 @@ def train_feeder_variant(args, command: str, progress: bool) -> dict:
             "policy": {"inputs": N_INPUTS, "hidden": list(HIDDEN), "output": "sigmoid: P(AC on); U < p"},
             "config": config_dict(cfg), "init": {"deadband_imitation": fit.init},
             "training": {"iterations": fit.iterations, "home_steps": fit.home_steps,
-                         "cpu_budget_s": budget, "max_iterations": args.iterations},
+                         "cpu_budget_s": budget, "wall_budget_s": wall, "max_iterations": args.iterations,
+                         "skipped_windows": fit.skipped},
             "validation": {"best": fit.best, "deadband": fit.deadband, "curve": fit.curve},
             "run": {"command": command, "seed": args.seed, "started_utc": started.isoformat(timespec="seconds"),
                     "cpu_s": round(fit.cpu_s, 1), "wall_s": round(fit.wall_s, 1), "threads": args.threads,
@@ -514,3 +534,33 @@ def train_feeder_variant(args, command: str, progress: bool) -> dict:
     return {"out": str(out), "variant": "feeder", "iterations": fit.iterations, "home_steps": fit.home_steps,
             "cpu_s": round(fit.cpu_s, 1), "wall_s": round(fit.wall_s, 1), "validation_best": fit.best,
             "validation_deadband": fit.deadband}
+
+
+def gradient_signal(arrays: dict[str, np.ndarray], cfg: FeederTrainConfig, seed: int, batches: int = 6) -> dict:
+    """How consistent the training gradient is at a policy (`arrays`, as shipped): the mean
+    pairwise cosine similarity of the gradients of `batches` independent training windows, for
+    the whole loss and for its grid part alone (VFI + band terms), and the norms of both parts."""
+    rng = np.random.default_rng(seed)
+    core = make_core(cfg.scenarios[0], cfg.layout, [TRAIN_HOME_SEED0 + i for i in range(cfg.feeders_per_batch)])
+    policy = Policy(seed)
+    with torch.no_grad():
+        for i, layer in enumerate(policy.layers):
+            layer.weight.copy_(torch.as_tensor(arrays[f"w{i}"].T, dtype=torch.float64))
+            layer.bias.copy_(torch.as_tensor(arrays[f"b{i}"], dtype=torch.float64))
+    noise = torch.Generator().manual_seed(seed)
+    grads: dict[str, list[torch.Tensor]] = {"total": [], "grid": []}
+    for _ in range(batches):
+        days = list(rng.choice(cfg.train_days, size=core.batch_size))
+        wl = window_loss(policy, core, cfg, rng, days, int(rng.integers(*cfg.window_start_min)), noise=noise)
+        for part, value in (("total", wl.total), ("grid", cfg.w_vfi * wl.vfi + cfg.w_band * wl.band)):
+            g = torch.autograd.grad(value, list(policy.parameters()), retain_graph=part == "total")
+            grads[part].append(torch.cat([x.flatten() for x in g]))
+    out = {}
+    for part, gs in grads.items():
+        g = torch.stack(gs)
+        unit = g / g.norm(dim=1, keepdim=True)
+        cos = unit @ unit.T
+        k = len(gs)
+        out[part] = {"mean_pairwise_cosine": float((cos.sum() - k) / (k * (k - 1))),
+                     "mean_norm": float(g.norm(dim=1).mean()), "norm_of_mean": float(g.mean(0).norm())}
+    return out

@@ -60,19 +60,21 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="--variant grid: weight of the load's largest step in the window (default 5)")
     p.add_argument("--cpu-budget-s", type=float, default=None, metavar="S",
                    help="--variant feeder: CPU seconds of training (default 1200)")
+    p.add_argument("--wall-budget-s", type=float, default=None, metavar="S",
+                   help="--variant feeder: also stop after S seconds of wall time (default: no limit)")
     p.add_argument("--iterations", type=int, default=None, metavar="N",
                    help="--variant feeder: stop after N training windows (default: the CPU budget only)")
     p.add_argument("--feeders", type=int, default=None, metavar="B",
                    help="--variant feeder: feeders per training window (default 8)")
     p.add_argument("--vfi-weight", type=float, default=None, metavar="W",
-                   help="--variant feeder: weight of the feeder's voltage variation (default 2000; 0: none)")
+                   help="--variant feeder: weight of the feeder's voltage variation (default 300; 0: none)")
     p.add_argument("--band-weight", type=float, default=None, metavar="W",
-                   help="--variant feeder: weight of the regulators' band excursion (default 2; 0: none)")
+                   help="--variant feeder: weight of the regulators' band excursion (default 0.5; 0: none)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
 
 
-FEEDER_OPTIONS = (("--cpu-budget-s", "cpu_budget_s"), ("--iterations", "iterations"), ("--feeders", "feeders"),
+FEEDER_OPTIONS = (("--cpu-budget-s", "cpu_budget_s"), ("--wall-budget-s", "wall_budget_s"), ("--iterations", "iterations"), ("--feeders", "feeders"),
                   ("--vfi-weight", "vfi_weight"), ("--band-weight", "band_weight"))
 """Options of `train dpc` that only ``--variant feeder`` takes (flag, attribute)."""
 
