@@ -105,7 +105,7 @@ def test_make_agent_builds_deadband_and_module_class_specs():
     same = make_agent("gridhvac_env.agents.deadband:DeadbandAgent", gym.make(DEFAULT_ENV_ID, episode_minutes=2))
     assert isinstance(same, DeadbandAgent)
     assert set(BUILTIN_AGENTS) == {"deadband", "dpc", "ppo", "ppo-grid", "mpc", "dithered", "coordinator",
-                                   "slotted", "dpc-phase", "dpc-prop", "dpc-stochastic", "dpc-grid"}
+                                   "slotted", "dpc-phase", "dpc-prop", "dpc-stochastic", "dpc-grid", "dpc-feeder"}
 
 
 class _OracleAgent(BatchAgent):
