@@ -63,8 +63,8 @@ class WoodburyCache:
             miss = ~hit
             first = torch.zeros_like(uniq).scatter_(0, inverse, torch.arange(len(keys), device=keys.device))
             new = pf.woodbury(self.ops, taps[first[miss]])
-            if len(self._keys) + int(miss.sum()) > self.size:     # full: keep only this call's hits
-                self._keys, self._values = uniq[hit], self._values[pos[hit]]
+            if len(self._keys) + int(miss.sum()) > self.size:
+                self._keys, self._values = self._keys[:0], self._values[:0]
             keys_all = torch.cat([self._keys, uniq[miss]])
             order = torch.argsort(keys_all)
             self._keys, self._values = keys_all[order], torch.cat([self._values, new])[order]
