@@ -36,6 +36,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dpc-prop": "gridhvac_env.agents.dpc.variant_agents:DPCPropAgent",
     "dpc-stochastic": "gridhvac_env.agents.dpc.variant_agents:DPCStochasticAgent",
     "dpc-grid": "gridhvac_env.agents.dpc.variant_agents:DPCGridAgent",
+    "dpc-feeder": "gridhvac_env.agents.dpc.feeder_policy:DPCFeederAgent",
     "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
     "ppo-batched": "gridhvac_env.agents.ppo_batched:PPOBatchedAgent",
 }
@@ -60,6 +61,7 @@ AGENT_KINDS: dict[str, str] = {
     "dpc-grid": LEARNED,
     "ppo-grid": LEARNED,
     "ppo-batched": LEARNED,
+    "dpc-feeder": LEARNED,
 }
 """The kind (:data:`AGENT_KINDS_ALL`) of every built-in agent, beside its track (the class's
 own ``track`` attribute, :func:`~gridhvac_env.leaderboard.tracks.track_of`)."""
