@@ -59,9 +59,9 @@ AGENT_KINDS: dict[str, str] = {
     "dpc-prop": LEARNED,
     "dpc-stochastic": LEARNED,
     "dpc-grid": LEARNED,
+    "dpc-feeder": LEARNED,
     "ppo-grid": LEARNED,
     "ppo-batched": LEARNED,
-    "dpc-feeder": LEARNED,
 }
 """The kind (:data:`AGENT_KINDS_ALL`) of every built-in agent, beside its track (the class's
 own ``track`` attribute, :func:`~gridhvac_env.leaderboard.tracks.track_of`)."""
