@@ -228,3 +228,14 @@ def test_a_failed_step_under_volt_var_leaves_the_feeder_as_a_clean_run():
         return np.concatenate(out + [np.concatenate(f.step_history()[1:], axis=None)])
 
     assert np.array_equal(run(2), run(None))
+
+
+def test_the_batched_env_refuses_an_inverter_control_it_does_not_model():
+    import gymnasium as gym
+    import pytest
+
+    pytest.importorskip("torch", reason="needs the 'learn' extra")
+    import gridhvac_env  # noqa: F401
+
+    with pytest.raises(ValueError, match="unity power factor only.*volt-var"):
+        gym.make("GridHVAC-Batched-NoSync-v1", inverter_control="volt-var", episode_minutes=2)

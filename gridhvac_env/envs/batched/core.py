@@ -445,6 +445,10 @@ def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype = torch.
     from gridhvac_env.torchfeeder import extract_network
 
     c0 = configs[0]
+    modes = sorted({c.inverter_control_name for c in configs} - {"none"})
+    if modes:
+        raise ValueError(f"the torch feeder models PV inverters at unity power factor only: "
+                         f"inverter_control {modes[0]!r} needs the OpenDSS env (a GridHVAC-*-VoltVar id)")
     delays = c0.data_options().regulator_delay_s
     delays = None if delays is None else dict(delays)
     reference = Feeder(feeder_spec(c0.scenario_row.feeder), regulator_delay_s=delays)
