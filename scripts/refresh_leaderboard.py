@@ -5,7 +5,7 @@ Every built-in agent of the registry (``gridhvac_env.agents.registry.BUILTIN_AGE
 oracles on the ``paper`` layout only (name ``<agent>-oracle``; the MPC oracle's day costs about
 100 s there and ten minutes in ``individual``). Agents that land in the registry later are
 picked up without a change here. Each entry is what ``gridhvac leaderboard evaluate`` writes;
-then ``gridhvac leaderboard render`` rewrites leaderboard/README.md. With ``--verify`` each
+then the README is rendered as ``gridhvac leaderboard render --readme`` does. With ``--verify`` each
 new entry is re-run by ``gridhvac leaderboard verify`` (doubles the cost).
 
 Examples (2 CPUs: about 10 min per controller with --ray; the MPC oracle about an hour)::

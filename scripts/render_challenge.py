@@ -28,7 +28,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{run}/compare.json is not a --challenge run", file=sys.stderr)
         return 2
     agents = result["config"]["agents"]
-    result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents})
+    scenarios = result.get("config", {}).get("scenarios")
+    extra = {"scenarios": tuple(scenarios)} if scenarios else {}   # an IEEE 123 run names its pair
+    result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents}, **extra)
     text = format_challenge(result)
     (run / "compare.json").write_text(json_text(result, indent=1))
     (run / "challenge.txt").write_text(text.lstrip("\n") + "\n")
