@@ -31,7 +31,8 @@ DEFAULT_FEEDER = "ieee34"
 def _scenario_pair(feeder: str) -> tuple[str, str] | None:
     from gridhvac_env.scenarios import SCENARIOS as TABLE, scenario_names
 
-    rows = [TABLE[n] for n in scenario_names(feeder=feeder, pv_timing="paper")]
+    rows = [TABLE[n] for n in scenario_names(feeder=feeder, pv_timing="paper")
+            if TABLE[n].inverter_control == "none"]       # the unity-power-factor rows
     nosync = [r.name for r in rows if r.pv_stagger_min > 0]
     sync = [r.name for r in rows if r.pv_stagger_min == 0]
     return (nosync[0], sync[0]) if len(nosync) == 1 and len(sync) == 1 else None

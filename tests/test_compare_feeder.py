@@ -16,8 +16,8 @@ WINDOW = ["--start-minute", "720", "--minutes", "10", "--no-figures", "--quiet",
 
 def ieee123_ids(layout: str) -> list[str]:
     """IEEE 123's env ids of `layout` from the scenario table: no-sync (staggered PV), then sync."""
-    rows = sorted((SCENARIOS[n] for n in scenario_names(feeder="ieee123", pv_timing="paper")),
-                  key=lambda r: -r.pv_stagger_min)
+    rows = sorted((SCENARIOS[n] for n in scenario_names(feeder="ieee123", pv_timing="paper")
+                   if SCENARIOS[n].inverter_control == "none"), key=lambda r: -r.pv_stagger_min)
     return [env_id_for(r.name, layout) for r in rows]
 
 
