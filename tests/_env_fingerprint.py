@@ -2,7 +2,7 @@
 
 ``python tests/_env_fingerprint.py`` writes ``tests/data/env_fingerprint.json`` from the code
 checked out now; ``tests/test_env_versions.py`` recomputes it and compares. The fixture was
-written from the code before the data options of issue 10 (commit a5900c5), so the test shows
+written from the code before the data options were added (commit a5900c5), so the test shows
 that the defaults of the v1 envs give the same taps, voltages, temperatures, observations and
 rewards as the v0 code, bit for bit.
 

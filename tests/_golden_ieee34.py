@@ -2,7 +2,7 @@
 
 ``python tests/_golden_ieee34.py`` writes ``tests/data/golden_ieee34.json`` from the code checked
 out now; ``tests/test_golden_ieee34.py`` recomputes and compares exactly. The fixture was written
-from the code before issue 12's restructure (branch ``root``, its first commit), for every v1 id
+from the code before the composition-root restructure (branch ``root``, its first commit), for every v1 id
 of the IEEE 34 feeder then registered, under the deadband agent from ``reset(seed=0)`` on the
 default day:
 

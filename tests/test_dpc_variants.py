@@ -1,4 +1,4 @@
-"""DPC variants (issue 11): shipped weights load and act in both env forms, the run-time
+"""DPC variants: shipped weights load and act in both env forms, the run-time
 variants do what they say, the variant policies read the columns they should, the stores
 refuse mismatched files, and `train dpc --variant` runs."""
 

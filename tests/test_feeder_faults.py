@@ -1,4 +1,4 @@
-"""Faults the feeder survives (issue 15): failed resets, retried steps, absurd injections.
+"""Faults the feeder survives: failed resets, retried steps, absurd injections.
 
 Every failure here is a real OpenDSS failure (non-convergence, max control iterations) or a real
 implausible solution, not a mocked exception.

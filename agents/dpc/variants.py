@@ -1,4 +1,4 @@
-"""The DPC variants (issue 11): what each one changes, in one table (torch-free).
+"""The DPC variants: what each one changes, in one table (torch-free).
 
 A variant is the shipped DPC with one of these changes:
 
