@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _golden import float_summary, versions
+from _golden import float_summary
 
 FIXTURE = Path(__file__).parent / "data" / "env_fingerprint.json"
 
@@ -88,8 +88,10 @@ def fingerprint(config: dict) -> dict:
 
 
 def main() -> int:
+    from gridhvac_env.provenance import library_versions
+
     data = {"comment": "written by tests/_env_fingerprint.py; see its docstring",
-            "versions": versions(), "configs": CONFIGS,
+            "versions": library_versions(), "configs": CONFIGS,
             "fingerprints": {name: fingerprint(cfg) for name, cfg in CONFIGS.items()}}
     FIXTURE.write_text(json.dumps(data, indent=0) + "\n", encoding="utf-8")
     print(f"wrote {FIXTURE}")

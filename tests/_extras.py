@@ -9,12 +9,20 @@ import pytest
 from gridhvac_env.extras import EXTRA_OF_MODULE
 
 
+def missing_extra_reason(module: str) -> str | None:
+    """The skip reason if `module` (an optional extra's top-level module) is not installed."""
+    top = module.split(".")[0]
+    if top in EXTRA_OF_MODULE and importlib.util.find_spec(top) is None:
+        return f"needs the '{EXTRA_OF_MODULE[top]}' extra ({top} is not installed)"
+    return None
+
+
 def skip_if_an_extra_is_missing(stderr: str) -> None:
     """Skip the calling test if a subprocess's `stderr` ends in a missing extra's import."""
-    for top, extra in EXTRA_OF_MODULE.items():
-        if importlib.util.find_spec(top) is None and (f"No module named '{top}'" in stderr
-                                                      or f"needs {top}: install" in stderr):
-            pytest.skip(f"needs the '{extra}' extra ({top} is not installed)")
+    for top in EXTRA_OF_MODULE:
+        reason = missing_extra_reason(top)
+        if reason and (f"No module named '{top}'" in stderr or f"needs {top}: install" in stderr):
+            pytest.skip(reason)
 
 
 requires_learn = pytest.mark.skipif(

@@ -81,17 +81,3 @@ def assert_metrics_close(got: dict, want: dict, rtol: float = RTOL) -> None:
     assert sorted(g) == sorted(w), f"keys differ: {sorted(set(g) ^ set(w))[:5]}"
     differ = [k for k in w if not same_value(g[k], w[k], rtol)]
     assert not differ, f"metrics differ: {[(k, g[k], w[k]) for k in differ[:5]]}"
-
-
-def versions() -> dict[str, str]:
-    """Versions of the libraries a fixture's floats depend on (recorded beside them)."""
-    import importlib.metadata as md
-    import platform
-
-    out = {"python": platform.python_version(), "machine": platform.machine()}
-    for name in ("numpy", "scipy", "pandas", "pvlib", "dss-python", "torch"):
-        try:
-            out[name] = md.version(name)
-        except md.PackageNotFoundError:
-            pass
-    return out

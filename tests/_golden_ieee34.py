@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _golden import float_summary, sha256, versions
+from _golden import float_summary, sha256
 
 def fixture_path(feeder: str = "ieee34") -> Path:
     """The stored results of the ids of `feeder` (``tests/data/golden_<feeder>.json``)."""
@@ -108,6 +108,8 @@ def run(env_id: str, run_name: str) -> dict:
 def main(argv: list[str]) -> int:
     """``python tests/_golden_ieee34.py [FEEDER] [OUT]``: the fixture of FEEDER (ieee34), or
     with FEEDER ``v0`` of the out-of-date v0 ids (``tests/data/golden_v0.json``)."""
+    from gridhvac_env.provenance import library_versions
+
     feeder = argv[0] if argv else "ieee34"
     out = Path(argv[1]) if len(argv) > 1 else fixture_path(feeder)
     if feeder == "v0":
@@ -115,7 +117,7 @@ def main(argv: list[str]) -> int:
     else:
         ids = feeder_ids(feeder)
     data = {"comment": "written by tests/_golden_ieee34.py; see its docstring",
-            "versions": versions(), "seed": SEED, "runs": RUNS, "env_ids": list(ids),
+            "versions": library_versions(), "seed": SEED, "runs": RUNS, "env_ids": list(ids),
             "results": {run_name: {env_id: run(env_id, run_name) for env_id in ids} for run_name in RUNS}}
     out.write_text(json.dumps(data, indent=0, sort_keys=True) + "\n", encoding="utf-8")
     print(f"wrote {out} ({len(ids)} ids)")

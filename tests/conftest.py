@@ -9,21 +9,21 @@ gridhvac-env pytest`` then runs the core's tests and skips the rest. The default
 
 from __future__ import annotations
 
-import importlib.util
 import re
 
 import pytest
 
+from _extras import missing_extra_reason
 from gridhvac_env.extras import EXTRA_OF_MODULE
 
 
 def _missing_extra(exc: BaseException | None) -> str | None:
     """The skip reason if `exc` is an import of an optional extra's module that is not installed."""
     while exc is not None:
-        if isinstance(exc, ModuleNotFoundError):
-            top = (exc.name or "").split(".")[0]
-            if top in EXTRA_OF_MODULE and importlib.util.find_spec(top) is None:
-                return f"needs the '{EXTRA_OF_MODULE[top]}' extra ({top} is not installed)"
+        if isinstance(exc, ModuleNotFoundError) and exc.name:
+            reason = missing_extra_reason(exc.name)
+            if reason:
+                return reason
         exc = exc.__cause__ or exc.__context__
     return None
 
@@ -35,11 +35,10 @@ class _ExtraAwareModule(pytest.Module):
         try:
             return super()._getobj()
         except self.CollectError as exc:
-            text = str(exc)
-            for top, extra in EXTRA_OF_MODULE.items():
-                if importlib.util.find_spec(top) is None and re.search(rf"\b{top}\b", text):
-                    raise pytest.skip.Exception(f"needs the '{extra}' extra ({top} is not installed)",
-                                                allow_module_level=True) from None
+            for top in EXTRA_OF_MODULE:
+                reason = missing_extra_reason(top)
+                if reason and re.search(rf"\b{top}\b", str(exc)):
+                    raise pytest.skip.Exception(reason, allow_module_level=True) from None
             raise
 
 
