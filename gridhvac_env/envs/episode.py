@@ -82,7 +82,7 @@ def episode_metrics_of(core: CoSimulation) -> dict[str, Any]:
                          f"the episode has {k}")
     rec, f, t = core.record, core.feeder, core.tables
     minutes = rec.minute[:k]
-    if getattr(core, "metrics_version", 1) == 0:
+    if core.metrics_version == 0:
         return _episode_metrics_v0(core, k)
     extra: dict[str, Any] = {}
     if getattr(f, "inverter_control", "none") != "none":       # gated: v1's keys otherwise

@@ -411,6 +411,7 @@ class SubEnvView:
         self.weight, self.load_index = core.weight, core.load_index
         self.initial_ac_on = core.initial_ac_on[i]
         self.data_options = core.data_options
+        self.metrics_version = core.config.metrics_version
         out = EpisodeRecord.allocate(k, len(core.reference.node_names), core.n_loads,
                                      len(core.reference.regulator_names), len(core.reference.capacitor_names), pop.n)
         out.minute[:] = rec.minute[:k]
