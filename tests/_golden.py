@@ -1,7 +1,7 @@
 """How the golden tests compare a run with its stored fixture.
 
 Integers (tap positions, AC states, event and switch counts, step counts) are compared exactly.
-Floats are compared at a relative tolerance of :data:`RTOL` (1e-10, with :data:`ATOL` for values
+Floats are compared at a relative tolerance of :data:`RTOL` (1e-8, with :data:`ATOL` for values
 near zero): the last bits of a float sum depend on the numpy / BLAS build and on the processor,
 so bit-identity is promised only within one environment (same seed twice, serial against Ray,
 a retried step against a clean one), which other tests check. A float array is stored as its
@@ -17,12 +17,18 @@ from typing import Any
 
 import numpy as np
 
-RTOL = 1e-10
-"""Relative tolerance of every golden float comparison (float64)."""
+RTOL = 1e-8
+"""Relative tolerance of every golden float comparison (float64): the feeder's day losses (a
+difference of large sums) were measured 1e-9 apart on another processor (AMD EPYC, AVX2) than the
+one that wrote the fixtures."""
 ATOL = 1e-12
 """Absolute tolerance beside :data:`RTOL`, for values that are zero or nearly so."""
-RTOL_FLOAT32 = 2e-6
-"""Relative tolerance for float32 outputs (the DPC classifier): a few float32 ulps."""
+RTOL_FLOAT32 = 5e-5
+"""Relative tolerance for the stored float32 outputs (the DPC classifier's, recorded from float32
+matrix products whose rounding through five layers reaches ~1.2e-5 relative on another processor
+or in float64)."""
+ATOL_FLOAT32 = 5e-6
+"""Absolute tolerance beside :data:`RTOL_FLOAT32` (outputs are probabilities in (0, 1))."""
 
 
 def sha256(a: np.ndarray) -> str:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _golden import RTOL_FLOAT32
+from _golden import ATOL_FLOAT32, RTOL_FLOAT32
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS
 
@@ -104,7 +104,7 @@ def _episode_sha(actions: np.ndarray, modes: np.ndarray) -> tuple[str, str]:
 
 def _close(got: np.ndarray, want, what: str) -> None:
     np.testing.assert_allclose(np.asarray(got, np.float64), np.asarray(want, np.float64),
-                               rtol=RTOL_FLOAT32, atol=1e-7, err_msg=what)
+                               rtol=RTOL_FLOAT32, atol=ATOL_FLOAT32, err_msg=what)
 
 
 def test_default_dpc_decides_as_recorded_on_synthetic_observations():

@@ -6,7 +6,9 @@ horizon. The observation's temperature scaling (0–50 °C) is undone and the ar
 input encoding applied — together one affine map, folded once into the policy's first
 layer (so the layer reads the observation's columns directly). A decision is then one
 matrix product per layer and archetype over that archetype's contiguous block of homes,
-and ``classifier(policy(obs)) > 0.5``. Pure numpy float32: no torch at run time.
+and ``classifier(policy(obs)) > 0.5``. Pure numpy in float64 (:data:`DTYPE`): no torch at
+run time, and a home's decision does not depend on which other homes share the matrix product
+(BLAS picks kernels by the block's size; in float32 that moved an output near 0.5 across it).
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ from gridhvac_env.agents.dpc.variants import VARIANTS, Variant, get_variant
 H = HORIZON_STEPS
 OBS_COLUMNS = ob.PV_SIGNAL.stop
 """Observation columns 0 .. OBS_COLUMNS − 1 (t_in ... pv_signal) hold every policy input."""
+DTYPE = np.float64
+"""The arithmetic of a decision: float64, so that the rounding of a matrix product (which
+differs with the number of rows BLAS is given) stays ~1e-16, far below any decision margin."""
 USED_COLUMNS = np.r_[ob.T_IN, np.arange(ob.COMFORT_LOW.start, ob.T_OUT.stop),
                      np.arange(ob.PV_SIGNAL.start, ob.PV_SIGNAL.stop)]
 """The 121 columns the policy reads (t_in, comfort bounds, t_out, pv_signal; not pv_fraction)."""
@@ -76,10 +81,10 @@ def observation_to_policy_input(w: ArchetypeWeights, variant: Variant = VARIANTS
 
 def fold_first_layer(w: ArchetypeWeights, variant: Variant = VARIANTS["default"]) -> tuple[np.ndarray, np.ndarray]:
     """(W (n_cols, hidden), b (hidden,)) of the policy's first layer acting directly on
-    the observation vector: W = Pᵀ W0, b = b0 + q W0 (exact algebra, float64 then float32)."""
+    the observation vector: W = Pᵀ W0, b = b0 + q W0 (exact algebra, in :data:`DTYPE`)."""
     p, q = observation_to_policy_input(w, variant)
     w0 = np.asarray(w.policy["w0"], dtype=np.float64)
-    return (p.T @ w0).astype(np.float32), (np.asarray(w.policy["b0"], dtype=np.float64) + q @ w0).astype(np.float32)
+    return (p.T @ w0).astype(DTYPE), (np.asarray(w.policy["b0"], dtype=np.float64) + q @ w0).astype(DTYPE)
 
 
 def load_variant_weights(variant: Variant, archetype: int, weights_dir: str | Path | None = None,
@@ -139,22 +144,24 @@ class DPCAgent(BatchAgent):
         self._blocks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]   # per group
         columns = policy_columns(self.variant)
         folded = [fold_first_layer(w, self.variant) for w in weights]
-        self._pw = [[np.ascontiguousarray(f[0][columns]) for f in folded],
-                    [w.policy["w1"] for w in weights], [w.policy["w2"] for w in weights]]
-        self._cw = [None, [w.classifier["w1"] for w in weights], [w.classifier["w2"] for w in weights]]
-        rows = lambda per_group: np.ascontiguousarray(np.stack(per_group)[group])   # noqa: E731
+        as_dtype = lambda a: np.ascontiguousarray(a, dtype=DTYPE)                   # noqa: E731
+        self._pw = [[as_dtype(f[0][columns]) for f in folded],
+                    [as_dtype(w.policy["w1"]) for w in weights], [as_dtype(w.policy["w2"]) for w in weights]]
+        self._cw = [None, [as_dtype(w.classifier["w1"]) for w in weights],
+                    [as_dtype(w.classifier["w2"]) for w in weights]]
+        rows = lambda per_group: as_dtype(np.stack(per_group)[group])               # noqa: E731
         self._pb = [rows([f[1] for f in folded]), rows([w.policy["b1"] for w in weights]),
                     rows([w.policy["b2"] for w in weights])]                         # (n, width)
         self._cw0 = rows([w.classifier["w0"][0] for w in weights])                  # (n, 64)
         self._cb = [rows([w.classifier[f"b{i}"] for w in weights]) for i in (0, 1, 2)]
         self._col_runs = _contiguous_runs(columns)
         width = [self._pb[0].shape[1], self._pb[1].shape[1], 1, self._cb[0].shape[1], self._cb[1].shape[1], 1]
-        self._buf = [np.empty((n, w), dtype=np.float32) for w in width]
-        self._x = np.empty((n, columns.size), dtype=np.float32)
+        self._buf = [np.empty((n, w), dtype=DTYPE) for w in width]
+        self._x = np.empty((n, columns.size), dtype=DTYPE)
 
     def _pre_activation(self, observations: np.ndarray) -> np.ndarray:
-        """Classifier pre-activation z (n_homes, 1) float32, rows sorted by archetype."""
-        obs = np.asarray(observations, dtype=np.float32)
+        """Classifier pre-activation z (n_homes, 1) in :data:`DTYPE`, rows sorted by archetype."""
+        obs = np.asarray(observations)
         need = self._col_runs[-1][1]
         if obs.ndim != 2 or obs.shape[0] != len(self.homes) or obs.shape[1] < need:
             raise ValueError(f"observations must be ({len(self.homes)}, >= {need}), got {obs.shape}")
@@ -190,9 +197,9 @@ class DPCAgent(BatchAgent):
             np.matmul(x[a:b], w, out=out[a:b])
 
     def mode(self, observations: np.ndarray) -> np.ndarray:
-        """Classifier output (HVAC mode in (0, 1)) per home, (n_homes,) float32."""
+        """Classifier output (HVAC mode in (0, 1)) per home, (n_homes,) in :data:`DTYPE`."""
         z = self._pre_activation(observations).copy()
-        out = np.empty(len(self.homes), dtype=np.float32)
+        out = np.empty(len(self.homes), dtype=DTYPE)
         out[self._perm] = _sigmoid(z)[:, 0]
         return out
 
@@ -208,14 +215,14 @@ class DPCAgent(BatchAgent):
         return out
 
 
-SIGMOID_EDGE = np.float32(1e-6)
-"""|z| below which ``act_array`` evaluates the sigmoid itself: in float32, 1/(1+exp(-z))
-rounds to exactly 0.5 for |z| < ~6e-8 (so z > 0 alone could disagree with mode > 0.5)."""
+SIGMOID_EDGE = 1e-6
+"""|z| below which ``act_array`` evaluates the sigmoid itself: 1/(1+exp(-z)) rounds to exactly
+0.5 for |z| below a few ulps of 1 (so z > 0 alone could disagree with mode > 0.5)."""
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
-    """In place: x <- 1 / (1 + exp(-x)) (float32, the same operations as the training code's
-    export path); returns x."""
+    """In place: x <- 1 / (1 + exp(-x)) (the same operations as the training code's export
+    path, in x's dtype); returns x."""
     np.negative(x, out=x)
     np.exp(x, out=x)
     x += 1.0
