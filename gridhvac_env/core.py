@@ -9,6 +9,10 @@ base load) and PV kW per PV system -> one OpenDSS solve -> voltages, taps, capac
 rewards and the next observation (written in place into a preallocated ``(n_homes, OBS_DIM)``
 float32 array).
 
+The minute's rules (lockout, load sums, reward inputs, observation columns) are
+:mod:`gridhvac_env.sim.minute`'s, which the batched torch core calls too; this core owns the
+OpenDSS feeder, the episode record and the built-in rewards' per-step form.
+
 The core RECEIVES its parts (:mod:`gridhvac_env.types`): a :class:`~gridhvac_env.feeder.Feeder`
 (built from a FeederSpec), the population of homes, a
 :class:`~gridhvac_env.types.HomeModel` and a :class:`~gridhvac_env.types.DaySource`, plus the
@@ -34,7 +38,7 @@ from gymnasium.error import ResetNeeded
 
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.daysource import OBS_EXOGENOUS, noisy_exogenous_block
+from gridhvac_env.daysource import noisy_exogenous_block
 from gridhvac_env.days import DEFAULT_DAY, parse_day
 from gridhvac_env.feeder import Feeder, FeederError, FeederTables
 from gridhvac_env.forecast import NoisyForecast
@@ -45,7 +49,8 @@ from gridhvac_env.rewards import (REWARD_FORMS, FormReward, RewardFn, RewardInpu
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, check_forecast, data_options_dict
 from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
                                     check_episode_window)
-from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout
+from gridhvac_env.sim import minute as mn
+from gridhvac_env.thermostat import CompressorLockout
 from gridhvac_env.types import DayData, DaySource, HomeModel, HomeState
 
 
@@ -125,22 +130,8 @@ class CoSimulation:
         self.comfort_high_c = pop.comfort_high_c                          # (n,) °C
         self._home_day: Any = None                                         # homes.precompute_day's
         self.home_state: HomeState = ()                                    # homes' state arrays
-        self._step_min = self.lockout.step_minutes
-        lk = self.lockout                     # minimum minutes in the present state, by state
-        self._lock_need = np.array([lk.min_off_min, lk.min_on_min], dtype=np.int64)
-        # The lockout is kept as the minutes each home stays locked (`_lock_left_min`, <= 0:
-        # free): minutes in state = need(state) - lock_left. Per step all count down by one
-        # step and a home that switched starts at need(new state) - step. (n,) arrays for the
-        # constants: an array operand is cheaper than a Python scalar.
-        n = len(pop.names)
-        self._lock_symmetric = lk.min_off_min == lk.min_on_min
-        self._lock_left_min = np.zeros(n, dtype=np.int64)                # (n,)
-        self._lock_step = np.full(n, self._step_min, dtype=np.int64)     # (n,)
-        self._lock_restart = np.full(n, lk.min_on_min - self._step_min, dtype=np.int64)  # (n,)
-        self._lock_zero = np.zeros(n, dtype=np.int64)                    # (n,)
-        self._locked = np.zeros(n, dtype=bool)
-
         n = self.n_homes
+        self._lock = mn.lockout_state(self.lockout, (n,))                 # the minute's lockout rule
         self.obs = np.zeros((n, ob.OBS_DIM), dtype=np.float32)            # (n, 155)
         self.rewards = np.zeros(n)                                        # (n,)
         self.comfort_violation_c = np.zeros(n)                            # (n,)
@@ -151,15 +142,7 @@ class CoSimulation:
         self._u = self._u_prev = np.zeros(n)     # (n,) float AC state now / before (built-in rewards)
         self._pv_change: np.ndarray | None = None  # (T, n) pv - pv_prev of the reward's PV, per minute
         self._pv_change_of: Any = None             # the DayData it was computed from
-        # observation.py's normalizations, as (n,) / (2, n) operands
-        self._t_min = np.full(n, ob.T_MIN_C) if ob.T_MIN_C else None   # x - 0.0 == x: skipped
-        self._t_span = np.full(n, ob.T_MAX_C - ob.T_MIN_C)
-        self._v_min = np.full(n, ob.V_MIN_PU)
-        self._v_span = np.full(n, ob.V_MAX_PU - ob.V_MIN_PU)
-        self._clip_lo, self._clip_hi = np.zeros((2, n)), np.ones((2, n))
-        self._norm = np.zeros((2, n))            # (2, n) normalized t_in, v_bus before the cast
-        self._norm_t, self._norm_v = self._norm
-        self._obs_views()
+        self._obs_writer = mn.ObservationWriter((n,))
         self.day: str = DEFAULT_DAY
         self.data: DayData | None = None
         self.record: EpisodeRecord | None = None
@@ -188,7 +171,7 @@ class CoSimulation:
     def minutes_in_state(self) -> np.ndarray:
         """(n,) int minutes each AC has held its present state (NO_LOCKOUT_MIN + elapsed
         minutes for a home that has not switched since reset)."""
-        return self._lock_need.take(self.ac_on.view(np.uint8)) - self._lock_left_min
+        return mn.minutes_in_state(self._lock, self.ac_on)
 
     @property
     def reward_inputs(self) -> RewardInputs:
@@ -200,7 +183,7 @@ class CoSimulation:
         if self._reward_form is not None:
             ri.load_net_step_kw = ri.home_ac_step_kw = None
             m = self.minute - 1
-            prev = m - 1 if m > 0 else 0
+            prev = mn.previous_minute(m)
             ri.ac_on, ri.ac_on_prev = self._u, self._u_prev
             if self.steps_done:
                 ri.pv_fraction, ri.pv_fraction_prev = self._pvf_home[:, m], self._pvf_home[:, prev]
@@ -254,7 +237,7 @@ class CoSimulation:
             _, hvac_kw0, feeder_kw0 = self.homes.step(home_day, state, ac_on, m0)
         else:       # a model whose step advances it: the load of the AC states at reset, directly
             feeder_kw0 = self.homes.start_feeder_kw(home_day, state, ac_on, m0)
-        res0 = np.bincount(self.load_index, weights=feeder_kw0, minlength=self.n_loads)
+        res0 = mn.load_sums_kw(self.load_index, feeder_kw0, self.n_loads)
         if self._reward_form is None:
             self._check_reward_fn()
             pv_change = None
@@ -272,8 +255,7 @@ class CoSimulation:
             self.forecast_seed = forecast_seed
         self.home_state, self.t_air_c, self.ac_on = state, state[0], ac_on
         self.initial_ac_on = ac_on.copy()             # (n,) state at reset: metrics' first switch
-        # minutes in state NO_LOCKOUT_MIN: lock left need - NO_LOCKOUT_MIN (long free)
-        self._lock_left_min = self._lock_need.take(ac_on.view(np.uint8)) - NO_LOCKOUT_MIN
+        mn.reset_lockout(self._lock, ac_on)          # minutes in state NO_LOCKOUT_MIN: long free
         self._v_load_pu = self.feeder.load_voltages_pu()                  # (n_loads,)
         self.v_home_pu = self._v_load_pu[self.load_index]
         self.steps_done = 0
@@ -297,8 +279,7 @@ class CoSimulation:
         self._ac_kw_prev = None if hvac_kw0 is None else hvac_kw0 * self.weight  # (n,)
         record.tap_positions[0] = self.feeder.tap_positions()
         # Static observation fields: the comfort band is constant over the day.
-        self.obs[:, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, None]
-        self.obs[:, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, None]
+        mn.ObservationWriter.write_static(self.obs, self.comfort_low_c, self.comfort_high_c)
         self._pvf_home = d.pv_fraction_home_major                         # (n, T + H)
         self._pvs_home = d.pv_signal_home_major                           # (n, T + H)
         self._obs_exo = obs_exo
@@ -308,13 +289,8 @@ class CoSimulation:
 
     def _check_reward_fn(self) -> None:
         """A custom reward must return (n_homes,) or a scalar: ValueError at reset otherwise."""
-        try:
-            out = np.asarray(self.reward_fn(self.reward_inputs), dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"reward function {self.reward_fn!r} failed on RewardInputs: {exc}") from exc
-        if out.shape not in ((), (self.n_homes,)):
-            raise ValueError(f"reward function returned shape {out.shape}; expected "
-                             f"({self.n_homes},) or a scalar")
+        mn.check_reward_fn(self.reward_fn, self.reward_inputs, (self.n_homes,),
+                           f"expected ({self.n_homes},) or a scalar")
 
     def locked(self) -> np.ndarray:
         """(n,) bool: the lockout would override a change of AC state right now.
@@ -322,7 +298,7 @@ class CoSimulation:
         Same rule as ``CompressorLockout.locked`` (minutes in state < the minimum of the
         present state): with ``lock_left = need - minutes_in_state``, that is ``lock_left > 0``
         (tested equal)."""
-        return self._lock_left_min > self._lock_zero
+        return self._lock.lock_left_min > self._lock.zero
 
     def _pv_change_table(self, d: DayData) -> np.ndarray:
         """(T, n) pv - pv_prev of the built-in reward's PV at every minute (pv_prev = pv at
@@ -335,27 +311,10 @@ class CoSimulation:
         np.subtract(pv[:, 1:STEPS_PER_DAY].T, pv[:, :STEPS_PER_DAY - 1].T, out=out[1:])
         return out
 
-    def _obs_views(self) -> None:
-        """Views of the observation columns written each step (of the present `obs`)."""
-        obs = self.obs
-        self._obs_t_in, self._obs_v_bus = obs[:, ob.T_IN], obs[:, ob.V_BUS]
-        self._obs_ac_on, self._obs_locked = obs[:, ob.AC_ON], obs[:, ob.LOCKED]
-        self._obs_exo_cols = obs[:, OBS_EXOGENOUS]
-
     def _write_observation(self) -> None:
-        """The observation's per-step fields (observation.py's normalizations, same values)."""
-        norm, t, v = self._norm, self._norm_t, self._norm_v    # (2, n), its rows t_in, v_bus
-        t_air = self.t_air_c if self._t_min is None else self.t_air_c - self._t_min
-        np.divide(t_air, self._t_span, out=t)
-        np.subtract(self.v_home_pu, self._v_min, out=v)
-        np.divide(v, self._v_span, out=v)
-        _CLIP_UFUNC(norm, self._clip_lo, self._clip_hi, out=norm)   # in float64, then cast to float32
-        np.copyto(self._obs_t_in, t)
-        np.copyto(self._obs_v_bus, v)
-        np.copyto(self._obs_exo_cols, self._obs_exo[self.minute].take(self._obs_group, axis=0))
-        np.copyto(self._obs_ac_on, self.ac_on)
-        self._locked = locked = np.greater(self._lock_left_min, self._lock_zero)   # = locked()
-        np.copyto(self._obs_locked, locked)
+        """The observation's per-step fields (:class:`~gridhvac_env.sim.minute.ObservationWriter`)."""
+        self._obs_writer.write(self.obs, self.t_air_c, self.v_home_pu, self.ac_on, mn.refresh_locked(self._lock),
+                               self._obs_exo[self.minute].take(self._obs_group, axis=0))
 
     def step(self, requested_on: np.ndarray) -> None:
         """Simulate one minute with the requested AC states (n,) bool.
@@ -370,20 +329,15 @@ class CoSimulation:
         m = self.minute
         k = self.steps_done
         ac_prev = self.ac_on
-        # == CompressorLockout.apply(requested_on, ac_prev, minutes_in_state) (tested equal),
-        # reusing the lockout flag already computed for the observation
-        # (written straight into this step's record rows, never overwritten in the episode)
-        if type(requested_on) is not np.ndarray or requested_on.dtype is not _BOOL:
-            requested_on = np.asarray(requested_on, dtype=bool)
-        switched = np.not_equal(requested_on, ac_prev)
-        overridden = np.bitwise_and(switched, self._locked, out=rec.overridden[k])
-        applied = np.bitwise_xor(requested_on, overridden, out=rec.ac_on[k])  # overridden keep ac_prev
-        switched ^= overridden                                    # the homes that do switch
+        # the lockout flag already computed for the observation; written straight into this
+        # step's record rows, never overwritten in the episode
+        applied, overridden, switched = mn.apply_lockout(self._lock, requested_on, ac_prev,
+                                                         overridden_out=rec.overridden[k], applied_out=rec.ac_on[k])
         # the homes propose the state after the minute (ETP: the exact thermal step, one
         # selection); committed below only once the feeder solved
         state, hvac_kw, feeder_kw = self.homes.step(self._home_day, self.home_state, applied, m)
         t_air = state[0]
-        residential_kw = np.bincount(self.load_index, weights=feeder_kw, minlength=self.n_loads)
+        residential_kw = mn.load_sums_kw(self.load_index, feeder_kw, self.n_loads)
         feeder = self.feeder
         try:
             # inputs validated once per day (precompute_day) and built here: skip the checks
@@ -396,12 +350,7 @@ class CoSimulation:
             raise FeederError(f"{exc.cause} (day {self.day}, episode step {k}; the homes were "
                               "not advanced)", step=m) from exc
         # commit the new state; the lockout counts down, a home that switched starts over
-        left = self._lock_left_min
-        np.subtract(left, self._lock_step, out=left)
-        if self._lock_symmetric:
-            np.copyto(left, self._lock_restart, where=switched)
-        else:
-            np.copyto(left, self._lock_need.take(applied.view(np.uint8)) - self._lock_step, where=switched)
+        mn.advance_lockout(self._lock, applied, switched)
         self.home_state, self.t_air_c = state, t_air
         self.ac_on = applied
         self.overridden = overridden
@@ -434,33 +383,16 @@ class CoSimulation:
         """A custom reward function on this minute's :class:`RewardInputs` (filled in place;
         `residential_kw` (n_loads,) and `hvac_kw` (n,) kW of this step, `ac_prev` (n,) bool)."""
         ri = self._reward_inputs
-        ri.ac_on_prev = ri.ac_on
-        ri.ac_on = applied.astype(np.float64)
-        prev = m - 1 if m > 0 else 0
-        ri.pv_fraction = self._pvf_home[:, m]
-        ri.pv_fraction_prev = self._pvf_home[:, prev]
-        ri.pv_signal = self._pvs_home[:, m]
-        ri.pv_signal_prev = self._pvs_home[:, prev]
-        ri.comfort_violation_c = self.comfort_violation_c
-        ri.v_bus_pu = self.v_home_pu
+        prev = mn.previous_minute(m)
+        mn.set_reward_inputs(ri, applied, self._pvf_home[:, m], self._pvf_home[:, prev], self._pvs_home[:, m],
+                             self._pvs_home[:, prev], self.comfort_violation_c, self.v_home_pu)
         ri.load_net_step_kw, ri.home_ac_step_kw, self._net_kw_prev, self._ac_kw_prev = load_step_inputs(
             residential_kw, self._pv_load_kw[m], self._net_kw_prev, hvac_kw, self.weight, self.load_index,
             self._ac_kw_prev, ac_prev)
-        rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
-        if rewards.shape != applied.shape:   # a scalar (checked at reset)
-            rewards = np.full(self.n_homes, float(rewards))
+        rewards = mn.rewards_of(self.reward_fn, ri, applied.shape)
         self._u_prev, self._u = ri.ac_on_prev, ri.ac_on
         return rewards
 
 
 _SUM_REDUCE = np.add.reduce
-_BOOL = np.dtype(bool)
-
-
-try:
-    # np.clip's ufunc itself: one call, without np.clip's Python wrapper (the same values as
-    # np.maximum then np.minimum, NaN propagating); used with out= into observation columns
-    from numpy._core.umath import clip as _CLIP_UFUNC      # numpy >= 2
-except ImportError:  # pragma: no cover - numpy 1.x
-    from numpy.core.umath import clip as _CLIP_UFUNC
 

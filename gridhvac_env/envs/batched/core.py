@@ -5,18 +5,18 @@ B sub-environments of one scenario row (each with its own day, home seed and res
 advance one minute at a time together, every quantity a ``(B, ...)`` array and the feeders one
 :class:`~gridhvac_env.torchfeeder.BatchedFeeder` step::
 
-    requested AC (B, n) -> CompressorLockout.apply -> EtpHomes.step on the B x n homes flattened
+    requested AC (B, n) -> apply_lockout -> EtpHomes.step on the B x n homes flattened
     -> residential kW (B, n_loads) -> BatchedFeeder.step (B feeders) -> load voltages (B, n_loads)
     -> rewards (the env's reward function on (B, n) RewardInputs) and observations (B, n, 155)
 
-The physics is the OpenDSS env's, reused rather than rewritten: the lockout is
-``CompressorLockout.apply``, the thermal step is ``EtpHomes.step`` of the sub-envs' homes laid
-side by side (one ``(B * n,)`` population) on a day whose per-minute selection rows are gathered
-from each sub-env's :class:`~gridhvac_env.homes.ThermalDay`, the observation columns are
-``observation.normalize_*`` and the day's precomputed exogenous block, rewards are
-:mod:`gridhvac_env.rewards`' functions (their load-step inputs by ``rewards.load_step_inputs``, the
-rule the OpenDSS core calls) and the metrics :func:`gridhvac_env.envs.episode.episode_metrics_of`
-on a per-sub-env view. Only the feeder differs: the torch power flow with OpenDSS's load models
+The minute's rules are the OpenDSS core's, the same functions of :mod:`gridhvac_env.sim.minute`
+on ``(B, n)`` arrays: the lockout, the load sums, the reward inputs (their load-step fields by
+``rewards.load_step_inputs``), the reward check and the observation columns. The thermal step is
+``EtpHomes.step`` of the sub-envs' homes laid side by side (one ``(B * n,)`` population) on a day
+whose per-minute selection rows are gathered from each sub-env's
+:class:`~gridhvac_env.homes.ThermalDay`; the exogenous observation block is each day's
+precomputed one, and the metrics :func:`gridhvac_env.envs.episode.episode_metrics_of` on a
+per-sub-env view. Only the feeder differs: the torch power flow with OpenDSS's load models
 and RegControl logic (docs/torch_feeder.md). Sub-env ``i`` is therefore the OpenDSS env with the same
 kwargs reset with the same generator, but for the feeder's 1e-5 p.u.-level differences.
 
@@ -47,7 +47,8 @@ from gridhvac_env.homes import EtpHomes, HomeParams, HomePopulation, ThermalDay
 from gridhvac_env.metrics import comfort_distance_c, pv_by_load
 from gridhvac_env.rewards import RewardFn, RewardInputs, load_step_inputs, resolve_reward
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, data_options_dict
-from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout
+from gridhvac_env.sim import minute as mn
+from gridhvac_env.thermostat import CompressorLockout
 from gridhvac_env.torchfeeder import BatchedFeeder, TorchFeederError
 from gridhvac_env.types import DayData, DaySource
 
@@ -156,9 +157,9 @@ class BatchedCoSimulation:
         self.comfort_high_c = np.stack([p.comfort_high_c for p in populations])     # (B, n) °C
         self.homes = EtpHomes(concat_populations(populations))                      # B * n homes
         self.lockout = CompressorLockout()
+        self._lock = mn.lockout_state(self.lockout, (b, n))                         # the minute's lockout rule
         self.obs = np.zeros((b, n, ob.OBS_DIM), dtype=np.float32)                   # (B, n, 155)
-        self._obs_tail = np.zeros((b, n, 3), dtype=np.float32)
-        assert (ob.LOCKED, ob.V_BUS) == (ob.AC_ON + 1, ob.AC_ON + 2)
+        self._obs_writer = mn.ObservationWriter((b, n))
         self.episode = 0                  # counts successful resets (observation buffers' static part)
         self._obs_episode = -1
         self.rewards = np.zeros((b, n))
@@ -252,7 +253,8 @@ class BatchedCoSimulation:
         self.ac_on = ac_on.reshape(b, n)
         self.initial_state = tuple(s.reshape(b, n).copy() for s in state)
         self.initial_ac_on = self.ac_on.copy()
-        self.minutes_in_state = np.full((b, n), NO_LOCKOUT_MIN, dtype=np.int64)
+        mn.reset_lockout(self._lock, self.ac_on)        # minutes in state NO_LOCKOUT_MIN: long free
+        mn.refresh_locked(self._lock)
         self._v_load_pu = self.feeder.load_voltages_pu().double().cpu().numpy()   # (B, n_loads)
         self.steps_done, self.minute = 0, m0
         self.comfort_violation_c = np.zeros((b, n))
@@ -280,21 +282,22 @@ class BatchedCoSimulation:
     def _residential_kw(self, feeder_kw: np.ndarray) -> np.ndarray:
         """(B, n_loads) kW per feeder load: each sub-env's ``np.bincount`` (same order of sums)."""
         b = self.batch_size
-        return np.bincount(self._flat_load, weights=feeder_kw, minlength=b * self.n_loads).reshape(b, self.n_loads)
+        return mn.load_sums_kw(self._flat_load, feeder_kw, b * self.n_loads).reshape(b, self.n_loads)
 
     def _check_reward_fn(self) -> None:
-        try:
-            out = np.asarray(self.reward_fn(self.reward_inputs), dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"reward function {self.reward_fn!r} failed on RewardInputs: {exc}") from exc
-        if out.shape not in ((), (self.batch_size, self.n_homes)):
-            raise ValueError(f"reward function returned shape {out.shape}; the batched env passes "
-                             f"(num_envs, n_homes) = {(self.batch_size, self.n_homes)} arrays and expects "
-                             "that shape or a scalar")
+        shape = (self.batch_size, self.n_homes)
+        mn.check_reward_fn(self.reward_fn, self.reward_inputs, shape,
+                           f"the batched env passes (num_envs, n_homes) = {shape} arrays and expects "
+                           "that shape or a scalar")
+
+    @property
+    def minutes_in_state(self) -> np.ndarray:
+        """(B, n) int minutes each AC has held its present state."""
+        return mn.minutes_in_state(self._lock, self.ac_on)
 
     def locked(self) -> np.ndarray:
         """(B, n) bool: the lockout would override a change of AC state right now."""
-        return self.lockout.locked(self.ac_on, self.minutes_in_state)
+        return self._lock.locked
 
     def write_observation(self, out: np.ndarray | None = None, *, static: bool | None = None) -> np.ndarray:
         """The observation now, written into `out` (B, n, 155) float32 (default: ``self.obs``) and
@@ -311,17 +314,12 @@ class BatchedCoSimulation:
             raise ValueError("write_observation(out) needs static=True or False")
         b, n, m = self.batch_size, self.n_homes, self.minute
         if static:
-            out[:, :, ob.COMFORT_LOW] = ob.normalize_temperature(self.comfort_low_c)[:, :, None]
-            out[:, :, ob.COMFORT_HIGH] = ob.normalize_temperature(self.comfort_high_c)[:, :, None]
-        out[:, :, ob.T_IN] = ob.normalize_temperature(self.home_state[0].reshape(b, n))
+            mn.ObservationWriter.write_static(out, self.comfort_low_c, self.comfort_high_c)
         for envs, data in zip(self._combo_envs, self._datas):      # one day's rows per pass (K <= B)
             block = data.obs_exogenous[m].take(data.obs_group_index, axis=0)            # (n, 91)
             out[envs if len(envs) < b else slice(None), :, OBS_EXOGENOUS] = block
-        tail = self._obs_tail                      # AC_ON, LOCKED, V_BUS: one pass over `out`
-        tail[:, :, 0] = self.ac_on
-        tail[:, :, 1] = self.locked()
-        tail[:, :, 2] = ob.normalize_voltage(self._v_load_pu).take(self.load_index, axis=1)
-        out[:, :, ob.AC_ON:ob.V_BUS + 1] = tail
+        self._obs_writer.write(out, self.home_state[0].reshape(b, n), self._v_load_pu.take(self.load_index, axis=1),
+                               self.ac_on, self._lock.locked)
         return out
 
     def _per_day(self, home_major: list[np.ndarray], m: int) -> np.ndarray:
@@ -339,7 +337,7 @@ class BatchedCoSimulation:
         m, k = self.minute, self.steps_done
         ac_prev = self.ac_on
         requested = np.asarray(requested_on, dtype=bool).reshape(b, n)
-        applied, overridden, minutes_in_state = self.lockout.apply(requested, ac_prev, self.minutes_in_state)
+        applied, overridden, switched = mn.apply_lockout(self._lock, requested, ac_prev)
         state, hvac_kw, feeder_kw = self.homes.step(self._day_view, self.home_state, applied.reshape(-1), m)
         residential_kw = self._residential_kw(feeder_kw)
         try:
@@ -350,23 +348,20 @@ class BatchedCoSimulation:
         # commit
         self.home_state = state
         t_air = state[0].reshape(b, n)
-        self.ac_on, self.minutes_in_state, self.overridden = applied, minutes_in_state, overridden
+        mn.advance_lockout(self._lock, applied, switched)
+        mn.refresh_locked(self._lock)
+        self.ac_on, self.overridden = applied, overridden
         self.comfort_violation_c = viol = comfort_distance_c(t_air, self.comfort_low_c, self.comfort_high_c)
         self._v_load_pu = self.feeder.load_voltages_pu().double().cpu().numpy()    # (B, n_loads)
         ri = self.reward_inputs
-        ri.ac_on_prev = ri.ac_on
-        ri.ac_on = applied.astype(np.float64)
-        prev = m - 1 if m > 0 else 0
-        ri.pv_fraction, ri.pv_fraction_prev = self._per_day(self._pvf, m), self._per_day(self._pvf, prev)
-        ri.pv_signal, ri.pv_signal_prev = self._per_day(self._pvs, m), self._per_day(self._pvs, prev)
-        ri.comfort_violation_c = viol
-        ri.v_bus_pu = self._v_load_pu.take(self.load_index, axis=1)
+        prev = mn.previous_minute(m)
+        mn.set_reward_inputs(ri, applied, self._per_day(self._pvf, m), self._per_day(self._pvf, prev),
+                             self._per_day(self._pvs, m), self._per_day(self._pvs, prev), viol,
+                             self._v_load_pu.take(self.load_index, axis=1))
         ri.load_net_step_kw, ri.home_ac_step_kw, self._net_kw_prev, self._ac_kw_prev = load_step_inputs(
             residential_kw, self._pv_load_kw(m), self._net_kw_prev, hvac_kw.reshape(b, n), self.weight,
             self.load_index, self._ac_kw_prev)
-        rewards = np.asarray(self.reward_fn(ri), dtype=np.float64)
-        if rewards.shape != (b, n):
-            rewards = np.full((b, n), float(rewards))
+        rewards = mn.rewards_of(self.reward_fn, ri, (b, n))
         self.rewards = rewards
         self.reward_mean = np.add.reduce(rewards, axis=1) / n
         rec = self.record
