@@ -1,14 +1,20 @@
-"""The composition root: a scenario row and its options become a :class:`CoSimulation`.
+"""The composition root: a scenario row and its options become a :class:`CoSimulation`, and B
+rows (differing in day and home seed) a :class:`BatchedCoSimulation`.
 
-:func:`compose` is the one place that turns names into parts (docs/extending.md):
+:func:`compose` and :func:`compose_batched` are the one place that turns names into parts
+(docs/extending.md):
 
-1. the feeder: ``feeders.feeder_spec(row.feeder)`` -> :class:`~gridhvac_env.feeder.Feeder`
-   (its own OpenDSS context; ``regulator_delay_s`` and ``inverter_control`` applied);
+1. the feeder: ``feeders.feeder_spec(row.feeder)`` -> its built network
+   (:func:`~gridhvac_env.feeder_build.build_circuit`) -> :class:`~gridhvac_env.feeder.Feeder`
+   (its own OpenDSS context; ``regulator_delay_s`` and ``inverter_control`` applied:
+   :func:`make_feeder`); batched, that Feeder's network read once into a
+   :class:`~gridhvac_env.torchfeeder.BatchedFeeder` of B feeders;
 2. the population of homes on the feeder's residential loads (``layout``, home seed), its
    weights re-sized under ``load_sizing="table_iv"``;
 3. the home model: :data:`scenarios.HOME_MODELS` ``[home_model](population)``;
 4. the day source: :data:`scenarios.DAY_SOURCES` ``[row.day_source]`` (PV timing from the row);
-5. ``CoSimulation(feeder, population, homes, days, config)``.
+5. ``CoSimulation(feeder, population, homes, days, config)`` (batched:
+   ``BatchedCoSimulation(feeders, reference, populations, homes, days, configs)``).
 
 Nothing below this module builds a part from a name.
 """
@@ -16,19 +22,26 @@ Nothing below this module builds a part from a name.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gridhvac_env.core import CoSimulation
 from gridhvac_env.daysource import home_pv_offsets
 from gridhvac_env.feeder import Feeder
+from gridhvac_env.feeder_build import build_circuit
 from gridhvac_env.feeders import feeder_spec
 from gridhvac_env.homes import HomePopulation, make_population
 from gridhvac_env.scenarios import DAY_SOURCES, HOME_MODELS, EnvConfig, load_sizing_factors
 from gridhvac_env.types import DaySource, HomeModel
 
-__all__ = ["compose", "make_day_source", "make_home_model", "make_population_of", "resolve_part"]
+if TYPE_CHECKING:       # the batched parts need torch: imported where they are built
+    import torch
+
+    from gridhvac_env.envs.batched.core import BatchedCoSimulation
+
+__all__ = ["compose", "compose_batched", "make_day_source", "make_feeder", "make_home_model",
+           "make_population_of", "resolve_part"]
 
 
 def resolve_part(table: Mapping[str, str], name: str, what: str) -> type:
@@ -37,6 +50,15 @@ def resolve_part(table: Mapping[str, str], name: str, what: str) -> type:
         raise ValueError(f"unknown {what} {name!r}; valid: {', '.join(table)}")
     module, _, cls = table[name].partition(":")
     return getattr(importlib.import_module(module), cls)
+
+
+def make_feeder(config: EnvConfig, *, inverter_control: str | None = None) -> Feeder:
+    """The OpenDSS feeder of `config`'s row, with its regulator delays and inverter control
+    (`inverter_control`: instead of the config's)."""
+    delays = config.data_options().regulator_delay_s
+    mode = config.inverter_control_name if inverter_control is None else inverter_control
+    return Feeder(build_circuit(feeder_spec(config.scenario_row.feeder), inverter_control=mode),
+                  regulator_delay_s=None if delays is None else dict(delays))
 
 
 def make_population_of(config: EnvConfig, feeder: Feeder) -> HomePopulation:
@@ -82,14 +104,59 @@ def compose(config: EnvConfig | Mapping[str, Any] | None = None, **kwargs: Any) 
         raise ValueError("give either a configuration or keyword arguments, not both")
     else:
         config = EnvConfig.from_kwargs(config)
-    options = config.data_options()
     home_cls = resolve_part(HOME_MODELS, config.home_model_name, "home_model")
     if hasattr(home_cls, "require"):       # an optional extra: a clear error before anything is built
         home_cls.require()
-    feeder = Feeder(feeder_spec(config.scenario_row.feeder), regulator_delay_s=(
-        None if options.regulator_delay_s is None else dict(options.regulator_delay_s)),
-        inverter_control=config.inverter_control_name)
+    feeder = make_feeder(config)
     population = make_population_of(config, feeder)
     homes = make_home_model(config.home_model_name, population)
     days = make_day_source(config, feeder, population)
     return CoSimulation(feeder, population, homes, days, config)
+
+
+_NETWORKS: dict[str, Any] = {}
+"""``extract_network`` per feeder name, read once per process (the network is immutable; the
+regulator delays are applied by the BatchedFeeder)."""
+
+
+def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype | None = None,
+                    device: torch.device | str = "cpu", record: bool = True, compile: bool = False,
+                    network: Any = None) -> BatchedCoSimulation:
+    """The parts of B sub-envs (one scenario row; `configs` differ only in day and home seed)
+    and their :class:`~gridhvac_env.envs.batched.core.BatchedCoSimulation`. The feeder is the
+    row's, read from OpenDSS once into a :class:`~gridhvac_env.torchfeeder.BatchedFeeder` of B
+    feeders (`network`: a prebuilt ``extract_network`` result of it, to share one; `dtype`
+    default float32)."""
+    import torch
+
+    from gridhvac_env.envs.batched.core import BatchedCoSimulation
+    from gridhvac_env.torchfeeder import BatchedFeeder, extract_network
+
+    c0 = configs[0]
+    modes = sorted({c.inverter_control_name for c in configs} - {"none"})
+    if modes:
+        raise ValueError(f"the torch feeder models PV inverters at unity power factor only: "
+                         f"inverter_control {modes[0]!r} needs the OpenDSS env (a GridHVAC-*-VoltVar id)")
+    delays = c0.data_options().regulator_delay_s
+    delays = None if delays is None else dict(delays)
+    reference = make_feeder(c0)
+    if network is None:
+        if reference.name not in _NETWORKS:
+            _NETWORKS[reference.name] = extract_network(reference)
+        network = _NETWORKS[reference.name]
+    feeder = BatchedFeeder(network=network, batch_size=len(configs),
+                           dtype=torch.float32 if dtype is None else dtype, device=device, compile=compile,
+                           regulator_delay_s=delays)
+    pops: dict[Any, HomePopulation] = {}
+    per_env = []
+    for config in configs:
+        seed = config.scenario_row.home_seed if config.home_seed is None else config.home_seed
+        if seed not in pops:
+            pops[seed] = make_population_of(config, reference)
+        per_env.append(pops[seed])
+    homes, days = {}, {}
+    for pop in pops.values():
+        config = next(c for c, p in zip(configs, per_env) if p is pop)
+        homes[id(pop)] = make_home_model(config.home_model_name, pop)
+        days[id(pop)] = make_day_source(config, reference, pop)
+    return BatchedCoSimulation(feeder, reference, per_env, homes, days, configs, record=record)

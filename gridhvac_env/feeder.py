@@ -26,12 +26,11 @@ _DSS_PRIME.AllowChangeDir = False  # else the first NewContext() moves the proce
 
 from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
 from gridhvac_env.feeder_build import (
+    FeederCircuit,
     FeederTableError,
     FeederTables,
-    as_spec,
-    circuit_commands,
+    build_circuit,
     load_feeder_tables,
-    read_network,
 )
 from gridhvac_env.inverters import check_inverter_control
 from gridhvac_env.types import FeederSpec
@@ -150,10 +149,14 @@ class _Batch:
 class Feeder:
     """One feeder in its own OpenDSS context, stepped one minute at a time.
 
-    Arguments: `feeder`, a feeder name (``"ieee34"``, ``"ieee123"``; see
-    ``gridhvac_env.feeders.feeder_names()``) or a `FeederSpec`; `modified` builds the feeder with
-    its residential loads and PV (else the unmodified IEEE one, whose `step` takes arrays of
-    length 0); `max_control_iter` bounds OpenDSS control iterations per step (TIME mode needs 2
+    Arguments: `feeder`, the built network it loads (a
+    :class:`~gridhvac_env.feeder_build.FeederCircuit`, as :func:`gridhvac_env.compose.make_feeder`
+    passes), or a feeder name (``"ieee34"``, ``"ieee123"``; see
+    ``gridhvac_env.feeders.feeder_names()``) or a `FeederSpec`, built by
+    :func:`~gridhvac_env.feeder_build.build_circuit` with `modified` (default True: the feeder
+    with its residential loads and PV, else the unmodified IEEE one, whose `step` takes arrays of
+    length 0) and `inverter_control` (default ``"none"``); a FeederCircuit carries both.
+    `max_control_iter` bounds OpenDSS control iterations per step (TIME mode needs 2
     when a tap moves), `max_iterations` the power-flow iterations per solution; exceeding either
     raises `FeederError` (default: `DEFAULT_MAX_CONTROL_ITER`, or `INVERTER_MAX_CONTROL_ITER`
     under an inverter control, which also bounds its reset). `regulator_delay_s` ``{bank:
@@ -167,19 +170,29 @@ class Feeder:
     (kW per PV system available from the sun; unity pf under ``"none"``).
     """
 
-    def __init__(self, feeder: str | FeederSpec = "ieee34", *, modified: bool = True,
+    def __init__(self, feeder: FeederCircuit | str | FeederSpec = "ieee34", *, modified: bool | None = None,
                  max_control_iter: int | None = None, max_iterations: int = DEFAULT_MAX_ITERATIONS,
-                 regulator_delay_s: Mapping[str, float] | None = None, inverter_control: str = "none"):
+                 regulator_delay_s: Mapping[str, float] | None = None, inverter_control: str | None = None):
+        if isinstance(feeder, FeederCircuit):
+            for what, given, built in (("modified", modified, feeder.modified),
+                                       ("inverter_control", inverter_control, feeder.inverter_control)):
+                if given is not None and given != built:
+                    raise ValueError(f"{what}={given!r} differs from the built circuit's {built!r}")
+            circuit = feeder
+        else:
+            circuit = build_circuit(feeder, modified=True if modified is None else modified,
+                                    inverter_control="none" if inverter_control is None else inverter_control)
+        modified, inverter_control = circuit.modified, circuit.inverter_control
         self.inverter_control: str = check_inverter_control(inverter_control)
         smart = inverter_control != "none"
         if max_control_iter is None:
             max_control_iter = INVERTER_MAX_CONTROL_ITER if smart else DEFAULT_MAX_CONTROL_ITER
         if max_control_iter < 1 or max_iterations < 1:
             raise ValueError("max_control_iter and max_iterations must be >= 1")
-        self.spec: FeederSpec = as_spec(feeder)
+        self.spec: FeederSpec = circuit.spec
         self.name, self.modified = self.spec.name, modified
-        self.tables: FeederTables = load_feeder_tables(self.spec)
-        net = read_network(self.spec)
+        self.tables: FeederTables = circuit.tables
+        net = circuit.network
         self.regulator_banks: tuple[str, ...] = tuple(self.spec.regulator_banks)
         self.regulator_delay_s: dict[str, float] = self._check_delays(regulator_delay_s, net)
         """First-tap delay of every regulator bank in effect (s)."""
@@ -188,7 +201,7 @@ class Feeder:
         self._dss = _DSS_PRIME.NewContext()
         self._dss.AllowForms = False
         self._dss.AllowChangeDir = False  # OpenDSS would move the process to its first cwd
-        self._commands = circuit_commands(self.spec, modified=modified, inverter_control=inverter_control)
+        self._commands = list(circuit.commands)
         self._dss.Text.Commands(self._commands)
         self._circuit = self._dss.ActiveCircuit
         self._solution = self._circuit.Solution

@@ -9,6 +9,9 @@ non-residential, PV systems as generators, or as PVSystems under an InvControl w
 ``inverter_control`` other than ``"none"`` is asked: :mod:`gridhvac_env.inverters`). Anything
 particular to one feeder comes from its `FeederSpec` (``spec.prepare_network``), never from
 here. Text commands are used only here, at construction; the per-step path (:mod:`gridhvac_env.feeder`) never sends text.
+
+:func:`build_circuit` is the factory of a feeder's built network (:class:`FeederCircuit`: spec,
+tables, network tables, OpenDSS commands), what a :class:`~gridhvac_env.feeder.Feeder` receives.
 """
 
 from __future__ import annotations
@@ -411,9 +414,35 @@ def _transformer_command(t: pd.Series) -> str:
             f"kvs=({t['kv_high']} {t['kv_low']}) kvas=({t['kva']} {t['kva']}) %rs=({t['r_pct']} {t['r_pct']})")
 
 
+@dataclass(frozen=True, eq=False)
+class FeederCircuit:
+    """A feeder's built network: what :class:`~gridhvac_env.feeder.Feeder` loads into OpenDSS."""
+
+    spec: FeederSpec
+    tables: FeederTables                   # residential loads and PV systems
+    network: FeederNetwork                 # the network tables (before the spec's prepare_network)
+    commands: tuple[str, ...]              # the OpenDSS commands that define the circuit
+    modified: bool                         # with the residential loads and PV (else the IEEE feeder)
+    inverter_control: str                  # gridhvac_env.inverters.INVERTER_CONTROLS
+
+
+def build_circuit(feeder: str | FeederSpec = "ieee34", *, modified: bool = True,
+                  inverter_control: str = "none") -> FeederCircuit:
+    """The :class:`FeederCircuit` of `feeder` (a name or a FeederSpec), its tables read once."""
+    check_inverter_control(inverter_control)
+    spec = as_spec(feeder)
+    tables, net = load_feeder_tables(spec), read_network(spec)
+    commands = circuit_commands(spec, modified=modified, inverter_control=inverter_control, network=net,
+                                tables=tables)
+    return FeederCircuit(spec=spec, tables=tables, network=net, commands=tuple(commands), modified=modified,
+                         inverter_control=inverter_control)
+
+
 def circuit_commands(feeder: str | FeederSpec = "ieee34", *, modified: bool = True,
-                     inverter_control: str = "none") -> list[str]:
-    """OpenDSS commands defining `feeder`: the unmodified feeder, or the modified one.
+                     inverter_control: str = "none", network: FeederNetwork | None = None,
+                     tables: FeederTables | None = None) -> list[str]:
+    """OpenDSS commands defining `feeder`: the unmodified feeder, or the modified one
+    (`network`, `tables`: the feeder's, already read; default: read here).
 
     Order: source, substation, line codes, lines, switches, transformers, capacitors,
     regulators, loads (and PV: generators under ``inverter_control="none"``, else PVSystems
@@ -421,7 +450,7 @@ def circuit_commands(feeder: str | FeederSpec = "ieee34", *, modified: bool = Tr
     """
     check_inverter_control(inverter_control)
     spec = as_spec(feeder)
-    net = read_network(spec)
+    net = read_network(spec) if network is None else network
     if spec.prepare_network is not None:
         net = spec.prepare_network(net)
     c = net.circuit
@@ -463,19 +492,19 @@ def circuit_commands(feeder: str | FeederSpec = "ieee34", *, modified: bool = Tr
         cmds.append(f"new regcontrol.{rg['regcontrol']} transformer={rg['regulator']} winding=2 "
                     f"vreg={rg['vreg_v']} band={rg['band_v']} ptratio={rg['pt_ratio']} ctprim={rg['ct_primary_a']} "
                     f"R={rg['r_v']} X={rg['x_v']} delay={rg['delay_s']} tapdelay={rg['tap_delay_s']}")
-    cmds += _load_commands(spec, net, modified, vmin, inverter_control)
+    cmds += _load_commands(spec, net, modified, vmin, inverter_control, tables)
     bases = ", ".join(str(v) for v in c["solution"]["voltage_bases_kv"])
     cmds += [f"set voltagebases=[{bases}]", "calcvoltagebases"]
     return cmds
 
 
 def _load_commands(spec: FeederSpec, net: FeederNetwork, modified: bool, vmin: float,
-                   inverter_control: str = "none") -> list[str]:
+                   inverter_control: str = "none", tables: FeederTables | None = None) -> list[str]:
     ieee = net.loads.set_index("load")
     if not modified:
         return [_load_command(n, r, float(r["kw"]), float(r["kvar"]), int(r["model"]), vmin, DEFAULT_DAILY_SHAPE)
                 for n, r in ieee.iterrows()]
-    tables = load_feeder_tables(spec)
+    tables = load_feeder_tables(spec) if tables is None else tables
     replaced = dict(zip(tables.ieee_load, range(len(tables.load_names))))
     missing = sorted(set(replaced) - set(ieee.index))
     if missing:

@@ -13,6 +13,9 @@
   oracle view and the DPC closed loop check for.
 * :class:`DaySource`: weather, PV and base load of a day, as a :class:`DayData`
   (:class:`gridhvac_env.daysource.TableDaySource`).
+* :class:`FeederBackend`: the solved feeder one core steps, whatever computes it (OpenDSS:
+  :class:`gridhvac_env.feeder.Feeder`, arrays ``(n,)``; torch:
+  :class:`gridhvac_env.torchfeeder.BatchedFeeder`, tensors ``(B, n)``).
 
 Also here: :class:`HomeInfo`, the public nameplate of a home (agents and envs both use it, so it
 lives below both). This module imports only numpy and the standard library at run time.
@@ -99,6 +102,56 @@ class FeederSpec:
         """Whether node ``"<bus>.<phase>"`` (or a bus name) is one a customer sees."""
         bus = node.split(".")[0].lower()
         return bus not in self.source_held_buses and bus not in self.no_customer_buses
+
+
+# --- FeederBackend -------------------------------------------------------------------------------
+
+@runtime_checkable
+class FeederBackend(Protocol):
+    """A feeder a core steps one minute at a time, built from its network by the composition
+    root (arrays of the backend's library: numpy ``(n,)`` for one feeder, torch ``(B, n)`` for B).
+
+    Inputs in the orders of the feeder's ``FeederTables``: kW per residential load
+    (``load_names``) and kW per PV system (``pv_names``). A failed solve raises the backend's
+    error and leaves the feeder as before the step.
+    """
+
+    @property
+    def minute(self) -> int:
+        """Minute of day of the next step."""
+        ...
+
+    def reset(self, residential_kw: Any = None, pv_kw: Any = None, *, start_minute: int = 0) -> None:
+        """Back to `start_minute`: the regulators settle on these injections (kW)."""
+        ...
+
+    def step(self, residential_kw: Any, pv_kw: Any) -> None:
+        """Solve the next minute with these injections (kW)."""
+        ...
+
+    def voltages_pu(self) -> Any:
+        """Every node's voltage magnitude after the last solve, p.u."""
+        ...
+
+    def load_voltages_pu(self) -> Any:
+        """Each residential load's voltage (mean over its nodes), p.u."""
+        ...
+
+    def tap_positions(self) -> Any:
+        """Regulator tap positions (int, -16..16)."""
+        ...
+
+    def capacitor_states(self) -> Any:
+        """Capacitors in service (0/1)."""
+        ...
+
+    def substation_power(self) -> Any:
+        """Power drawn at the substation, (kW, kvar)."""
+        ...
+
+    def losses_kw(self) -> Any:
+        """Active losses of the feeder, kW."""
+        ...
 
 
 # --- DaySource -----------------------------------------------------------------------------------

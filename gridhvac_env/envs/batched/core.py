@@ -116,7 +116,7 @@ class BatchedRecord:
 class BatchedCoSimulation:
     """B sub-environments of one scenario row stepped together (see the module docstring).
 
-    Parts (built by :func:`compose_batched`): `feeder` (a BatchedFeeder of B feeders),
+    Parts (built by :func:`gridhvac_env.compose.compose_batched`): `feeder` (a BatchedFeeder of B feeders),
     `reference` (the OpenDSS Feeder of the row, for names and metadata only: never stepped),
     `populations` (B, one per sub-env; the same object where sub-envs share a home seed),
     `homes` and `days` (an EtpHomes and a DaySource per distinct population, keyed by
@@ -424,47 +424,10 @@ class SubEnvView:
         self.record = out
 
 
-_NETWORKS: dict[str, Any] = {}
-"""``extract_network`` per feeder name, read once per process (the network is immutable; the
-regulator delays are applied by the BatchedFeeder)."""
+def compose_batched(configs: Sequence[EnvConfig], **kwargs: Any) -> BatchedCoSimulation:
+    """The batched core of `configs`, from the composition root
+    (:func:`gridhvac_env.compose.compose_batched`, same keywords): the name an agent's trainer
+    imports, since agents do not import the composition root."""
+    from gridhvac_env.compose import compose_batched as compose
 
-
-def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype = torch.float32,
-                    device: torch.device | str = "cpu", record: bool = True, compile: bool = False,
-                    network=None) -> BatchedCoSimulation:
-    """The parts of B sub-envs (one scenario row; `configs` differ only in day and home seed)
-    and their :class:`BatchedCoSimulation`. The feeder is the row's, read from OpenDSS once
-    into a :class:`~gridhvac_env.torchfeeder.BatchedFeeder` of B feeders (`network`: a
-    prebuilt ``extract_network`` result of it, to share one)."""
-    from gridhvac_env.compose import make_day_source, make_home_model, make_population_of
-    from gridhvac_env.feeders import feeder_spec
-    from gridhvac_env.torchfeeder import extract_network
-
-    c0 = configs[0]
-    modes = sorted({c.inverter_control_name for c in configs} - {"none"})
-    if modes:
-        raise ValueError(f"the torch feeder models PV inverters at unity power factor only: "
-                         f"inverter_control {modes[0]!r} needs the OpenDSS env (a GridHVAC-*-VoltVar id)")
-    delays = c0.data_options().regulator_delay_s
-    delays = None if delays is None else dict(delays)
-    reference = Feeder(feeder_spec(c0.scenario_row.feeder), regulator_delay_s=delays)
-    if network is None:
-        if reference.name not in _NETWORKS:
-            _NETWORKS[reference.name] = extract_network(reference)
-        network = _NETWORKS[reference.name]
-    net = network
-    feeder = BatchedFeeder(network=net, batch_size=len(configs), dtype=dtype, device=device, compile=compile,
-                           regulator_delay_s=delays)
-    pops: dict[Any, HomePopulation] = {}
-    per_env = []
-    for config in configs:
-        seed = config.scenario_row.home_seed if config.home_seed is None else config.home_seed
-        if seed not in pops:
-            pops[seed] = make_population_of(config, reference)
-        per_env.append(pops[seed])
-    homes, days = {}, {}
-    for seed, pop in pops.items():
-        config = next(c for c, p in zip(configs, per_env) if p is pop)
-        homes[id(pop)] = make_home_model(config.home_model_name, pop)
-        days[id(pop)] = make_day_source(config, reference, pop)
-    return BatchedCoSimulation(feeder, reference, per_env, homes, days, configs, record=record)
+    return compose(configs, **kwargs)

@@ -28,10 +28,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from gridhvac_env.compose import compose_batched
 from gridhvac_env.days import parse_day
 from gridhvac_env.envs import episode
 from gridhvac_env.envs._base import EpisodeOverError, check_binary_values
-from gridhvac_env.envs.batched.core import BatchedCoSimulation, compose_batched
+from gridhvac_env.envs.batched.core import BatchedCoSimulation
 from gridhvac_env.observation import OBS_DIM
 from gridhvac_env.scenarios import TORCH_FEEDERS, EnvConfig, check_reset_options
 from gridhvac_env.types import HomeInfo
@@ -128,9 +129,7 @@ def check_memory(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] | No
     sub-envs exceeds :func:`available_memory_bytes`; returns the estimate (bytes). Reads the
     feeder once (sub-env 0's config; nodes, regulators, homes of the layout); the day-table
     count is its upper bound, min(B, distinct home seeds x days a reset may draw)."""
-    from gridhvac_env.compose import make_population_of
-    from gridhvac_env.feeder import Feeder
-    from gridhvac_env.feeders import feeder_spec
+    from gridhvac_env.compose import make_feeder, make_population_of
 
     first = dict(kwargs)
     if days is not None and len(days):
@@ -157,7 +156,7 @@ def check_memory(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] | No
             except ValueError as exc:
                 raise ValueError(f"sub-env {i} of {num_envs}: {exc}") from None
         n_days = len(drawn)
-    feeder = Feeder(feeder_spec(c0.scenario_row.feeder))
+    feeder = make_feeder(c0, inverter_control="none")
     try:
         n_homes = make_population_of(c0, feeder).n
         n_nodes, n_regs = len(feeder.node_names), len(feeder.regulator_names)
