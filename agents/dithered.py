@@ -9,29 +9,23 @@ compressor lockout lets it through. No PV or grid input: it is the simplest
 desynchronized thermostat, the reference a grid-helping controller must beat.
 
 Randomness is per home: ``reset(seed)`` gives home ``h`` its own stream, seeded by
-``(seed, crc32(agent id))``, so a home's delays do not depend on which other homes the agent
+``(seed, crc32(agent id))`` (:func:`gridhvac_env.seeding.home_stream_seed`), so a home's delays do not depend on which other homes the agent
 controls, and the same seed gives the same actions bit for bit.
 """
 
 from __future__ import annotations
-
-import zlib
 
 import numpy as np
 
 from gridhvac_env.agents.base import BatchAgent, HomeInfo
 from gridhvac_env.agents.deadband import DeadbandAgent
 from gridhvac_env.observation import AC_ON
+from gridhvac_env.seeding import home_stream_seed
 
 DEFAULT_MAX_DELAY_MIN = 3
 """Longest delay of a switch (minutes); the delay is uniform on 0..max inclusive."""
 DRAW_BLOCK = 128
 """Delays drawn per home at a time (a day has about 40 switches per home)."""
-
-
-def home_stream_seed(seed: int, agent_id: str) -> list[int]:
-    """Entropy of one home's random stream: the episode seed and a stable hash of its id."""
-    return [int(seed), zlib.crc32(agent_id.encode("utf-8"))]
 
 
 class DitheredAgent(BatchAgent):

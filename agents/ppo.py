@@ -238,7 +238,7 @@ class PPOAgent(BatchAgent):
 
     def reset(self, seed: int | None = None) -> None:
         """New episode: reseed every home's stream (None -> 0); greedy agents ignore it."""
-        from gridhvac_env.agents.dithered import home_stream_seed
+        from gridhvac_env.seeding import home_stream_seed
 
         seed = 0 if seed is None else int(seed)
         self._rngs = [np.random.default_rng(home_stream_seed(seed, a)) for a in self.agent_ids] \

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
+from gridhvac_env.seeding import Stream, stream_rng
 
 M2_TO_FT2 = 10.7639
 # Hourly fractions of daily use, hours 0..23 (ANSI/RESNET/ICC 301-2022 Addendum C, Table C.3).
@@ -87,7 +88,7 @@ def daily_baseload(
     n = len(area_ft2)
     if double.shape != (n,):
         raise ValueError("floor_area_m2 and double_wide must have the same shape (n,)")
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 2]))
+    rng = stream_rng(seed, Stream.BASELOAD)
     bedrooms = np.where(double, 3, 2)
     occupants = np.where(double, 3, 2)
     usage = np.exp(USAGE_SPREAD_SD * rng.standard_normal(n))

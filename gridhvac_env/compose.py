@@ -64,8 +64,7 @@ def make_feeder(config: EnvConfig, *, inverter_control: str | None = None) -> Fe
 def make_population_of(config: EnvConfig, feeder: Feeder) -> HomePopulation:
     """The homes of `config`'s layout and home seed on `feeder`'s residential loads."""
     t = feeder.tables
-    home_seed = config.scenario_row.home_seed if config.home_seed is None else config.home_seed
-    population = make_population(config.layout, t.load_names, t.n_models, t.scaling, home_seed)
+    population = make_population(config.layout, t.load_names, t.n_models, t.scaling, config.home_seed_used)
     if config.load_sizing == "table_iv":   # each load's homes re-weighted (factor per load)
         factors = load_sizing_factors(feeder.name, config.layout, t.load_names)
         population = replace(population, weight=population.weight * factors[population.load_index])
@@ -80,7 +79,7 @@ def make_home_model(name: str, population: HomePopulation) -> HomeModel:
 def make_day_source(config: EnvConfig, feeder: Feeder, population: HomePopulation) -> DaySource:
     """The row's day source for `population` on `feeder`, with the row's PV timing and seeds."""
     row, options = config.scenario_row, config.data_options()
-    home_seed = row.home_seed if config.home_seed is None else config.home_seed
+    home_seed = config.home_seed_used
     t = feeder.tables
     kwargs: dict[str, Any] = {"weather_seed": row.weather_seed, "home_seed": home_seed,
                               "pv_timing": options.pv_timing, "pv_resolution": options.pv_resolution}
@@ -150,7 +149,7 @@ def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype | None =
     pops: dict[Any, HomePopulation] = {}
     per_env = []
     for config in configs:
-        seed = config.scenario_row.home_seed if config.home_seed is None else config.home_seed
+        seed = config.home_seed_used
         if seed not in pops:
             pops[seed] = make_population_of(config, reference)
         per_env.append(pops[seed])

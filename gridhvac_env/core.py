@@ -105,7 +105,7 @@ class CoSimulation:
         self._noisy_params = check_forecast(config.forecast)
         self.layout: str = config.layout
         self.start_minute, self.episode_minutes = config.start_minute, config.episode_minutes
-        self.home_seed = self.scenario.home_seed if config.home_seed is None else config.home_seed
+        self.home_seed = config.home_seed_used
         self.reward_fn: RewardFn = resolve_reward(config.reward)
         form = REWARD_FORMS.get(self.reward_fn)
         self._reward_form = None if form is None else FormReward(form, len(population.names))

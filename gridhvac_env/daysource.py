@@ -28,13 +28,12 @@ from gridhvac_env.forecast import NoisyForecast
 from gridhvac_env.homes import HomePopulation, is_double_wide
 from gridhvac_env.metrics import pv_by_load
 from gridhvac_env.pv import pv_ac_per_kw, pv_signal, pv_systems_kw, spread_rooftops
+from gridhvac_env.seeding import Stream, stream_rng
 from gridhvac_env.types import DayData
 from gridhvac_env.weather import DayWeather, block_mean_weather, day_weather
 
 H = HORIZON_STEPS
 T_DAY = STEPS_PER_DAY
-PV_SPREAD_SEED_KEY: int = 0x5EED5
-"""Second entropy word (after the home seed) of the per-home rooftop offsets."""
 DAY_CACHE_MAX_BYTES = 256 * 2**20
 """Memory bound of the per-process day cache (oldest days are dropped first)."""
 
@@ -58,7 +57,7 @@ def day_seed(home_seed: int, day: str) -> int:
 def home_pv_offsets(home_seed: int, n_homes: int, max_min: int) -> np.ndarray:
     """(n_homes,) int rooftop offsets of ``pv_timing="spread"``: uniform on 0..`max_min`
     minutes, drawn once from the home seed."""
-    rng = np.random.default_rng([int(home_seed), PV_SPREAD_SEED_KEY])
+    rng = stream_rng(home_seed, Stream.PV_SPREAD)
     return rng.integers(0, int(max_min) + 1, size=n_homes)
 
 

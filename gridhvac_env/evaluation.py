@@ -123,13 +123,15 @@ def _reraise(exc: BaseException, where: dict[str, Any], what: str, blame_agent: 
 # -- one episode --------------------------------------------------------------------------------
 
 def run_episode(env: Any, agent: Any, *, seed: int | None = 0, options: dict[str, Any] | None = None,
-                progress: bool = True, desc: str = "episode",
-                agent_name: str | None = None) -> tuple[dict[str, Any], float]:
+                progress: bool = True, desc: str = "episode", agent_name: str | None = None,
+                agent_seed: int | None = None) -> tuple[dict[str, Any], float]:
     """Run one whole episode of a GridHVAC Gymnasium env under `agent`; returns (its metrics,
-    its return: Σ over minutes of the env's mean reward over homes).
+    its return: Σ over minutes of the env's mean reward over homes). The one episode loop:
+    the CLI, the leaderboard, the benches and the scripts call it.
 
     `agent` is a :class:`~gridhvac_env.agents.base.BatchAgent` (``act_array``) or any
-    dict-form :class:`~gridhvac_env.agents.base.Agent`. Errors: module docstring.
+    dict-form :class:`~gridhvac_env.agents.base.Agent`; it is reset with `agent_seed` (None:
+    `seed`), the env with `seed`. Errors: module docstring.
     """
     from tqdm.auto import tqdm
 
@@ -144,7 +146,7 @@ def run_episode(env: Any, agent: Any, *, seed: int | None = 0, options: dict[str
         agent, tuple(base.possible_agents))
     if hasattr(agent, "reset"):
         try:
-            agent.reset(seed=seed)
+            agent.reset(seed=seed if agent_seed is None else agent_seed)
         except Exception as exc:  # noqa: BLE001 - re-raised with where it happened
             _reraise(exc, where, "agent reset failed", blame_agent=True)
     obs, _ = env.reset(seed=seed, options=options)

@@ -34,6 +34,7 @@ import pandas as pd
 
 from gridhvac_env.constants import LAYOUTS, STEP_MINUTES
 from gridhvac_env.paths import package_data_dir
+from gridhvac_env.seeding import Stream, stream_rng
 from gridhvac_env.types import DayData, HomeState
 
 ARCHETYPES_FILE = "manufactured_home_archetypes.csv"
@@ -429,7 +430,7 @@ def make_population(
 def initial_state(population: HomePopulation, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Start of day: (t_air_c, t_mass_c, ac_on) with air uniform in the comfort band, mass
     equal to air and the AC off (seeded)."""
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+    rng = stream_rng(seed, Stream.INITIAL_STATE)
     t_air = rng.uniform(population.comfort_low_c, population.comfort_high_c)
     return t_air, t_air.copy(), np.zeros(population.n, dtype=bool)
 

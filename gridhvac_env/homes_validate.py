@@ -35,6 +35,7 @@ from tqdm.auto import tqdm
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, HOME_FIT_DAYS as FIT_DAYS, HOME_TEST_DAYS as TEST_DAYS, parse_day  # noqa: F401
 from gridhvac_env.homes import HomeParams, HomeThermalModel, archetype_params, capacity_multiplier, eir_multiplier, load_archetypes
+from gridhvac_env.seeding import Stream, stream_rng
 from gridhvac_env.thermostat import CompressorLockout, deadband_request, random_setpoint_schedule
 
 FIT_FIELDS: tuple[str, ...] = ("ua_w_k", "air_capacitance_j_k", "mass_capacitance_j_k",
@@ -144,7 +145,7 @@ class HomeDays:
 def schedule_bounds(seed: int, home: int, day: str, n_minutes: int = STEPS_PER_DAY) -> tuple[np.ndarray, np.ndarray]:
     """(low_c, high_c) (n_minutes,) of the random schedule of `home` on `day` (seeded)."""
     month, dom = parse_day(day)
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(home), month, dom, 7]))
+    rng = stream_rng(seed, home, month, dom, Stream.SCHEDULE)
     sp, db = random_setpoint_schedule(1, n_minutes, rng)
     return sp[:, 0] - db[:, 0] / 2.0, sp[:, 0] + db[:, 0] / 2.0
 

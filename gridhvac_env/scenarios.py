@@ -66,6 +66,8 @@ LOAD_SIZINGS: tuple[str, ...] = ("instances", "table_iv")
 """``load_sizing``: instances × Table IV scaling (default), or re-weighted to Table IV's peaks."""
 PV_TIMINGS: tuple[str, ...] = ("paper", "spread")
 """``pv_timing``: per-PV-system offsets of the scenario row, or per-home rooftop offsets."""
+DEFAULT_HOME_SEED: int = 0
+"""Seed of a scenario row's home population unless the row names another."""
 DEFAULT_PV_SPREAD_MAX_MIN: int = 6
 """Largest rooftop offset under ``pv_timing="spread"`` unless ``pv_spread_max_min`` says."""
 MAX_PV_SPREAD_MIN: int = 60
@@ -107,7 +109,7 @@ class Scenario:
     """Under ``pv_timing="paper"``: the k-th PV system (k = 0, 1, ... in the feeder's table
     order) of a load that carries several sees the irradiance k × this many minutes late
     (``nosync``: 3, so 0 / 3 / 6 minutes); 0: every system the same minute."""
-    home_seed: int = 0
+    home_seed: int = DEFAULT_HOME_SEED
     """Seed of the home population (archetypes, setpoints, parameters)."""
     weather_seed: int = 0
     """Seed of the generated 1-minute cloud irradiance (same for every controller)."""
@@ -505,6 +507,11 @@ class EnvConfig:
         return SCENARIOS[self.scenario]
 
     @property
+    def home_seed_used(self) -> int:
+        """The seed of the home population (the kwarg, else the scenario's)."""
+        return self.scenario_row.home_seed if self.home_seed is None else self.home_seed
+
+    @property
     def inverter_control_name(self) -> str:
         """The PV inverters' control of this configuration (the kwarg, else the scenario's)."""
         return self.inverter_control or self.scenario_row.inverter_control
@@ -570,3 +577,25 @@ def load_sizing_factors(feeder: str, layout: str, load_names: Sequence[str]) -> 
     if missing:
         raise ValueError(f"{path}: no {layout!r} factor for loads {missing}")
     return np.array([factors[name] for name in load_names])
+
+
+def per_env_kwargs(num_envs: int, kwargs: Mapping[str, Any], days: Sequence[Any] | None = None,
+                   home_seeds: Sequence[int | None] | None = None, *, unit: str = "env") -> list[dict[str, Any]]:
+    """The kwargs of each of `num_envs` envs: `kwargs` for all, plus ``day=days[i]`` and
+    ``home_seed=home_seeds[i]`` where given (one per env). ValueError for a bad count, a list
+    of the wrong length, or a name given both for all and per env (`unit`: "env" or
+    "sub-env", in the messages). The kwargs are not validated here."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    out = [dict(kwargs) for _ in range(int(num_envs))]
+    for name, values in (("day", days), ("home_seed", home_seeds)):
+        if values is None:
+            continue
+        if isinstance(values, str) or not isinstance(values, Sequence) or len(values) != num_envs:
+            raise ValueError(f"{name}s must be a list of one {name} per {unit} ({num_envs}), got {values!r}")
+        if name in kwargs:
+            raise ValueError(f"give {name} either for all {unit}s ({name}=...) or per {unit} ({name}s=[...]), "
+                             "not both")
+        for kw, value in zip(out, values):
+            kw[name] = value
+    return out

@@ -41,13 +41,10 @@ def deadband_peaks(layout: str, scenario: str = "nosync") -> tuple[np.ndarray, n
     """(peak kW (n_loads,), minute of each peak, load names, Table IV max kW) of one layout."""
     from gridhvac_env.agents.deadband import DeadbandAgent
     from gridhvac_env.envs.gym import GridHVACEnv
+    from gridhvac_env.evaluation import run_episode
 
     env = GridHVACEnv(scenario=scenario, layout=layout, day=DESIGN_DAY, load_sizing="instances")
-    agent = DeadbandAgent(env.agent_metadata())
-    obs, _ = env.reset(seed=RESET_SEED)
-    done = False
-    while not done:
-        obs, _, _, done, _ = env.step(agent.act_array(obs))
+    run_episode(env, DeadbandAgent(env.agent_metadata()), seed=RESET_SEED, progress=False)
     core = env.core
     res = core.record.residential_kw[:core.steps_done]                    # (T, n_loads)
     return (res.max(axis=0), core.record.minute[res.argmax(axis=0)], core.tables.load_names,

@@ -35,15 +35,11 @@ def run_day(kwargs: dict, day: str, seed: int = 0) -> dict:
 
     import gridhvac_env  # noqa: F401
     from gridhvac_env.agents.deadband import DeadbandAgent
+    from gridhvac_env.evaluation import run_episode
     from gridhvac_env.scenarios import env_id
 
     env = gym.make(env_id("nosync", "paper"), day=day, **kwargs)
-    agent = DeadbandAgent(env.unwrapped.agent_metadata())
-    obs, _ = env.reset(seed=seed)
-    done = False
-    while not done:
-        obs, _, _, done, info = env.step(agent.act_array(obs))
-    m = info["metrics"]
+    m, _ = run_episode(env, DeadbandAgent(env.unwrapped.agent_metadata()), seed=seed, progress=False)
     return {"taps": m["tap_changes_total"], "vfi": m["vfi_mean"],
             "events": m["violations"]["count"], "minutes": m["violations"]["minutes"]}
 

@@ -29,6 +29,7 @@ from gridhvac_env.days import TRAINING_DAYS, check_training_days
 from gridhvac_env.homes import N_ARCHETYPES, HomePopulation, archetype_params
 from gridhvac_env.homes_day import simulate_homes_day
 from gridhvac_env.pv import pv_ac_per_kw, pv_signal
+from gridhvac_env.seeding import Stream, stream_seed
 from gridhvac_env.thermostat import random_setpoint_schedule
 from gridhvac_env.weather import day_weather
 
@@ -49,7 +50,7 @@ def check_archetypes(archetypes: list[int] | tuple[int, ...] | np.ndarray) -> np
 
 
 def _seed(seed: int, *keys: int) -> int:
-    return int(np.random.SeedSequence([int(seed), 4, *keys]).generate_state(1)[0])
+    return stream_seed(seed, Stream.DPC_DATA, *keys)
 
 
 def day_exogenous(day: str, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, object]:

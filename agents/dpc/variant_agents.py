@@ -16,14 +16,14 @@ import numpy as np
 
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
+from gridhvac_env.seeding import HomeStream, home_stream_seed
 
 from gridhvac_env.agents.base import HomeInfo
-from gridhvac_env.agents.dithered import home_stream_seed
 from gridhvac_env.agents.dpc.agent import DPCAgent, _sigmoid
 from gridhvac_env.agents.dpc.variants import PHASE_MAX_MIN
 
 H = HORIZON_STEPS
-PHASE_TAG, STOCHASTIC_TAG = 1, 2
+PHASE_TAG, STOCHASTIC_TAG = HomeStream.VARIANT_PHASE, HomeStream.VARIANT_STOCHASTIC
 """Third entropy word of the per-home streams (keeps them apart from other agents' streams)."""
 
 

@@ -24,7 +24,7 @@ from typing import Any
 import gymnasium
 from gymnasium.vector.async_vector_env import AsyncState
 
-from gridhvac_env.scenarios import DEFAULT_ENV_ID, EnvConfig, get_variant
+from gridhvac_env.scenarios import DEFAULT_ENV_ID, EnvConfig, get_variant, per_env_kwargs
 
 VECTORIZATION_MODES: tuple[str, ...] = ("async", "sync")
 """``async``: one worker process per env (Gymnasium's AsyncVectorEnv); ``sync``: in turn, here."""
@@ -132,18 +132,7 @@ def env_kwargs(env_id: str = DEFAULT_ENV_ID, num_envs: int = 2, *, days: Sequenc
     ``home_seed=home_seeds[i]`` where given. Every env's kwargs are validated here (ValueError
     naming the env index), before any worker starts."""
     variant = get_variant(env_id)
-    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-    out = [dict(kwargs) for _ in range(num_envs)]
-    for name, values in (("day", days), ("home_seed", home_seeds)):
-        if values is None:
-            continue
-        if isinstance(values, str) or not isinstance(values, Sequence) or len(values) != num_envs:
-            raise ValueError(f"{name}s must be a list of one {name} per env ({num_envs}), got {values!r}")
-        if name in kwargs:
-            raise ValueError(f"give {name} either for all envs ({name}=...) or per env ({name}s=[...]), not both")
-        for kw, value in zip(out, values):
-            kw[name] = value
+    out = per_env_kwargs(num_envs, kwargs, days, home_seeds)
     for i, kw in enumerate(out):
         try:
             EnvConfig.from_kwargs({"scenario": variant.scenario, "layout": variant.layout, **kw})

@@ -45,6 +45,7 @@ import numpy as np
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.ochre._compat import fix_event_times, require_ochre
 from gridhvac_env.ochre.weather import day_start, mains_and_ground_c, weather_metadata, write_weather_file
+from gridhvac_env.seeding import Stream, stream_seed
 from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 from gridhvac_env.weather import DayWeather, day_weather
 
@@ -180,7 +181,7 @@ class OchreHomes:
                 duration=dt.timedelta(days=1), hpxml_file=os.path.join(inputs, home.hpxml_file),
                 hpxml_schedule_file=os.path.join(inputs, home.schedule_file),
                 weather_file=str(weather_file), weather_metadata=weather_metadata(),
-                seed=int(np.random.SeedSequence([seed, index, 12]).generate_state(1)[0]),
+                seed=stream_seed(seed, index, Stream.OCHRE),
                 verbosity=0, save_results=False, **{"Mains Temperature (C)": mains_c,
                                                     "Ground Temperature (C)": ground_c})
         np.random.set_state(global_rng)

@@ -60,6 +60,7 @@ def record_opendss_day(env_id: str | None = None, *, seed: int = 0, episode_minu
     from gridhvac_env import scenarios
     from gridhvac_env.agents.deadband import DeadbandAgent
     from gridhvac_env.envs.episode import columns
+    from gridhvac_env.evaluation import run_episode
 
     env_id = env_id or scenarios.DEFAULT_ENV_ID
     kwargs = dict(env_kwargs)
@@ -68,11 +69,7 @@ def record_opendss_day(env_id: str | None = None, *, seed: int = 0, episode_minu
     env = gym.make(env_id, **kwargs)
     try:
         base = env.unwrapped
-        agent = DeadbandAgent(base.agent_metadata())
-        obs, _ = env.reset(seed=seed)
-        truncated = terminated = False
-        while not (truncated or terminated):
-            obs, _, terminated, truncated, _ = env.step(agent.act_array(obs))
+        run_episode(env, DeadbandAgent(base.agent_metadata()), seed=seed, progress=False)
         ts = base.timeseries()
     finally:
         env.close()

@@ -150,16 +150,13 @@ def run_cell(spec: str, scenario: str, layout: str, day: str, home_seed: int,
     import gymnasium as gym
 
     import gridhvac_env  # noqa: F401 - registers the ids
+    from gridhvac_env.evaluation import run_episode
 
     env = gym.make(env_id_for(scenario, layout), day=day, home_seed=home_seed)
     try:
         t0 = time.perf_counter()
-        agent = build_agent(spec, env)
-        agent.reset(seed=agent_seed)
-        obs, _ = env.reset(seed=RESET_SEED)
-        truncated = False
-        while not truncated:
-            obs, _, _, truncated, _ = env.step(np.asarray(agent.act_array(obs)))
+        run_episode(env, build_agent(spec, env), seed=RESET_SEED, agent_seed=agent_seed, progress=False,
+                    agent_name=spec)
         wall = time.perf_counter() - t0
         m = env.unwrapped.metrics()
         core = env.unwrapped.core

@@ -34,7 +34,7 @@ from gridhvac_env.envs import episode
 from gridhvac_env.envs._base import EpisodeOverError, check_binary_values
 from gridhvac_env.envs.batched.core import BatchedCoSimulation
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.scenarios import TORCH_FEEDERS, EnvConfig, check_reset_options
+from gridhvac_env.scenarios import TORCH_FEEDERS, EnvConfig, check_reset_options, per_env_kwargs
 from gridhvac_env.types import HomeInfo
 
 DTYPES: dict[str, torch.dtype] = {"float32": torch.float32, "float64": torch.float64}
@@ -202,18 +202,7 @@ def batched_configs(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] |
     """One validated EnvConfig per sub-env: `kwargs` for all, ``day=days[i]`` /
     ``home_seed=home_seeds[i]`` where given. ValueError (naming the sub-env) for a bad value, an
     option the batched env does not support, or a feeder the torch feeder does not model."""
-    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-    per_env = [dict(kwargs) for _ in range(int(num_envs))]
-    for name, values in (("day", days), ("home_seed", home_seeds)):
-        if values is None:
-            continue
-        if isinstance(values, str) or not isinstance(values, Sequence) or len(values) != num_envs:
-            raise ValueError(f"{name}s must be a list of one {name} per sub-env ({num_envs}), got {values!r}")
-        if name in kwargs:
-            raise ValueError(f"give {name} either for all sub-envs ({name}=...) or per sub-env ({name}s=[...]), not both")
-        for kw, value in zip(per_env, values):
-            kw[name] = value
+    per_env = per_env_kwargs(num_envs, kwargs, days, home_seeds, unit="sub-env")
     configs = []
     for i, kw in enumerate(per_env):
         try:
