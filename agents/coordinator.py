@@ -52,7 +52,7 @@ MIN_RATE_C_PER_MIN = 1e-4
 def feeder_pv_kw(feeder: str | FeederSpec) -> dict[str, float]:
     """PV nameplate (kW, all PV systems of the load) of every residential load of `feeder`
     (a shipped feeder's name or its FeederSpec)."""
-    from gridhvac_env.feeder_build import load_feeder_tables
+    from gridhvac_env.grid.build import load_feeder_tables
 
     t = load_feeder_tables(feeder)
     kw = np.bincount(t.pv_load_index, weights=t.pv_kw_rated, minlength=len(t.load_names))
@@ -63,7 +63,7 @@ def feeder_of_loads(loads: Sequence[str]) -> str | None:
     """The shipped feeder whose residential-load table holds every load of `loads` (else the
     one holding most of them; None if none holds any). ValueError if several hold them all
     (then give ``pv_kw_by_load`` explicitly)."""
-    from gridhvac_env.feeder_build import load_feeder_tables
+    from gridhvac_env.grid.build import load_feeder_tables
     from gridhvac_env.paths import feeder_names
 
     wanted = set(loads)

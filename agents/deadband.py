@@ -2,7 +2,7 @@
 
 It decodes the indoor temperature, the current comfort bounds and the AC state from the
 observation vector (:mod:`gridhvac_env.observation`) and applies the same rule as every
-home's own thermostat, :func:`gridhvac_env.thermostat.deadband_request`: cool when the air
+home's own thermostat, :func:`gridhvac_env.homes.thermostat.deadband_request`: cool when the air
 reaches the upper bound, stop at the lower bound, otherwise keep the current state. The
 compressor lockout is enforced by the environment, not here.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from gridhvac_env.agents.base import BatchAgent, thermostat_view
-from gridhvac_env.thermostat import deadband_request
+from gridhvac_env.homes.thermostat import deadband_request
 
 
 class DeadbandAgent(BatchAgent):

@@ -359,7 +359,7 @@ def train_from_args(args: argparse.Namespace) -> int:
 
     from gridhvac_env._version import __version__
     from gridhvac_env.envs.parallel import GridHVACParallelEnv
-    from gridhvac_env.outputs import to_jsonable
+    from gridhvac_env.evaluation.outputs import to_jsonable
 
     if args.timesteps <= 0:
         raise ValueError(f"--timesteps must be > 0, got {args.timesteps}")

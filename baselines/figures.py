@@ -1,6 +1,6 @@
 """The paper's comparison figures (Figs. 9-14 style), base case vs each agent, as PNG.
 
-Bar charts and the load panel (the feeder's panel load) reuse :mod:`gridhvac_env.plots`; the voltage envelopes and the
+Bar charts and the load panel (the feeder's panel load) reuse :mod:`gridhvac_env.evaluation.plots`; the voltage envelopes and the
 feeder's residential net load are drawn here. Inputs: the time series and metrics of the
 first evaluation day of every (scenario, agent).
 """
@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from gridhvac_env import plots
+from gridhvac_env.evaluation import plots
 from gridhvac_env.constants import ANSI_HIGH_PU, ANSI_LOW_PU
 from gridhvac_env.envs.episode import columns
 

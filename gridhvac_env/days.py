@@ -1,7 +1,7 @@
 """The one place for day lists: DPC training days, held-out evaluation days, the default day.
 
 A day is named ``"MM-DD"`` (a July or August day of the NREL TMY3 year for Golden, CO; see
-:mod:`gridhvac_env.weather`). Training commands must call :func:`check_training_days` so that
+:mod:`gridhvac_env.exogenous.weather`). Training commands must call :func:`check_training_days` so that
 no evaluation day ever leaks into training.
 
 How the lists were chosen (once, from ``gridhvac_env/data/tmy3_golden_summer.csv``):

@@ -1,7 +1,7 @@
 """The scenario table, the environments' keyword arguments and the registered ids, as data.
 
 A *scenario* (a row of :data:`SCENARIOS`) names the parts of the co-simulation (the feeder,
-the home model, the day source: :func:`gridhvac_env.compose.compose` builds them), how the
+the home model, the day source: :func:`gridhvac_env.sim.compose.compose` builds them), how the
 rooftop PV sees the sun and the seeds: ``nosync`` (the paper's IV-C.2: the PV models of a
 load that carries several, on IEEE 34 the three of each of its two largest PV loads, see the
 irradiance shifted by 0, 3 and 6 minutes), ``sync`` (IV-C.3: no shift anywhere, the worst
@@ -9,7 +9,7 @@ case) and ``spread`` (every home's rooftop sees its load's irradiance shifted by
 offset, drawn once from 0..``pv_spread_max_min`` minutes: a cloud front crossing a
 neighbourhood); ``ieee123_nosync`` / ``ieee123_sync`` are the first two on the IEEE 123
 feeder. The ``*_voltvar`` rows are those four scenarios with the PV inverters on IEEE 1547-2018
-Category B volt-var (``inverter_control``, :mod:`gridhvac_env.inverters`; every other row:
+Category B volt-var (``inverter_control``, :mod:`gridhvac_env.grid.inverters`; every other row:
 ``none``, unity power factor, today's dynamics). A *layout* says how homes are instantiated (``paper``: the feeder table's
 building-model instances, each representing ``scaling`` homes; ``individual``: every
 represented home simulated).
@@ -37,7 +37,7 @@ import numpy as np
 
 from gridhvac_env.constants import LAYOUTS, PV_RESOLUTIONS, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, parse_day
-from gridhvac_env.inverters import INVERTER_CONTROLS, check_inverter_control
+from gridhvac_env.grid.inverters import INVERTER_CONTROLS, check_inverter_control
 from gridhvac_env.rewards import DEFAULT_REWARD
 
 __all__ = ["INVERTER_CONTROLS", "LAYOUTS", "PV_RESOLUTIONS"]  # re-exported; the rest below
@@ -57,7 +57,7 @@ HOME_MODELS: dict[str, str] = {
 }
 """Home model backends by name: a class ``(population) -> HomeModel`` (gridhvac_env.types)."""
 DAY_SOURCES: dict[str, str] = {
-    "table": "gridhvac_env.daysource:TableDaySource",       # TMY3 + clouds, pvlib, base load
+    "table": "gridhvac_env.exogenous.daysource:TableDaySource",       # TMY3 + clouds, pvlib, base load
 }
 """Day sources by name: a class building DayData for a feeder and population (see compose.py)."""
 
@@ -340,7 +340,7 @@ def check_forecast(forecast: str | Mapping) -> dict | None:
         if forecast == "noisy":
             return {}
     elif isinstance(forecast, Mapping):
-        from gridhvac_env.forecast import NoisyForecast
+        from gridhvac_env.exogenous.forecast import NoisyForecast
 
         unknown = sorted(set(forecast) - set(_NOISY_PARAMS))
         if unknown:
@@ -439,7 +439,7 @@ class EnvConfig:
     """The metric definitions reported (:data:`METRICS_VERSIONS`; the v0 ids set 0)."""
     inverter_control: str | None = None
     """None: the scenario's (``none`` but on the ``*_voltvar`` rows): the PV inverters' control,
-    one of :data:`INVERTER_CONTROLS` (:mod:`gridhvac_env.inverters`)."""
+    one of :data:`INVERTER_CONTROLS` (:mod:`gridhvac_env.grid.inverters`)."""
 
     def __post_init__(self) -> None:
         from gridhvac_env.rewards import resolve_reward

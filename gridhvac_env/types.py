@@ -1,7 +1,7 @@
 """The parts a co-simulation is composed of, as small typed descriptions.
 
-:class:`gridhvac_env.core.CoSimulation` receives three parts, built from a scenario row by
-:func:`gridhvac_env.compose.compose` (docs/extending.md):
+:class:`gridhvac_env.sim.core.CoSimulation` receives three parts, built from a scenario row by
+:func:`gridhvac_env.sim.compose.compose` (docs/extending.md):
 
 * FeederSpec (feeder area): what the generic feeder code needs to know about one feeder. Each
   feeder package ``gridhvac_env.feeders.<name>`` has a factory ``spec()`` that returns one;
@@ -12,9 +12,9 @@
   :class:`AffineHomes` is the optional capability ``x' = A x + c(u)`` that the MPC oracle, the
   oracle view and the DPC closed loop check for.
 * :class:`DaySource`: weather, PV and base load of a day, as a :class:`DayData`
-  (:class:`gridhvac_env.daysource.TableDaySource`).
+  (:class:`gridhvac_env.exogenous.daysource.TableDaySource`).
 * :class:`FeederBackend`: the solved feeder one core steps, whatever computes it (OpenDSS:
-  :class:`gridhvac_env.feeder.Feeder`, arrays ``(n,)``; torch:
+  :class:`gridhvac_env.grid.feeder.Feeder`, arrays ``(n,)``; torch:
   :class:`gridhvac_env.torchfeeder.BatchedFeeder`, tensors ``(B, n)``).
 
 Also here: :class:`HomeInfo`, the public nameplate of a home (agents and envs both use it, so it
@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:  # annotations only: types never imports the core at run time
-    from gridhvac_env.feeder_build import FeederNetwork
+    from gridhvac_env.grid.build import FeederNetwork
 
 
 # --- HomeInfo ------------------------------------------------------------------------------------
@@ -174,7 +174,7 @@ class DayData:
     obs_group_index: np.ndarray          # (n_homes,) int: the home's row of obs_exogenous
     #   (pv_timing "paper": its load; "spread": its (load profile, rooftop offset) group)
     group_pv_fraction: np.ndarray        # (T + H, n_groups) PV / rated kW of each group
-    weather: Any = None                  # the gridhvac_env.weather.DayWeather it came from
+    weather: Any = None                  # the gridhvac_env.exogenous.weather.DayWeather it came from
     #   (a home model that needs more than t_out / GHI, e.g. OCHRE, reads it)
 
 

@@ -28,7 +28,7 @@ import pandas as pd
 import pvlib
 
 from gridhvac_env.constants import SITE_ALTITUDE_M, SITE_LATITUDE_DEG, SITE_LONGITUDE_DEG, SITE_TZ
-from gridhvac_env.weather import (
+from gridhvac_env.exogenous.weather import (
     CloudModelParams,
     clear_sky_index_1min,
     clear_sky_index_ramps,
@@ -142,7 +142,7 @@ def main() -> None:
     _, tau, smoothing, sim = best
     base["switch_timescale_min"] = float(tau)
     out = {
-        "about": ("Two-state (sun/shade) Markov clear-sky-index model, see gridhvac_env.weather."
+        "about": ("Two-state (sun/shade) Markov clear-sky-index model, see gridhvac_env.exogenous.weather."
                   " Fitted by scripts/calibrate_clouds.py to NREL SRRL BMS 1-min GHI, Golden CO,"
                   " 2012-05-17 (DOI 10.5439/1052221); NSRDB PSM v4 2023 (lat 40.53, lon -108.54)"
                   " July/August daily clearness kept as a reference."),

@@ -19,7 +19,7 @@ from typing import Any
 from gridhvac_env.agents.registry import make_agent
 from gridhvac_env.constants import STEP_MINUTES
 from gridhvac_env.evaluation import env_id_for, make_env, percent_change, run_episode
-from gridhvac_env.inverters import INVERTER_CONTROLS
+from gridhvac_env.grid.inverters import INVERTER_CONTROLS
 
 
 def _run(agent: str, env_id: str, day: str, **kwargs: Any) -> dict[str, Any]:

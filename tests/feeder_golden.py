@@ -34,8 +34,8 @@ def digest(a: np.ndarray) -> str:
 
 def feeder_day() -> dict[str, np.ndarray]:
     """`gridhvac feeder day` (1440 steps, default profiles) of the modified IEEE 34 feeder."""
-    from gridhvac_env.feeder import Feeder
-    from gridhvac_env.feeder_day import day_profiles, run_day
+    from gridhvac_env.grid.feeder import Feeder
+    from gridhvac_env.grid.day import day_profiles, run_day
 
     f = Feeder("ieee34")
     rec = run_day(f, day_profiles(f))
@@ -79,7 +79,7 @@ def float_sums(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def write() -> None:
-    from gridhvac_env.feeder_validate import validate
+    from gridhvac_env.grid.validate import validate
 
     arrays = {**feeder_day(), **env_episode()}
     keep = {"day_taps": arrays["day_taps"].astype(np.int8), "env_taps": arrays["env_taps"].astype(np.int8),

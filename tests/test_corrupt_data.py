@@ -10,7 +10,8 @@ import shutil
 import numpy as np
 import pytest
 
-from gridhvac_env import homes, weather
+from gridhvac_env import homes
+from gridhvac_env.exogenous import weather
 from gridhvac_env.agents.dpc.store import load_archetype, load_card, shipped_weights_dir, weights_path
 from gridhvac_env.paths import package_data_dir
 

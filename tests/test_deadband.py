@@ -8,7 +8,7 @@ import pytest
 import gridhvac_env
 from gridhvac_env.agents.deadband import DeadbandAgent
 from gridhvac_env.envs.gym import GridHVACEnv
-from gridhvac_env.thermostat import deadband_request
+from gridhvac_env.homes.thermostat import deadband_request
 
 
 def _agent_matches_thermostat(env: GridHVACEnv, seed: int) -> tuple[int, int]:

@@ -12,7 +12,7 @@ from gridhvac_env import observation as ob
 from gridhvac_env.agents.base import HomeInfo
 from gridhvac_env.envs.episode import columns
 from gridhvac_env.envs.gym import GridHVACEnv
-from gridhvac_env.feeder import FeederError
+from gridhvac_env.grid.feeder import FeederError
 from gridhvac_env.homes import HomeThermalModel
 from gridhvac_env.rewards import RewardInputs, linear_comfort_reward
 from gridhvac_env.scenarios import ENV_IDS, env_id

@@ -13,7 +13,7 @@ from scipy.stats import t as student_t
 from gridhvac_env import evaluation as ev
 from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.days import PAIRED_EVALUATION_DAYS
-from gridhvac_env.feeder import FeederError
+from gridhvac_env.grid.feeder import FeederError
 from gridhvac_env.scenarios import ENV_VARIANTS
 
 NOSYNC = ev.env_id_for("nosync", "paper")
@@ -232,7 +232,7 @@ def test_building_an_env_never_moves_the_working_directory(tmp_path):
 
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    code = ("import os; os.chdir('a'); import gridhvac_env.feeder; os.chdir('../b'); "
+    code = ("import os; os.chdir('a'); import gridhvac_env.grid.feeder; os.chdir('../b'); "
             "from gridhvac_env.evaluation import make_env; make_env('" + NOSYNC + "', episode_minutes=2).close(); "
             "print(os.path.basename(os.getcwd()))")
     run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)

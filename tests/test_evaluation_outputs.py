@@ -1,4 +1,4 @@
-"""Atomic, locked outputs (gridhvac_env.outputs) and `gridhvac simulate` writing through them:
+"""Atomic, locked outputs (gridhvac_env.evaluation.outputs) and `gridhvac simulate` writing through them:
 validation before any folder, killed and concurrent runs never leave a metrics.json that
 disagrees with its run.json and time series."""
 
@@ -17,7 +17,7 @@ import pytest
 
 from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.cli import main
-from gridhvac_env.outputs import OutputClaim, to_jsonable, write_json
+from gridhvac_env.evaluation.outputs import OutputClaim, to_jsonable, write_json
 
 TESTS = Path(__file__).resolve().parent
 

@@ -18,7 +18,7 @@ import pytest
 import gridhvac_env.feeders as feeders_pkg
 import gridhvac_env.paths as paths
 from gridhvac_env import scenarios
-from gridhvac_env.compose import compose
+from gridhvac_env.sim.compose import compose
 from gridhvac_env.scenarios import SCENARIOS, Scenario
 from gridhvac_env.types import DayData, HomeModel
 
@@ -96,7 +96,7 @@ SPEC_PY = '''
     """A copy of the IEEE 34 feeder under another name (tests/test_extending.py)."""
     from pathlib import Path
 
-    from gridhvac_env.feeder_build import open_switch_buses, read_circuit, regulator_facts, source_held_buses
+    from gridhvac_env.grid.build import open_switch_buses, read_circuit, regulator_facts, source_held_buses
     from gridhvac_env.feeders.ieee34 import spec as ieee34_spec
     from gridhvac_env.types import FeederSpec
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gridhvac_env.feeder import V_PHYSICAL_PU, Feeder, ImplausibleSolution
+from gridhvac_env.grid.feeder import V_PHYSICAL_PU, Feeder, ImplausibleSolution
 
 
 @pytest.mark.parametrize("factor, solves_at", [(3.0, "0.533"), (2.0, "0.622")])

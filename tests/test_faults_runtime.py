@@ -195,7 +195,7 @@ def test_a_ray_client_address_without_ray_client_is_named_before_any_output(tmp_
 
 
 def test_cluster_endpoint_parses_the_addresses_it_can_probe():
-    from gridhvac_env.distributed import cluster_endpoint
+    from gridhvac_env.evaluation.distributed import cluster_endpoint
 
     assert cluster_endpoint("127.0.0.1:1") == ("127.0.0.1", 1)
     assert cluster_endpoint("ray://head:10001") == ("head", 10001)

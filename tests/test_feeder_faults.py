@@ -10,9 +10,9 @@ import numpy as np
 from dss.enums import ControlModes
 import pytest
 
-import gridhvac_env.feeder as feeder_mod
-from gridhvac_env.feeder import Feeder, FeederError, ImplausibleSolution
-from gridhvac_env.feeder_day import day_profiles
+import gridhvac_env.grid.feeder as feeder_mod
+from gridhvac_env.grid.feeder import Feeder, FeederError, ImplausibleSolution
+from gridhvac_env.grid.day import day_profiles
 
 STEPS, FAIL_AT = 60, 30
 START_MIN = 600        # mid-morning: PV ramps, the regulators move

@@ -48,7 +48,7 @@ def test_deadband_env_episode_equals_the_stored_one(golden):
 
 
 def test_validate_ieee34_output_is_unchanged():
-    from gridhvac_env.feeder_validate import validate
+    from gridhvac_env.grid.validate import validate
 
     stored = json.loads(GOLDEN_VALIDATE.read_text())
     assert_metrics_close(json.loads(json.dumps(validate("ieee34"))), stored)

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gridhvac_env.feeder import Feeder
-from gridhvac_env.feeder_build import FeederTableError, circuit_commands, load_feeder_tables, read_network
+from gridhvac_env.grid.feeder import Feeder
+from gridhvac_env.grid.build import FeederTableError, circuit_commands, load_feeder_tables, read_network
 from gridhvac_env.feeders import feeder_spec
 
 

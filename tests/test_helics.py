@@ -75,7 +75,7 @@ def _procs_mentioning(text: str) -> list[int]:
 def test_a_45_minute_federation_equals_the_in_process_env(tmp_path):
     from gridhvac_env.envs.episode import read_timeseries
     from gridhvac_env.evaluation import Cell, run_cell
-    from gridhvac_env.outputs import json_text
+    from gridhvac_env.evaluation.outputs import json_text
 
     out = tmp_path / "out"
     r = _cli("helics", "run", "--agent", "deadband", "--out", str(out), "--json",
@@ -214,7 +214,7 @@ def test_an_external_federate_in_the_homes_place_drives_the_feeder_federate_bit_
     """examples/helics_external_homes.py (HELICS and the message names only) against an
     in-process Feeder stepped on the same injections."""
     from gridhvac_env.cosim.run import run_federation
-    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.feeders import feeder_spec
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))

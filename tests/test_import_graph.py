@@ -15,17 +15,17 @@ ROOTS = {"gridhvac_env": REPO / "gridhvac_env", "gridhvac_env.agents": REPO / "a
          "gridhvac_env.feeders": REPO / "feeders", "gridhvac_env.baselines": REPO / "baselines",
          "gridhvac_env.leaderboard": REPO / "leaderboard"}
 
-PHYSICS = ("gridhvac_env.constants", "gridhvac_env.types", "gridhvac_env.homes", "gridhvac_env.homes_day",
-           "gridhvac_env.thermostat", "gridhvac_env.weather", "gridhvac_env.pv", "gridhvac_env.baseload",
-           "gridhvac_env.days", "gridhvac_env.forecast", "gridhvac_env.observation", "gridhvac_env.metrics",
-           "gridhvac_env.rewards", "gridhvac_env.feeder", "gridhvac_env.feeder_build",
+PHYSICS = ("gridhvac_env.constants", "gridhvac_env.types", "gridhvac_env.homes", "gridhvac_env.homes.day",
+           "gridhvac_env.homes.thermostat", "gridhvac_env.exogenous.weather", "gridhvac_env.exogenous.pv", "gridhvac_env.exogenous.baseload",
+           "gridhvac_env.days", "gridhvac_env.exogenous.forecast", "gridhvac_env.observation", "gridhvac_env.metrics",
+           "gridhvac_env.rewards", "gridhvac_env.grid.feeder", "gridhvac_env.grid.build",
            "gridhvac_env.feeders", "gridhvac_env.ochre")
 """Physics, data and the feeder bridge: below the scenario table and the core."""
-ENV = ("gridhvac_env.core", "gridhvac_env.compose", "gridhvac_env.daysource", "gridhvac_env.envs",
+ENV = ("gridhvac_env.sim.core", "gridhvac_env.sim.compose", "gridhvac_env.exogenous.daysource", "gridhvac_env.envs",
        "gridhvac_env.scenarios")
 """The env and what it is made of (the evaluation harness above it runs agents: not here)."""
 AGENTS = ("gridhvac_env.agents",)
-CORE = ("gridhvac_env.core", "gridhvac_env.compose", "gridhvac_env.daysource", "gridhvac_env.envs._base",
+CORE = ("gridhvac_env.sim.core", "gridhvac_env.sim.compose", "gridhvac_env.exogenous.daysource", "gridhvac_env.envs._base",
         "gridhvac_env.envs.episode", "gridhvac_env.envs.oracle", "gridhvac_env.envs.render")
 """The simulator's internals. An agent's trainer may build an env through its public facade
 (envs.gym / envs.parallel, as SB3 does); an agent never reads the core (README.md, "Writing an agent")."""
@@ -76,10 +76,10 @@ def _violations(sources: tuple[str, ...], forbidden: tuple[str, ...]) -> list[tu
 
 
 def test_the_scan_sees_the_package():
-    assert {"gridhvac_env.core", "gridhvac_env.envs._base", "gridhvac_env.agents.mpc",
+    assert {"gridhvac_env.sim.core", "gridhvac_env.envs._base", "gridhvac_env.agents.mpc",
             "gridhvac_env.agents.dpc.data", "gridhvac_env.feeders.ieee34"} <= set(MODULES)
     assert "gridhvac_env.types" in imports_of("gridhvac_env.agents.base")
-    assert "gridhvac_env.core" in imports_of("gridhvac_env.compose")
+    assert "gridhvac_env.sim.core" in imports_of("gridhvac_env.sim.compose")
 
 
 def test_env_never_imports_agents():
@@ -96,8 +96,8 @@ def test_physics_never_imports_scenarios_the_core_or_agents():
 
 def test_the_core_builds_no_part_from_a_name():
     """The core receives its parts: no feeder lookup, no home-model or day-source factory."""
-    deps = imports_of("gridhvac_env.core")
-    assert "gridhvac_env.feeders" not in deps and "gridhvac_env.compose" not in deps
+    deps = imports_of("gridhvac_env.sim.core")
+    assert "gridhvac_env.feeders" not in deps and "gridhvac_env.sim.compose" not in deps
     assert not any(d.startswith("gridhvac_env.ochre") for d in deps)
-    src = MODULES["gridhvac_env.core"].read_text(encoding="utf-8")
+    src = MODULES["gridhvac_env.sim.core"].read_text(encoding="utf-8")
     assert "Feeder(" not in src and "make_population(" not in src and "EtpHomes(" not in src

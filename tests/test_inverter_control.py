@@ -1,4 +1,4 @@
-"""Smart-inverter PV (gridhvac_env.inverters): IEEE 1547-2018 Category B volt-var and
+"""Smart-inverter PV (gridhvac_env.grid.inverters): IEEE 1547-2018 Category B volt-var and
 volt-watt read back from OpenDSS on a one-bus circuit and on the IEEE 34 feeder, the
 inverter-control scenario rows and ids, and their metrics and time series."""
 
@@ -11,9 +11,9 @@ from dss import DSS
 
 import gridhvac_env  # noqa: F401 - registers the ids
 from gridhvac_env.envs.episode import metrics_of_timeseries, timeseries_of
-from gridhvac_env.feeder import Feeder
-from gridhvac_env.feeder_build import circuit_commands
-from gridhvac_env.inverters import (CATEGORY_B_VOLT_VAR, CATEGORY_B_VOLT_WATT, PV_KVA_PER_KW, InverterCurve,
+from gridhvac_env.grid.feeder import Feeder
+from gridhvac_env.grid.build import circuit_commands
+from gridhvac_env.grid.inverters import (CATEGORY_B_VOLT_VAR, CATEGORY_B_VOLT_WATT, PV_KVA_PER_KW, InverterCurve,
                                     invcontrol_commands, pvsystem_command)
 from gridhvac_env.scenarios import BATCHED_ENV_IDS, ENV_IDS, EnvConfig
 
@@ -212,7 +212,7 @@ def test_a_reset_under_volt_var_gives_what_a_fresh_feeder_gives_bit_for_bit():
 
 
 def test_a_failed_step_under_volt_var_leaves_the_feeder_as_a_clean_run():
-    from gridhvac_env.feeder import FeederError
+    from gridhvac_env.grid.feeder import FeederError
 
     def run(fail_at: int | None) -> np.ndarray:
         f = Feeder("ieee34", inverter_control="volt-var")

@@ -26,9 +26,9 @@ WARMUP_MIN, START, MINUTES = 30, 5, 6
 def _small_core(monkeypatch=None):
     """A CoSimulation of the IEEE 34 feeder with the first home of each load of the paper layout
     (14 homes) as OCHRE dwellings, composed by hand from the parts."""
-    from gridhvac_env.compose import make_day_source, make_population_of
-    from gridhvac_env.core import CoSimulation
-    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.sim.compose import make_day_source, make_population_of
+    from gridhvac_env.sim.core import CoSimulation
+    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.feeders import feeder_spec
     from gridhvac_env.homes import HomePopulation
     from gridhvac_env.ochre.model import OchreHomeModel
@@ -103,7 +103,7 @@ def test_mpc_refuses_a_home_model_without_the_affine_capability(core):
 
 @needs_ochre
 def test_a_feeder_failure_ends_an_ochre_episode(core, monkeypatch):
-    from gridhvac_env.feeder import Feeder, FeederError
+    from gridhvac_env.grid.feeder import Feeder, FeederError
 
     core.reset(np.random.default_rng(0), "07-15")
     core.step(np.zeros(core.n_homes, bool))

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from gridhvac_env.homes import archetype_params, initial_state, make_population
-from gridhvac_env.homes_validate import (FIT_FIELDS, EtpHomes, HomeDays, check_days, closed_loop_etp,
+from gridhvac_env.homes.validate import (FIT_FIELDS, EtpHomes, HomeDays, check_days, closed_loop_etp,
                                          cycles_per_hour, fit_etp, prior_params, run_deadband, schedule_bounds)
 from gridhvac_env.ochre.weather import sky_temperature_c, weather_frame
-from gridhvac_env.weather import day_weather
+from gridhvac_env.exogenous.weather import day_weather
 
 
 def test_run_deadband_with_etp_homes_reproduces_the_homes_simulator_bit_for_bit():
-    from gridhvac_env.baseload import daily_baseload
+    from gridhvac_env.exogenous.baseload import daily_baseload
     from gridhvac_env.homes import load_archetypes
-    from gridhvac_env.homes_day import simulate_homes_day
+    from gridhvac_env.homes.day import simulate_homes_day
 
     pop = make_population("paper", ("S860", "S844"), np.array([3, 4]), np.array([2, 5]), seed=3)
     wx = day_weather("07-12", seed=1)

@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from gridhvac_env.cli import main
 from gridhvac_env.envs import episode
-from gridhvac_env.outputs import OutputClaim, OutputSpaceError
+from gridhvac_env.evaluation.outputs import OutputClaim, OutputSpaceError
 
 SHORT = ["--start-minute", "600", "--episode-minutes", "20", "--no-progress"]
 PAGE = 4096

@@ -14,7 +14,7 @@ import pytest
 from gridhvac_env.cli import main
 from gridhvac_env.envs.episode import (
     metrics_of_timeseries, parquet_available, read_timeseries, write_timeseries)
-from gridhvac_env.outputs import to_jsonable
+from gridhvac_env.evaluation.outputs import to_jsonable
 
 # 10:00-11:00 on the paper day: voltages sit on the ANSI limits, so rounding them moves counts
 WINDOW = ["--start-minute", "600", "--episode-minutes", "60"]

@@ -8,11 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gridhvac_env import pv
-from gridhvac_env.forecast import NoisyForecast, perfect_forecast
+from gridhvac_env.exogenous import pv
+from gridhvac_env.exogenous.forecast import NoisyForecast, perfect_forecast
 from gridhvac_env.paths import feeder_dir
 from gridhvac_env.scenarios import get_scenario
-from gridhvac_env.weather import block_mean_weather, day_weather
+from gridhvac_env.exogenous.weather import block_mean_weather, day_weather
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +85,7 @@ def test_forecasts_perfect_and_seeded_noisy():
 @pytest.mark.skipif(not (Path(__file__).resolve().parents[1].parent / "shared" / "data").is_dir(),
                     reason="../shared/data is absent")
 def test_scenarios_run_on_measured_srrl_irradiance(systems):
-    from gridhvac_env.weather import day_weather_from_measured, read_tmy3_style
+    from gridhvac_env.exogenous.weather import day_weather_from_measured, read_tmy3_style
 
     shared = Path(__file__).resolve().parents[1].parent / "shared" / "data"
     data, _ = read_tmy3_style(shared / "srrl_bms_20120517_1min.csv", year=2012)
@@ -99,7 +99,7 @@ def test_scenarios_run_on_measured_srrl_irradiance(systems):
 
 
 def test_measured_weather_rejects_short_series():
-    from gridhvac_env.weather import day_weather_from_measured
+    from gridhvac_env.exogenous.weather import day_weather_from_measured
 
     with pytest.raises(ValueError, match="1440"):
         day_weather_from_measured(np.zeros(100))

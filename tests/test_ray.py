@@ -1,4 +1,4 @@
-"""Cells on Ray (`gridhvac_env.distributed`, `evaluation.run_cells`): the same results as the
+"""Cells on Ray (`gridhvac_env.evaluation.distributed`, `evaluation.run_cells`): the same results as the
 serial run bit for bit, failed cells retried then named, the JSON-lines event log, the
 ``--ray`` options without the extra. Quick tests use a 2-CPU local Ray started once for the
 module (skipped with a reason without the ``[ray]`` extra); slow ones run the CLI."""

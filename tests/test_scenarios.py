@@ -10,9 +10,9 @@ import gridhvac_env  # noqa: F401 - registers the ids
 from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.agents.deadband import DeadbandAgent
 from gridhvac_env.agents.registry import BUILTIN_AGENTS, make_agent
-from gridhvac_env.daysource import TableDaySource
+from gridhvac_env.exogenous.daysource import TableDaySource
 from gridhvac_env.envs.gym import GridHVACEnv
-from gridhvac_env.feeder import load_feeder_tables
+from gridhvac_env.grid.feeder import load_feeder_tables
 from gridhvac_env.homes import make_population
 from gridhvac_env.scenarios import (DEFAULT_ENV_ID, ENV_IDS, ENV_VARIANTS, LAYOUTS, SCENARIOS,
                                     check_layout, env_id, env_ids, get_scenario, get_variant,
@@ -144,7 +144,7 @@ def test_import_registers_ids_without_loading_the_simulator():
 
     code = ("import sys, gymnasium, gridhvac_env; "
             "assert 'GridHVAC-Spread-Individual-v1' in gymnasium.registry; "
-            "heavy = [m for m in ('dss', 'pvlib', 'gridhvac_env.core', 'gridhvac_env.feeder') "
+            "heavy = [m for m in ('dss', 'pvlib', 'gridhvac_env.sim.core', 'gridhvac_env.grid.feeder') "
             "if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

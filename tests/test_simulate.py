@@ -7,7 +7,7 @@ import json
 import pandas as pd
 import pytest
 
-from gridhvac_env import plots
+from gridhvac_env.evaluation import plots
 from gridhvac_env.cli import main
 from gridhvac_env.cli.simulate_cmd import default_out_dir
 

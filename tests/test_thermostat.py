@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gridhvac_env.homes import HomeThermalModel, archetype_params
-from gridhvac_env.thermostat import (
+from gridhvac_env.homes.thermostat import (
     MIN_OFF_MIN,
     MIN_ON_MIN,
     CompressorLockout,

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gridhvac_env import weather
+from gridhvac_env.exogenous import weather
 from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, check_training_days, parse_day
 from gridhvac_env.paths import package_data_dir
 

@@ -1,18 +1,18 @@
 """DPC training data from the project's home simulator under the paper's random schedules.
 
 For every selected archetype, the 40 summer days of :data:`gridhvac_env.days.TRAINING_DAYS`
-are simulated at 1 minute by :func:`gridhvac_env.homes_day.simulate_homes_day` (two-node
+are simulated at 1 minute by :func:`gridhvac_env.homes.day.simulate_homes_day` (two-node
 ETP home, single-speed AC, deadband thermostat, 5-minute compressor lockout, stochastic
 internal gains with the heat-pump water heater). One home per archetype (its nominal
 parameters) is simulated per day, all archetypes of a day in one vectorized call:
 
-* thermostat: :func:`gridhvac_env.thermostat.random_setpoint_schedule` (setpoint 22–28 °C,
+* thermostat: :func:`gridhvac_env.homes.thermostat.random_setpoint_schedule` (setpoint 22–28 °C,
   deadband 1–3 °C, held 2–4 h), drawn anew per archetype and day;
 * availability: the AC is off all day on round(20 %) of each archetype's days
   (:func:`.schedule.availability_days`);
-* weather: :func:`gridhvac_env.weather.day_weather` (TMY3 Golden temperature, generated 1-min
-  clouds, seeded), PV per kW from :func:`gridhvac_env.pv.pv_ac_per_kw` and the binary signal
-  of :func:`gridhvac_env.pv.pv_signal` (PV >= 80 % of the day's peak), and the PV fraction
+* weather: :func:`gridhvac_env.exogenous.weather.day_weather` (TMY3 Golden temperature, generated 1-min
+  clouds, seeded), PV per kW from :func:`gridhvac_env.exogenous.pv.pv_ac_per_kw` and the binary signal
+  of :func:`gridhvac_env.exogenous.pv.pv_signal` (PV >= 80 % of the day's peak), and the PV fraction
   itself (clipped to 0..1, for the PV-fraction variants);
 * split 70 / 20 / 10 by day, stratified by availability (:func:`.schedule.split_days`).
 
@@ -27,11 +27,11 @@ from tqdm.auto import tqdm
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
 from gridhvac_env.homes import N_ARCHETYPES, HomePopulation, archetype_params
-from gridhvac_env.homes_day import simulate_homes_day
-from gridhvac_env.pv import pv_ac_per_kw, pv_signal
+from gridhvac_env.homes.day import simulate_homes_day
+from gridhvac_env.exogenous.pv import pv_ac_per_kw, pv_signal
 from gridhvac_env.seeding import Stream, stream_seed
-from gridhvac_env.thermostat import random_setpoint_schedule
-from gridhvac_env.weather import day_weather
+from gridhvac_env.homes.thermostat import random_setpoint_schedule
+from gridhvac_env.exogenous.weather import day_weather
 
 from gridhvac_env.agents.dpc.dataset import DPCDataset
 from gridhvac_env.agents.dpc.schedule import availability_days, split_days

@@ -6,7 +6,7 @@ place of an archetype) the availability days (AC off all day on round(20 %) of t
 ``default_rng(_seed(seed, k))`` for home k; day d's weather is ``day_exogenous(day, _seed(seed, 1000 + d))``
 (TMY3 Golden, generated clouds, the binary PV signal). OCHRE (:class:`~gridhvac_env.ochre.OchreHomes`)
 then runs each day under those schedules with the deadband thermostat and the 5-minute lockout
-(:func:`~gridhvac_env.homes_validate.run_deadband`), after its warm-up day, OCHRE's appliance
+(:func:`~gridhvac_env.homes.validate.run_deadband`), after its warm-up day, OCHRE's appliance
 events seeded by ``_seed(seed, 2000 + d)``.
 
 The result is a :class:`~.dataset.DPCDataset` whose ``archetypes`` field holds the home
@@ -23,8 +23,8 @@ from tqdm.auto import tqdm
 
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
-from gridhvac_env.homes_validate import run_deadband
-from gridhvac_env.thermostat import random_setpoint_schedule
+from gridhvac_env.homes.validate import run_deadband
+from gridhvac_env.homes.thermostat import random_setpoint_schedule
 
 from gridhvac_env.agents.dpc.data import _seed, day_exogenous
 from gridhvac_env.agents.dpc.dataset import DPCDataset

@@ -1,7 +1,7 @@
 """The AC-availability schedule of the training days and the by-day split (pure, seeded).
 
 (The thermostat schedule itself — setpoint 22–28 °C, deadband 1–3 °C, held 2–4 h — is
-:func:`gridhvac_env.thermostat.random_setpoint_schedule`.)
+:func:`gridhvac_env.homes.thermostat.random_setpoint_schedule`.)
 
 * Availability: the AC is off for a whole day on round(20 %) of the days of each archetype.
 * Split: 70 / 20 / 10 % of the days into train / validation / test, stratified so that every

@@ -114,7 +114,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     import torch
 
     from gridhvac_env._version import __version__
-    from gridhvac_env.outputs import json_text
+    from gridhvac_env.evaluation.outputs import json_text
 
     from gridhvac_env.agents.dpc.data import ALL_ARCHETYPES, check_archetypes, load_or_generate_dataset
     from gridhvac_env.agents.dpc.evaluate import NODE_MAE_PCT_TARGET

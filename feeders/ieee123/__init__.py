@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gridhvac_env.feeder_build import open_switch_buses, read_circuit, regulator_facts, source_held_buses
+from gridhvac_env.grid.build import open_switch_buses, read_circuit, regulator_facts, source_held_buses
 from gridhvac_env.types import FeederSpec, FeederValidation
 
 FOLDER = Path(__file__).resolve().parent

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from gridhvac_env.feeder_build import (
+from gridhvac_env.grid.build import (
     FeederNetwork,
     open_switch_buses,
     read_circuit,

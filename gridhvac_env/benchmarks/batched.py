@@ -27,7 +27,7 @@ import numpy as np
 from gridhvac_env.constants import STEPS_PER_DAY
 
 if TYPE_CHECKING:
-    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.grid.feeder import Feeder
 
 TARGET_RATIO_1024 = 20.0
 _DTYPES = ("float32", "float64")
@@ -110,7 +110,7 @@ def batched_inputs(feeder: Feeder, batch: int, steps: int, start_minute: int, se
     """(steps, batch, n_res) residential kW and (steps, batch, n_pv) PV kW: the smooth day of
     `feeder_day` (residential shape, clear-sky PV) with a seeded per-feeder, per-load scale and
     5 % minute-to-minute noise (the diversity of real homes, which moves the regulators)."""
-    from gridhvac_env.feeder_day import clear_sky_pv_per_kw, residential_shape
+    from gridhvac_env.grid.day import clear_sky_pv_per_kw, residential_shape
 
     rng = np.random.default_rng(seed)
     t = feeder.tables
@@ -139,7 +139,7 @@ def feeder_rates(args: argparse.Namespace, sizes: list[int], threads: list[int],
     """As :func:`env_rates` for the feeders alone on `batched_inputs`."""
     import torch
 
-    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.torchfeeder.batched import BatchedFeeder
     from gridhvac_env.torchfeeder.network import extract_network
 

@@ -1,6 +1,6 @@
 """`gridhvac bench feeder`: per-step time of the Feeder API vs a bare dss-python loop.
 
-Both run the same day (smooth residential load + clear-sky PV, `gridhvac_env.feeder_day`) on the same
+Both run the same day (smooth residential load + clear-sky PV, `gridhvac_env.grid.day`) on the same
 modified circuit (``--feeder``, default ieee34) in their own OpenDSS contexts and do the same work
 per step: set the residential load kW and PV kW in bulk (C-API batch), one time-step solve, read
 all node voltages, the taps, substation power and losses. The bare loop (`BareOpenDSSLoop`, public: the env benchmark uses it too) has none of the Feeder's checks, copies or bookkeeping. Each run is
@@ -21,7 +21,7 @@ import numpy as np
 from gridhvac_env.constants import STEPS_PER_DAY
 
 if TYPE_CHECKING:   # dss-python and the feeder load when a benchmark runs, not to parse its arguments
-    from gridhvac_env.feeder import Feeder
+    from gridhvac_env.grid.feeder import Feeder
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,8 +47,8 @@ class BareOpenDSSLoop:
     def __init__(self, feeder: Feeder):
         from dss import DSS as _DSS_PRIME
 
-        from gridhvac_env.feeder import _Batch
-        from gridhvac_env.feeder_build import circuit_commands
+        from gridhvac_env.grid.feeder import _Batch
+        from gridhvac_env.grid.build import circuit_commands
 
         self.ctx = _DSS_PRIME.NewContext()
         self.ctx.Text.Commands(circuit_commands(feeder.spec, modified=True))
@@ -139,8 +139,8 @@ def _feeder_run(feeder: Feeder, res: np.ndarray, pv: np.ndarray) -> tuple[float,
 
 def run(args: argparse.Namespace) -> dict:
     """Median per-step microseconds of both loops and their ratio."""
-    from gridhvac_env.feeder import Feeder
-    from gridhvac_env.feeder_day import day_profiles
+    from gridhvac_env.grid.feeder import Feeder
+    from gridhvac_env.grid.day import day_profiles
 
     steps, repeats = int(getattr(args, "steps", STEPS_PER_DAY)), int(getattr(args, "repeats", 5))
     if repeats < 1:

@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_once(n: int, steps: int, wx) -> float:
     from gridhvac_env.homes import HomeThermalModel, archetype_params
-    from gridhvac_env.thermostat import CompressorLockout, deadband_request
+    from gridhvac_env.homes.thermostat import CompressorLockout, deadband_request
 
     rng = np.random.default_rng(0)
     model = HomeThermalModel(archetype_params(rng.integers(0, 18, size=n)))
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> dict:
     repeats = int(getattr(args, "repeats", 3))
     if steps < 1 or steps > 1440 or repeats < 1 or min(sizes) < 1:
         raise ValueError("need 1 <= steps <= 1440, repeats >= 1 and homes >= 1")
-    from gridhvac_env.weather import day_weather
+    from gridhvac_env.exogenous.weather import day_weather
 
     wx = day_weather()
     rates, step_us = {}, {}

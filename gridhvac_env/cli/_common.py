@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gridhvac_env.outputs import to_jsonable  # noqa: F401 - the one definition, re-exported
+from gridhvac_env.evaluation.outputs import to_jsonable  # noqa: F401 - the one definition, re-exported
 
 
 def print_json(obj: Any) -> None:

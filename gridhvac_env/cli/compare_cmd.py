@@ -25,7 +25,7 @@ def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], li
     always run, first."""
     from gridhvac_env.agents.registry import resolve_agent_class
     from gridhvac_env.baselines.compare import COMPARE_REWARD, comparison_order, feeder_scenarios, scenario_env_ids
-    from gridhvac_env.core import check_episode_window
+    from gridhvac_env.sim.core import check_episode_window
     from gridhvac_env.days import parse_day
     from gridhvac_env.evaluation import paired_cells
 
@@ -89,7 +89,7 @@ def _preflight(agents: list[str], cells: list) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from gridhvac_env.baselines.compare import aggregate, format_table, run_comparison
-    from gridhvac_env.outputs import OutputClaim, json_text
+    from gridhvac_env.evaluation.outputs import OutputClaim, json_text
 
     agents, days, home_seeds, layouts, cells, scenarios = _plan(args)
     runner = runner_from_args(args, progress=not args.quiet)

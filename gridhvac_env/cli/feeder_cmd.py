@@ -10,7 +10,7 @@ from gridhvac_env.cli._common import print_json
 def _validate(args: argparse.Namespace) -> int:
     if args.backend == "torch":
         return _validate_torch(args)
-    from gridhvac_env.feeder_validate import passed, validate
+    from gridhvac_env.grid.validate import passed, validate
 
     result = validate(args.feeder)
     if args.summary:
@@ -37,8 +37,8 @@ def _validate_torch(args: argparse.Namespace) -> int:
 
 
 def _day(args: argparse.Namespace) -> int:
-    from gridhvac_env.feeder import Feeder
-    from gridhvac_env.feeder_day import day_metrics, day_profiles, plot_day, run_day
+    from gridhvac_env.grid.feeder import Feeder
+    from gridhvac_env.grid.day import day_metrics, day_profiles, plot_day, run_day
 
     feeder = Feeder(args.feeder)
     profiles = day_profiles(feeder, day=args.day, steps=args.steps, pv_scale=args.pv_scale)

@@ -63,7 +63,7 @@ def helics_run_from_args(args: argparse.Namespace) -> int:
     from gridhvac_env.cli.simulate_cmd import check_args
     from gridhvac_env.cosim.run import FederateFailed, broker_executable, compare_metrics, run_federation
     from gridhvac_env.evaluation import run_cell
-    from gridhvac_env.outputs import OutputClaim, json_text
+    from gridhvac_env.evaluation.outputs import OutputClaim, json_text
     from gridhvac_env.provenance import library_versions
 
     for flag in ("stall_timeout_s", "startup_timeout_s"):

@@ -3,7 +3,7 @@
 * ``day``: one July day of every home under the deadband thermostat, with PV (no feeder solve:
   homes, weather, PV and base load only). Prints a JSON summary and writes a PNG of one home.
 * ``validate --backend ochre``: the ETP fitted to and checked against OCHRE's shipped homes
-  (:mod:`gridhvac_env.homes_validate`); JSON table + a PNG of each home's first test day.
+  (:mod:`gridhvac_env.homes.validate`); JSON table + a PNG of each home's first test day.
 * ``node --backend ochre``: the DPC thermal NODE trained on OCHRE random-schedule data
   (:mod:`gridhvac_env.agents.dpc.ochre_node`); its 30-minute MAE beside the paper's 2.7 %.
 """
@@ -83,7 +83,7 @@ def _register_validate(hsub: argparse._SubParsersAction) -> None:
 
 def run_validate(args: argparse.Namespace) -> int:
     """Fit and compare, print the table, write the figure; returns 0."""
-    from gridhvac_env.homes_validate import check_days, validate_ochre
+    from gridhvac_env.homes.validate import check_days, validate_ochre
     from gridhvac_env.ochre import require_ochre
     from gridhvac_env.ochre.homes import select_homes
 
@@ -175,14 +175,14 @@ def run_node(args: argparse.Namespace) -> int:
 
 def run_day(args: argparse.Namespace) -> int:
     """Simulate the day, print the summary, write the plot; returns 0."""
-    from gridhvac_env.feeder import load_feeder_tables
+    from gridhvac_env.grid.feeder import load_feeder_tables
     from gridhvac_env.feeders import feeder_spec
     from gridhvac_env.homes import make_population
-    from gridhvac_env.homes_day import simulate_homes_day
+    from gridhvac_env.homes.day import simulate_homes_day
     from gridhvac_env.metrics import pv_by_load
-    from gridhvac_env.pv import pv_systems_kw
+    from gridhvac_env.exogenous.pv import pv_systems_kw
     from gridhvac_env.scenarios import get_scenario
-    from gridhvac_env.weather import day_weather
+    from gridhvac_env.exogenous.weather import day_weather
 
     row = get_scenario(args.scenario)
     spec = feeder_spec(row.feeder)

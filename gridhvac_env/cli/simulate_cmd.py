@@ -84,7 +84,7 @@ def default_out_dir(env_id: str, agent: str) -> Path:
 def check_args(args: argparse.Namespace):
     """Validate every input before anything is created; returns the evaluation cell."""
     from gridhvac_env.agents.registry import resolve_agent_class
-    from gridhvac_env.core import check_episode_window
+    from gridhvac_env.sim.core import check_episode_window
     from gridhvac_env.days import DEFAULT_DAY, parse_day
     from gridhvac_env.evaluation import Cell
     from gridhvac_env.rewards import resolve_reward
@@ -117,8 +117,8 @@ def simulate_from_args(args: argparse.Namespace) -> int:
     """Run `gridhvac simulate` from parsed arguments; returns the exit code."""
     from gridhvac_env.envs.episode import write_timeseries
     from gridhvac_env.evaluation import run_cell
-    from gridhvac_env.outputs import OutputClaim, json_text
-    from gridhvac_env.plots import save_figures
+    from gridhvac_env.evaluation.outputs import OutputClaim, json_text
+    from gridhvac_env.evaluation.plots import save_figures
     from gridhvac_env.provenance import library_versions
 
     cell = check_args(args)

@@ -1,13 +1,13 @@
 """The two federates of ``gridhvac helics run``, each built by the env's composition root.
 
 Both processes build the same env (``gym.make(env_id, **kwargs)``, so
-:func:`gridhvac_env.compose.compose` builds every part from the same scenario row and seeds):
+:func:`gridhvac_env.sim.compose.compose` builds every part from the same scenario row and seeds):
 
-- the **feeder federate** keeps only the env's OpenDSS :class:`~gridhvac_env.feeder.Feeder`; per
+- the **feeder federate** keeps only the env's OpenDSS :class:`~gridhvac_env.grid.feeder.Feeder`; per
   exchange it reads each residential load's kW and each PV system's kW, runs ``reset`` or
   ``step`` (the feeder's own regulator timing), and publishes node voltages, load voltages,
   taps and capacitor states;
-- the **homes federate** keeps the env's :class:`~gridhvac_env.core.CoSimulation` (homes, day
+- the **homes federate** keeps the env's :class:`~gridhvac_env.sim.core.CoSimulation` (homes, day
   data, lockout, rewards, observations) and the agent; its feeder is replaced by
   :class:`RemoteFeeder`, which sends the core's feeder inputs to the feeder federate and returns
   its readings. The core's minute is unchanged: "homes act" (lockout, home step, kW per load)
@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from gridhvac_env.cosim import messages as msg
-from gridhvac_env.feeder import FeederError
+from gridhvac_env.grid.feeder import FeederError
 
 STATIC_FEEDER_FIELDS: tuple[str, ...] = (
     "name", "spec", "modified", "tables", "node_names", "bus_names", "node_bus_index",
@@ -270,7 +270,7 @@ def run_homes_federate(config: dict[str, Any]) -> None:
     from gridhvac_env.agents.registry import make_agent
     from gridhvac_env.envs.episode import write_timeseries
     from gridhvac_env.evaluation import run_episode
-    from gridhvac_env.outputs import json_text
+    from gridhvac_env.evaluation.outputs import json_text
 
     h = _helics()
     env = build_env(config)

@@ -1,1 +1,1 @@
-"""The environment facades over gridhvac_env.core: PettingZoo (parallel.py) and Gymnasium (gym.py)."""
+"""The environment facades over gridhvac_env.sim.core: PettingZoo (parallel.py) and Gymnasium (gym.py)."""

@@ -12,8 +12,8 @@ import gymnasium
 import numpy as np
 import pandas as pd
 
-from gridhvac_env.compose import compose
-from gridhvac_env.core import CoSimulation
+from gridhvac_env.sim.compose import compose
+from gridhvac_env.sim.core import CoSimulation
 from gridhvac_env.envs import episode
 from gridhvac_env.envs.oracle import OracleView, make_oracle_view
 from gridhvac_env.envs.render import render_frame

@@ -65,7 +65,7 @@ from gridhvac_env import metrics as gm
 from gridhvac_env.constants import STEP_MINUTES
 
 if TYPE_CHECKING:
-    from gridhvac_env.core import CoSimulation
+    from gridhvac_env.sim.core import CoSimulation
 
 TIMESERIES_FORMATS: tuple[str, ...] = ("csv", "parquet")
 """File formats of :func:`write_timeseries` (the file suffix names the format)."""

@@ -59,7 +59,7 @@ class GridHVACEnv(GridHVACBase, gymnasium.Env):
 
     Forecasts are perfect (the scenario's own future) unless ``forecast="noisy"``: then the
     t_out and PV windows (pv_fraction, and pv_signal from it) carry seeded errors growing
-    with lead time (``gridhvac_env/forecast.py``), lead 0 exact. Values are clipped to [0, 1]
+    with lead time (``gridhvac_env/exogenous/forecast.py``), lead 0 exact. Values are clipped to [0, 1]
     (``gridhvac_env/observation.py`` is the single definition).
 
     ## Rewards

@@ -20,11 +20,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gridhvac_env.homes import HomePopulation
-from gridhvac_env.thermostat import CompressorLockout
+from gridhvac_env.homes.thermostat import CompressorLockout
 from gridhvac_env.types import AffineHomes
 
 if TYPE_CHECKING:
-    from gridhvac_env.core import CoSimulation
+    from gridhvac_env.sim.core import CoSimulation
 
 
 @dataclass(frozen=True)

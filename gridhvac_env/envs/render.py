@@ -15,7 +15,7 @@ import numpy as np
 from gridhvac_env.constants import ANSI_HIGH_PU, ANSI_LOW_PU
 
 if TYPE_CHECKING:
-    from gridhvac_env.core import CoSimulation
+    from gridhvac_env.sim.core import CoSimulation
 
 FRAME_HEIGHT = 240
 FRAME_WIDTH = 480

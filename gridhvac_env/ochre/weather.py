@@ -1,7 +1,7 @@
 """The env's weather for one day, handed to OCHRE (Golden, CO; NREL TMY3 724666).
 
 OCHRE reads weather from a file. :func:`write_weather_file` writes the same 1-minute day that
-the ETP homes see (:func:`gridhvac_env.weather.day_weather`: TMY3 temperature, humidity and wind,
+the ETP homes see (:func:`gridhvac_env.exogenous.weather.day_weather`: TMY3 temperature, humidity and wind,
 generated 1-minute cloud irradiance, Erbs DNI/DHI) in OCHRE's own weather-file layout, plus:
 
 * pressure: the TMY3 hourly station pressure, interpolated like the temperature;
@@ -26,7 +26,7 @@ import pandas as pd
 from gridhvac_env.constants import SITE_LATITUDE_DEG, SITE_LONGITUDE_DEG
 from gridhvac_env.days import parse_day
 from gridhvac_env.ochre._compat import require_ochre
-from gridhvac_env.weather import NOMINAL_YEAR, DayWeather, _interp_hourly, load_tmy3_summer
+from gridhvac_env.exogenous.weather import NOMINAL_YEAR, DayWeather, _interp_hourly, load_tmy3_summer
 
 SITE_UTC_OFFSET_H = -7
 """Local standard time of the TMY3 file (the env's SITE_TZ, Etc/GMT+7)."""

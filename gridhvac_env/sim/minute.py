@@ -1,6 +1,6 @@
 """The rules of one co-simulation minute, written once for both cores.
 
-:class:`gridhvac_env.core.CoSimulation` (one OpenDSS feeder, homes as ``(n,)`` arrays) and
+:class:`gridhvac_env.sim.core.CoSimulation` (one OpenDSS feeder, homes as ``(n,)`` arrays) and
 :class:`gridhvac_env.envs.batched.core.BatchedCoSimulation` (B torch feeders, homes as
 ``(B, n)`` arrays) call these functions on numpy arrays of any leading shape ``(..., n)``;
 each core owns only its feeder and how it lays out its days. The minute::
@@ -11,7 +11,7 @@ each core owns only its feeder and how it lays out its days. The minute::
 
 The lockout (:class:`LockoutState`) is kept as the minutes each compressor stays locked
 (``lock_left_min``, <= 0: free): minutes in state = need(state) - lock_left, the same rule as
-:class:`gridhvac_env.thermostat.CompressorLockout` (tested equal). The observation columns are
+:class:`gridhvac_env.homes.thermostat.CompressorLockout` (tested equal). The observation columns are
 :mod:`gridhvac_env.observation`'s normalizations, computed in float64 and cast to float32.
 """
 
@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridhvac_env import observation as ob
-from gridhvac_env.daysource import OBS_EXOGENOUS
+from gridhvac_env.exogenous.daysource import OBS_EXOGENOUS
 from gridhvac_env.rewards import RewardInputs
-from gridhvac_env.thermostat import NO_LOCKOUT_MIN, CompressorLockout
+from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout
 
 __all__ = ["LockoutState", "ObservationWriter", "advance_lockout", "apply_lockout", "check_reward_fn",
            "load_sums_kw", "lockout_state", "previous_minute", "reset_lockout", "rewards_of",

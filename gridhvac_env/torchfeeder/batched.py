@@ -1,6 +1,6 @@
 """`BatchedFeeder`: B independent copies of a feeder stepped one minute at a time in torch.
 
-The torch counterpart of :class:`gridhvac_env.feeder.Feeder` (same inputs, readings and order:
+The torch counterpart of :class:`gridhvac_env.grid.feeder.Feeder` (same inputs, readings and order:
 ``tables.load_names`` kW, ``tables.pv_names`` kW, ``node_names``, ``regulator_names``), with a
 leading batch axis. Each `step` runs OpenDSS's daily-mode, ``ControlMode=TIME`` control loop
 for all B feeders: solve, sample every regulator, run the regulator actions due at this
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
-from gridhvac_env.feeder import DEFAULT_MAX_CONTROL_ITER, RESET_MAX_CONTROL_ITER
+from gridhvac_env.grid.feeder import DEFAULT_MAX_CONTROL_ITER, RESET_MAX_CONTROL_ITER
 from gridhvac_env.torchfeeder import powerflow as pf
 from gridhvac_env.torchfeeder import regcontrol as rc
 from gridhvac_env.torchfeeder.loads import injection_maps, pair_currents

@@ -1,7 +1,7 @@
 """What the torch feeder needs from OpenDSS, read once at build time (numpy arrays out).
 
 `extract_network(feeder)` opens its own OpenDSS context with the same commands as the given
-`gridhvac_env.feeder.Feeder` (``circuit_commands(feeder.name, modified=feeder.modified)``) and
+`gridhvac_env.grid.feeder.Feeder` (``circuit_commands(feeder.name, modified=feeder.modified)``) and
 reads, through dss-python's API only:
 
 * the nodal admittance matrix of every power-delivery element and voltage source (``Yprim`` of
@@ -29,8 +29,8 @@ import numpy as np
 from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.feeder import Feeder, FeederTables
-from gridhvac_env.feeder_build import circuit_commands
+from gridhvac_env.grid.feeder import Feeder, FeederTables
+from gridhvac_env.grid.build import circuit_commands
 
 GROUND = -1
 # Branch kinds (how a branch's current depends on its voltage; see torchfeeder.loads).

@@ -1,6 +1,6 @@
 """B co-simulations in lockstep over arrays: ``(B, n)`` homes on B torch feeders.
 
-:class:`BatchedCoSimulation` is the batched counterpart of :class:`gridhvac_env.core.CoSimulation`:
+:class:`BatchedCoSimulation` is the batched counterpart of :class:`gridhvac_env.sim.core.CoSimulation`:
 B sub-environments of one scenario row (each with its own day, home seed and reset generator)
 advance one minute at a time together, every quantity a ``(B, ...)`` array and the feeders one
 :class:`~gridhvac_env.torchfeeder.BatchedFeeder` step::
@@ -40,15 +40,15 @@ import torch
 from gymnasium.error import ResetNeeded
 
 from gridhvac_env import observation as ob
-from gridhvac_env.core import EpisodeRecord
-from gridhvac_env.daysource import OBS_EXOGENOUS
-from gridhvac_env.feeder import Feeder, FeederError
+from gridhvac_env.sim.core import EpisodeRecord
+from gridhvac_env.exogenous.daysource import OBS_EXOGENOUS
+from gridhvac_env.grid.feeder import Feeder, FeederError
 from gridhvac_env.homes import EtpHomes, HomeParams, HomePopulation, ThermalDay
 from gridhvac_env.metrics import comfort_distance_c, pv_by_load
 from gridhvac_env.rewards import RewardFn, RewardInputs, load_step_inputs, resolve_reward
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, data_options_dict
 from gridhvac_env.sim import minute as mn
-from gridhvac_env.thermostat import CompressorLockout
+from gridhvac_env.homes.thermostat import CompressorLockout
 from gridhvac_env.torchfeeder import BatchedFeeder, TorchFeederError
 from gridhvac_env.types import DayData, DaySource
 
@@ -116,7 +116,7 @@ class BatchedRecord:
 class BatchedCoSimulation:
     """B sub-environments of one scenario row stepped together (see the module docstring).
 
-    Parts (built by :func:`gridhvac_env.compose.compose_batched`): `feeder` (a BatchedFeeder of B feeders),
+    Parts (built by :func:`gridhvac_env.sim.compose.compose_batched`): `feeder` (a BatchedFeeder of B feeders),
     `reference` (the OpenDSS Feeder of the row, for names and metadata only: never stepped),
     `populations` (B, one per sub-env; the same object where sub-envs share a home seed),
     `homes` and `days` (an EtpHomes and a DaySource per distinct population, keyed by
@@ -426,8 +426,8 @@ class SubEnvView:
 
 def compose_batched(configs: Sequence[EnvConfig], **kwargs: Any) -> BatchedCoSimulation:
     """The batched core of `configs`, from the composition root
-    (:func:`gridhvac_env.compose.compose_batched`, same keywords): the name an agent's trainer
+    (:func:`gridhvac_env.sim.compose.compose_batched`, same keywords): the name an agent's trainer
     imports, since agents do not import the composition root."""
-    from gridhvac_env.compose import compose_batched as compose
+    from gridhvac_env.sim.compose import compose_batched as compose
 
     return compose(configs, **kwargs)

@@ -28,7 +28,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from gridhvac_env.compose import compose_batched
+from gridhvac_env.sim.compose import compose_batched
 from gridhvac_env.days import parse_day
 from gridhvac_env.envs import episode
 from gridhvac_env.envs._base import EpisodeOverError, check_binary_values
@@ -129,7 +129,7 @@ def check_memory(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] | No
     sub-envs exceeds :func:`available_memory_bytes`; returns the estimate (bytes). Reads the
     feeder once (sub-env 0's config; nodes, regulators, homes of the layout); the day-table
     count is its upper bound, min(B, distinct home seeds x days a reset may draw)."""
-    from gridhvac_env.compose import make_feeder, make_population_of
+    from gridhvac_env.sim.compose import make_feeder, make_population_of
 
     first = dict(kwargs)
     if days is not None and len(days):

@@ -22,7 +22,7 @@ Errors raised by an agent, or by the env on the agent's action, are re-raised as
 
 Many cells: :func:`run_cells` runs a list of :class:`Job` (agent spec × cell) through a
 :class:`CellRunner`, serially in this process or on a Ray cluster
-(:mod:`gridhvac_env.distributed`), and returns the results in job order, the same bit for bit
+(:mod:`gridhvac_env.evaluation.distributed`), and returns the results in job order, the same bit for bit
 either way. Serially the first failing cell stops the run with its own error; on Ray a failed
 cell is retried, the other cells go on, and :class:`CellsFailedError` then names every cell
 that failed on all its attempts. A runner's ``cell_timeout_s`` fails a cell that runs longer
@@ -413,7 +413,7 @@ def run_cells(fn: CellFunction, jobs: Sequence[Job], runner: CellRunner | None =
     past ``runner.cell_timeout_s`` has failed (:class:`CellTimeoutError` serially)."""
     from tqdm.auto import tqdm
 
-    from gridhvac_env.distributed import EventLog, run_jobs_on_ray
+    from gridhvac_env.evaluation.distributed import EventLog, run_jobs_on_ray
 
     runner = (runner or CellRunner()).check()
     jobs = list(jobs)

@@ -1,6 +1,6 @@
 """Rooftop PV power with pvlib, per feeder PV system and per home rooftop (arrays in/out).
 
-Chain (pvlib, PVWatts-style): 1-minute GHI/DNI/DHI from :mod:`gridhvac_env.weather` ->
+Chain (pvlib, PVWatts-style): 1-minute GHI/DNI/DHI from :mod:`gridhvac_env.exogenous.weather` ->
 plane-of-array irradiance (Hay-Davies transposition, fixed tilt and azimuth per system) ->
 cell temperature (SAPM, close-roof-mount glass/glass) -> ``pvsystem.pvwatts_dc`` ->
 PVWatts system losses (14 %) -> ``inverter.pvwatts`` (AC clipped at the rating).
@@ -23,7 +23,7 @@ import pvlib
 
 from gridhvac_env.constants import HORIZON_STEPS, PV_THRESHOLD_FRACTION, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY
-from gridhvac_env.weather import DayWeather, day_weather
+from gridhvac_env.exogenous.weather import DayWeather, day_weather
 
 PV_TILT_DEG = 18.0
 """Default module tilt: a 4/12 manufactured-home roof pitch (18.4°)."""

@@ -27,7 +27,7 @@ from gridhvac_env.constants import (
     STEP_MINUTES,
     STEPS_PER_DAY,
 )
-from gridhvac_env.feeder import INJECTION_LIMIT_FACTOR, Feeder
+from gridhvac_env.grid.feeder import INJECTION_LIMIT_FACTOR, Feeder
 from gridhvac_env.metrics import episode_metrics
 
 DEFAULT_DAY = "2023-07-15"

@@ -5,7 +5,7 @@ rows (differing in day and home seed) a :class:`BatchedCoSimulation`.
 (docs/extending.md):
 
 1. the feeder: ``feeders.feeder_spec(row.feeder)`` -> its built network
-   (:func:`~gridhvac_env.feeder_build.build_circuit`) -> :class:`~gridhvac_env.feeder.Feeder`
+   (:func:`~gridhvac_env.grid.build.build_circuit`) -> :class:`~gridhvac_env.grid.feeder.Feeder`
    (its own OpenDSS context; ``regulator_delay_s`` and ``inverter_control`` applied:
    :func:`make_feeder`); batched, that Feeder's network read once into a
    :class:`~gridhvac_env.torchfeeder.BatchedFeeder` of B feeders;
@@ -26,10 +26,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-from gridhvac_env.core import CoSimulation
-from gridhvac_env.daysource import home_pv_offsets
-from gridhvac_env.feeder import Feeder
-from gridhvac_env.feeder_build import build_circuit
+from gridhvac_env.sim.core import CoSimulation
+from gridhvac_env.exogenous.daysource import home_pv_offsets
+from gridhvac_env.grid.feeder import Feeder
+from gridhvac_env.grid.build import build_circuit
 from gridhvac_env.feeders import feeder_spec
 from gridhvac_env.homes import HomePopulation, make_population
 from gridhvac_env.scenarios import DAY_SOURCES, HOME_MODELS, EnvConfig, load_sizing_factors

@@ -6,12 +6,12 @@ checks every table at load time (required columns, parsable and finite numbers i
 of OpenDSS commands that defines the circuit: either the unmodified feeder, or the modified one
 (residential loads driven per step, each keeping ``1 - residential_fraction`` of its load as
 non-residential, PV systems as generators, or as PVSystems under an InvControl when an
-``inverter_control`` other than ``"none"`` is asked: :mod:`gridhvac_env.inverters`). Anything
+``inverter_control`` other than ``"none"`` is asked: :mod:`gridhvac_env.grid.inverters`). Anything
 particular to one feeder comes from its `FeederSpec` (``spec.prepare_network``), never from
-here. Text commands are used only here, at construction; the per-step path (:mod:`gridhvac_env.feeder`) never sends text.
+here. Text commands are used only here, at construction; the per-step path (:mod:`gridhvac_env.grid.feeder`) never sends text.
 
 :func:`build_circuit` is the factory of a feeder's built network (:class:`FeederCircuit`: spec,
-tables, network tables, OpenDSS commands), what a :class:`~gridhvac_env.feeder.Feeder` receives.
+tables, network tables, OpenDSS commands), what a :class:`~gridhvac_env.grid.feeder.Feeder` receives.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from gridhvac_env.constants import RESIDENTIAL_POWER_FACTOR
-from gridhvac_env.inverters import check_inverter_control, invcontrol_commands, pvsystem_command
+from gridhvac_env.grid.inverters import check_inverter_control, invcontrol_commands, pvsystem_command
 from gridhvac_env.types import FeederSpec
 
 _OMEGA_60HZ = 2.0 * math.pi * 60.0
@@ -416,14 +416,14 @@ def _transformer_command(t: pd.Series) -> str:
 
 @dataclass(frozen=True, eq=False)
 class FeederCircuit:
-    """A feeder's built network: what :class:`~gridhvac_env.feeder.Feeder` loads into OpenDSS."""
+    """A feeder's built network: what :class:`~gridhvac_env.grid.feeder.Feeder` loads into OpenDSS."""
 
     spec: FeederSpec
     tables: FeederTables                   # residential loads and PV systems
     network: FeederNetwork                 # the network tables (before the spec's prepare_network)
     commands: tuple[str, ...]              # the OpenDSS commands that define the circuit
     modified: bool                         # with the residential loads and PV (else the IEEE feeder)
-    inverter_control: str                  # gridhvac_env.inverters.INVERTER_CONTROLS
+    inverter_control: str                  # gridhvac_env.grid.inverters.INVERTER_CONTROLS
 
 
 def build_circuit(feeder: str | FeederSpec = "ieee34", *, modified: bool = True,

@@ -13,11 +13,11 @@ The minute's rules (lockout, load sums, reward inputs, observation columns) are
 :mod:`gridhvac_env.sim.minute`'s, which the batched torch core calls too; this core owns the
 OpenDSS feeder, the episode record and the built-in rewards' per-step form.
 
-The core RECEIVES its parts (:mod:`gridhvac_env.types`): a :class:`~gridhvac_env.feeder.Feeder`
+The core RECEIVES its parts (:mod:`gridhvac_env.types`): a :class:`~gridhvac_env.grid.feeder.Feeder`
 (built from a FeederSpec), the population of homes, a
 :class:`~gridhvac_env.types.HomeModel` and a :class:`~gridhvac_env.types.DaySource`, plus the
 episode's validated options (an :class:`gridhvac_env.scenarios.EnvConfig`). It builds nothing
-from names: :func:`gridhvac_env.compose.compose` does, from a scenario row.
+from names: :func:`gridhvac_env.sim.compose.compose` does, from a scenario row.
 
 Nothing here loops over homes in Python; the only external call per step is the feeder
 solve (plus its bulk reads). The PettingZoo and Gymnasium facades (``envs/``) add only
@@ -38,10 +38,10 @@ from gymnasium.error import ResetNeeded
 
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.daysource import noisy_exogenous_block
+from gridhvac_env.exogenous.daysource import noisy_exogenous_block
 from gridhvac_env.days import DEFAULT_DAY, parse_day
-from gridhvac_env.feeder import Feeder, FeederError, FeederTables
-from gridhvac_env.forecast import NoisyForecast
+from gridhvac_env.grid.feeder import Feeder, FeederError, FeederTables
+from gridhvac_env.exogenous.forecast import NoisyForecast
 from gridhvac_env.homes import HomePopulation
 from gridhvac_env.metrics import comfort_distance_c, pv_by_load
 from gridhvac_env.rewards import (REWARD_FORMS, FormReward, RewardFn, RewardInputs, load_step_inputs,
@@ -50,7 +50,7 @@ from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, check_forec
 from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
                                     check_episode_window)
 from gridhvac_env.sim import minute as mn
-from gridhvac_env.thermostat import CompressorLockout
+from gridhvac_env.homes.thermostat import CompressorLockout
 from gridhvac_env.types import DayData, DaySource, HomeModel, HomeState
 
 
@@ -92,7 +92,7 @@ class CoSimulation:
     Parts: `feeder` (its own OpenDSS context), `population` (the homes' names, loads, weights
     and comfort bands, (n,) arrays), `homes` (a HomeModel of those homes), `days` (a
     DaySource for them). `config`: the validated options (layout, seeds, reward, episode
-    window, forecast, data options). Build one with :func:`gridhvac_env.compose.compose`.
+    window, forecast, data options). Build one with :func:`gridhvac_env.sim.compose.compose`.
     """
 
     def __init__(self, feeder: Feeder, population: HomePopulation, homes: HomeModel,

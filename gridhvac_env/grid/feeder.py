@@ -25,14 +25,14 @@ from dss import DSSException
 _DSS_PRIME.AllowChangeDir = False  # else the first NewContext() moves the process to the cwd of this import
 
 from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
-from gridhvac_env.feeder_build import (
+from gridhvac_env.grid.build import (
     FeederCircuit,
     FeederTableError,
     FeederTables,
     build_circuit,
     load_feeder_tables,
 )
-from gridhvac_env.inverters import check_inverter_control
+from gridhvac_env.grid.inverters import check_inverter_control
 from gridhvac_env.types import FeederSpec
 
 __all__ = ["Feeder", "FeederError", "FeederTableError", "FeederTables", "ImplausibleSolution",
@@ -150,10 +150,10 @@ class Feeder:
     """One feeder in its own OpenDSS context, stepped one minute at a time.
 
     Arguments: `feeder`, the built network it loads (a
-    :class:`~gridhvac_env.feeder_build.FeederCircuit`, as :func:`gridhvac_env.compose.make_feeder`
+    :class:`~gridhvac_env.grid.build.FeederCircuit`, as :func:`gridhvac_env.sim.compose.make_feeder`
     passes), or a feeder name (``"ieee34"``, ``"ieee123"``; see
     ``gridhvac_env.feeders.feeder_names()``) or a `FeederSpec`, built by
-    :func:`~gridhvac_env.feeder_build.build_circuit` with `modified` (default True: the feeder
+    :func:`~gridhvac_env.grid.build.build_circuit` with `modified` (default True: the feeder
     with its residential loads and PV, else the unmodified IEEE one, whose `step` takes arrays of
     length 0) and `inverter_control` (default ``"none"``); a FeederCircuit carries both.
     `max_control_iter` bounds OpenDSS control iterations per step (TIME mode needs 2
@@ -162,7 +162,7 @@ class Feeder:
     under an inverter control, which also bounds its reset). `regulator_delay_s` ``{bank:
     seconds}`` overrides the first-tap delay of the named regulator banks (keys:
     ``regulator_banks``; default: the tables' ``delay_s``).
-    `inverter_control` (:data:`gridhvac_env.inverters.INVERTER_CONTROLS`): ``"none"`` builds the
+    `inverter_control` (:data:`gridhvac_env.grid.inverters.INVERTER_CONTROLS`): ``"none"`` builds the
     PV as unity-pf OpenDSS Generators whose kW is set each step; any other mode as PVSystems
     (Pmpp = the kW rating) under an InvControl, whose irradiance is set each step to kW /
     rating, so the same `pv_kw` input means the same available kW.

@@ -3,7 +3,7 @@
 For each OCHRE home (:mod:`gridhvac_env.ochre`):
 
 1. **Data**: OCHRE runs the fit days and the test days under the paper's random thermostat
-   schedules (:func:`~gridhvac_env.thermostat.random_setpoint_schedule`: setpoint 22-28 °C,
+   schedules (:func:`~gridhvac_env.homes.thermostat.random_setpoint_schedule`: setpoint 22-28 °C,
    deadband 1-3 °C, held 2-4 h), the deadband thermostat and the 5-minute compressor lockout
    (:func:`run_deadband`, the same code for both models), on the env's Golden TMY3 weather.
 2. **Fit**: the nearest ETP parameters (``UA``, ``C_a``, ``C_m``, ``H_m``, solar aperture,
@@ -36,7 +36,7 @@ from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, HOME_FIT_DAYS as FIT_DAYS, HOME_TEST_DAYS as TEST_DAYS, parse_day  # noqa: F401
 from gridhvac_env.homes import HomeParams, HomeThermalModel, archetype_params, capacity_multiplier, eir_multiplier, load_archetypes
 from gridhvac_env.seeding import Stream, stream_rng
-from gridhvac_env.thermostat import CompressorLockout, deadband_request, random_setpoint_schedule
+from gridhvac_env.homes.thermostat import CompressorLockout, deadband_request, random_setpoint_schedule
 
 FIT_FIELDS: tuple[str, ...] = ("ua_w_k", "air_capacitance_j_k", "mass_capacitance_j_k",
                                "air_mass_conductance_w_k", "solar_aperture_m2", "ac_capacity_w")
