@@ -9,13 +9,13 @@ from typing import Any
 
 from gridhvac_env._version import __version__
 from gridhvac_env.evaluation import CellRunner
+from gridhvac_env.evaluation.outputs import OutputClaim
 from gridhvac_env.leaderboard import score as sc
-from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, EntryError, metrics_hash, validate_entry
 from gridhvac_env.leaderboard import suite as _suite
+from gridhvac_env.leaderboard.schema import SCHEMA_VERSION, EntryError, metrics_hash, validate_entry
 from gridhvac_env.leaderboard.suite import SUITE, ReferenceRuns, run_suite_timed, suite_block
 from gridhvac_env.leaderboard.suite import env_versions  # noqa: F401 - also importable from here
 from gridhvac_env.leaderboard.tracks import check_track, track_of
-from gridhvac_env.evaluation.outputs import OutputClaim
 from gridhvac_env.provenance import library_versions
 
 

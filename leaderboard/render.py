@@ -371,8 +371,8 @@ def render_html(out: str | Path, folder: str | Path | None = None, *, overwrite:
     """Write the static leaderboard site of the entries of `folder` into the folder `out`
     (atomically; an existing non-empty `out` needs `overwrite`), with the challenge verdicts
     and figure of the `challenge` compare.json when given; returns (out, written files)."""
-    from gridhvac_env.leaderboard.site import write_site
     from gridhvac_env.evaluation.outputs import OutputClaim
+    from gridhvac_env.leaderboard.site import write_site
 
     entries = load_entries(folder)
     result = None if challenge is None else load_challenge(challenge)

@@ -15,8 +15,8 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> int:
     from gridhvac_env.baselines.challenge import challenge_markdown, format_challenge, verdicts
     from gridhvac_env.baselines.figures import save_challenge_figure
-    from gridhvac_env.leaderboard.tracks import track_of
     from gridhvac_env.evaluation.outputs import json_text
+    from gridhvac_env.leaderboard.tracks import track_of
 
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:

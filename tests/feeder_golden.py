@@ -34,8 +34,8 @@ def digest(a: np.ndarray) -> str:
 
 def feeder_day() -> dict[str, np.ndarray]:
     """`gridhvac feeder day` (1440 steps, default profiles) of the modified IEEE 34 feeder."""
-    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.grid.day import day_profiles, run_day
+    from gridhvac_env.grid.feeder import Feeder
 
     f = Feeder("ieee34")
     rec = run_day(f, day_profiles(f))

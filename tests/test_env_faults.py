@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import gridhvac_env
-from gridhvac_env.sim.compose import compose
 from gridhvac_env.envs.gym import GridHVACEnv
 from gridhvac_env.grid.feeder import Feeder, FeederError
 from gridhvac_env.scenarios import DEFAULT_ENV_ID
+from gridhvac_env.sim.compose import compose
 
 START, SHORT = 700, 6
 KW = {"start_minute": START, "episode_minutes": SHORT}

@@ -10,10 +10,10 @@ import gridhvac_env
 from gridhvac_env import observation as ob
 from gridhvac_env.agents.deadband import DeadbandAgent
 from gridhvac_env.envs.gym import GridHVACEnv
-from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.exogenous.pv import pv_ac_per_kw, shift_minutes
-from gridhvac_env.scenarios import PV_RESOLUTIONS, PV_TIMINGS, env_id
 from gridhvac_env.exogenous.weather import block_mean_weather, day_weather
+from gridhvac_env.grid.feeder import Feeder
+from gridhvac_env.scenarios import PV_RESOLUTIONS, PV_TIMINGS, env_id
 
 NOON, WINDOW = 660, 90
 DEFAULT_OPTIONS = {"pv_resolution": "1min", "load_sizing": "instances",

@@ -18,8 +18,8 @@ import pytest
 import gridhvac_env.feeders as feeders_pkg
 import gridhvac_env.paths as paths
 from gridhvac_env import scenarios
-from gridhvac_env.sim.compose import compose
 from gridhvac_env.scenarios import SCENARIOS, Scenario
+from gridhvac_env.sim.compose import compose
 from gridhvac_env.types import DayData, HomeModel
 
 START, MINUTES = 720, 4
@@ -96,8 +96,8 @@ SPEC_PY = '''
     """A copy of the IEEE 34 feeder under another name (tests/test_extending.py)."""
     from pathlib import Path
 
-    from gridhvac_env.grid.build import open_switch_buses, read_circuit, regulator_facts, source_held_buses
     from gridhvac_env.feeders.ieee34 import spec as ieee34_spec
+    from gridhvac_env.grid.build import open_switch_buses, read_circuit, regulator_facts, source_held_buses
     from gridhvac_env.types import FeederSpec
 
     FOLDER = Path(__file__).resolve().parent

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from gridhvac_env.cli._common import to_jsonable
-from gridhvac_env.grid.feeder import Feeder, FeederError, load_feeder_tables
 from gridhvac_env.grid.day import day_metrics, day_profiles, run_day
+from gridhvac_env.grid.feeder import Feeder, FeederError, load_feeder_tables
 from gridhvac_env.grid.validate import published_voltages, validate
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"

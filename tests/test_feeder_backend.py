@@ -7,8 +7,8 @@ import inspect
 import numpy as np
 import pytest
 
-from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.grid.build import build_circuit
+from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.types import FeederBackend
 
 

@@ -11,8 +11,8 @@ from dss.enums import ControlModes
 import pytest
 
 import gridhvac_env.grid.feeder as feeder_mod
-from gridhvac_env.grid.feeder import Feeder, FeederError, ImplausibleSolution
 from gridhvac_env.grid.day import day_profiles
+from gridhvac_env.grid.feeder import Feeder, FeederError, ImplausibleSolution
 
 STEPS, FAIL_AT = 60, 30
 START_MIN = 600        # mid-morning: PV ramps, the regulators move

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gridhvac_env.grid.feeder import Feeder
+from gridhvac_env.feeders import feeder_spec
 from gridhvac_env.grid.build import load_feeder_tables, read_network
 from gridhvac_env.grid.day import day_metrics, day_profiles, run_day
+from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.grid.validate import passed, published_voltages, validate
-from gridhvac_env.feeders import feeder_spec
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "reference" / "ieee123"

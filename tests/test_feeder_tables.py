@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gridhvac_env.grid.feeder import Feeder
-from gridhvac_env.grid.build import FeederTableError, circuit_commands, load_feeder_tables, read_network
 from gridhvac_env.feeders import feeder_spec
+from gridhvac_env.grid.build import FeederTableError, circuit_commands, load_feeder_tables, read_network
+from gridhvac_env.grid.feeder import Feeder
 
 
 @pytest.fixture()

@@ -214,8 +214,8 @@ def test_an_external_federate_in_the_homes_place_drives_the_feeder_federate_bit_
     """examples/helics_external_homes.py (HELICS and the message names only) against an
     in-process Feeder stepped on the same injections."""
     from gridhvac_env.cosim.run import run_federation
-    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.feeders import feeder_spec
+    from gridhvac_env.grid.feeder import Feeder
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
     try:

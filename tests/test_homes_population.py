@@ -80,9 +80,9 @@ def test_bad_layout_inputs_raise_value_error(table):
 
 
 def test_training_day_with_random_schedules_and_ac_off_homes(table):
+    from gridhvac_env.exogenous.weather import day_weather
     from gridhvac_env.homes.day import simulate_homes_day
     from gridhvac_env.homes.thermostat import random_setpoint_schedule
-    from gridhvac_env.exogenous.weather import day_weather
 
     pop = _pop(table, "paper")
     sp, db = random_setpoint_schedule(pop.n, 1440, np.random.default_rng(0))

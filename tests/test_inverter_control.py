@@ -11,8 +11,8 @@ from dss import DSS
 
 import gridhvac_env  # noqa: F401 - registers the ids
 from gridhvac_env.envs.episode import metrics_of_timeseries, timeseries_of
-from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.grid.build import circuit_commands
+from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.grid.inverters import (CATEGORY_B_VOLT_VAR, CATEGORY_B_VOLT_WATT, PV_KVA_PER_KW, InverterCurve,
                                     invcontrol_commands, pvsystem_command)
 from gridhvac_env.scenarios import BATCHED_ENV_IDS, ENV_IDS, EnvConfig

@@ -26,12 +26,12 @@ WARMUP_MIN, START, MINUTES = 30, 5, 6
 def _small_core(monkeypatch=None):
     """A CoSimulation of the IEEE 34 feeder with the first home of each load of the paper layout
     (14 homes) as OCHRE dwellings, composed by hand from the parts."""
-    from gridhvac_env.sim.compose import make_day_source, make_population_of
-    from gridhvac_env.sim.core import CoSimulation
-    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.feeders import feeder_spec
+    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.homes import HomePopulation
     from gridhvac_env.ochre.model import OchreHomeModel
+    from gridhvac_env.sim.compose import make_day_source, make_population_of
+    from gridhvac_env.sim.core import CoSimulation
 
     cfg = EnvConfig(start_minute=START, episode_minutes=MINUTES, home_model="ochre")
     feeder = Feeder(feeder_spec("ieee34"))

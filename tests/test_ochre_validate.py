@@ -10,8 +10,8 @@ import pytest
 from gridhvac_env.homes import archetype_params, initial_state, make_population
 from gridhvac_env.homes.validate import (FIT_FIELDS, EtpHomes, HomeDays, check_days, closed_loop_etp,
                                          cycles_per_hour, fit_etp, prior_params, run_deadband, schedule_bounds)
-from gridhvac_env.ochre.weather import sky_temperature_c, weather_frame
 from gridhvac_env.exogenous.weather import day_weather
+from gridhvac_env.ochre.weather import sky_temperature_c, weather_frame
 
 
 def test_run_deadband_with_etp_homes_reproduces_the_homes_simulator_bit_for_bit():

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gridhvac_env.sim.compose import compose
-from gridhvac_env.sim.core import CoSimulation
 from gridhvac_env.exogenous.daysource import TableDaySource
 from gridhvac_env.homes import EtpHomes, HomeThermalModel
+from gridhvac_env.sim.compose import compose
+from gridhvac_env.sim.core import CoSimulation
 from gridhvac_env.types import AffineHomes, DaySource, HomeModel
 
 KW = {"start_minute": 600, "episode_minutes": 3}

@@ -10,9 +10,9 @@ import pytest
 
 from gridhvac_env.exogenous import pv
 from gridhvac_env.exogenous.forecast import NoisyForecast, perfect_forecast
+from gridhvac_env.exogenous.weather import block_mean_weather, day_weather
 from gridhvac_env.paths import feeder_dir
 from gridhvac_env.scenarios import get_scenario
-from gridhvac_env.exogenous.weather import block_mean_weather, day_weather
 
 
 @pytest.fixture(scope="module")

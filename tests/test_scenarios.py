@@ -10,8 +10,8 @@ import gridhvac_env  # noqa: F401 - registers the ids
 from gridhvac_env.agents.base import BatchAgent
 from gridhvac_env.agents.deadband import DeadbandAgent
 from gridhvac_env.agents.registry import BUILTIN_AGENTS, make_agent
-from gridhvac_env.exogenous.daysource import TableDaySource
 from gridhvac_env.envs.gym import GridHVACEnv
+from gridhvac_env.exogenous.daysource import TableDaySource
 from gridhvac_env.grid.feeder import load_feeder_tables
 from gridhvac_env.homes import make_population
 from gridhvac_env.scenarios import (DEFAULT_ENV_ID, ENV_IDS, ENV_VARIANTS, LAYOUTS, SCENARIOS,

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from gridhvac_env import observation as ob
-from gridhvac_env.sim import minute as mn
 from gridhvac_env.homes.thermostat import CompressorLockout
+from gridhvac_env.sim import minute as mn
 
 
 @pytest.mark.parametrize("shape", [(7,), (3, 5)])

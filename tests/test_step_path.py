@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gridhvac_env.sim import core as core_module
 from gridhvac_env.envs.gym import GridHVACEnv
-from gridhvac_env.rewards import REWARD_FORMS, REWARDS, FormReward, RewardInputs
 from gridhvac_env.homes.thermostat import CompressorLockout
+from gridhvac_env.rewards import REWARD_FORMS, REWARDS, FormReward, RewardInputs
+from gridhvac_env.sim import core as core_module
 
 START, SHORT = 690, 12
 

@@ -13,8 +13,8 @@ import pytest
 import torch
 from dss import DSS
 
-from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.grid.build import circuit_commands
+from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.torchfeeder import BatchedFeeder, PowerFlowError, TorchFeederError, extract_network
 from gridhvac_env.torchfeeder.gradients import finite_difference_check
 from gridhvac_env.torchfeeder.network import GROUND

@@ -23,14 +23,14 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from gridhvac_env import observation as ob
-from gridhvac_env.exogenous.baseload import daily_baseload
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
 from gridhvac_env.days import TRAINING_DAYS
-from gridhvac_env.homes import HomeThermalModel, archetype_params, is_double_wide
-from gridhvac_env.metrics import comfort_distance_c
+from gridhvac_env.exogenous.baseload import daily_baseload
 from gridhvac_env.exogenous.pv import pv_ac_per_kw, pv_signal
-from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
+from gridhvac_env.homes import HomeThermalModel, archetype_params, is_double_wide
 from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
+from gridhvac_env.metrics import comfort_distance_c
+from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 
 from gridhvac_env.agents.base import HomeInfo
 from gridhvac_env.agents.dpc.agent import DPCAgent

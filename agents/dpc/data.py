@@ -26,12 +26,12 @@ from tqdm.auto import tqdm
 
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
+from gridhvac_env.exogenous.pv import pv_ac_per_kw, pv_signal
+from gridhvac_env.exogenous.weather import day_weather
 from gridhvac_env.homes import N_ARCHETYPES, HomePopulation, archetype_params
 from gridhvac_env.homes.day import simulate_homes_day
-from gridhvac_env.exogenous.pv import pv_ac_per_kw, pv_signal
-from gridhvac_env.seeding import Stream, stream_seed
 from gridhvac_env.homes.thermostat import random_setpoint_schedule
-from gridhvac_env.exogenous.weather import day_weather
+from gridhvac_env.seeding import Stream, stream_seed
 
 from gridhvac_env.agents.dpc.dataset import DPCDataset
 from gridhvac_env.agents.dpc.schedule import availability_days, split_days

@@ -52,8 +52,8 @@ from torch import nn
 from gridhvac_env import observation as ob
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
 from gridhvac_env.grid.feeder import FeederError
-from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 from gridhvac_env.homes.thermostat import deadband_request
+from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 from gridhvac_env.torchfeeder import powerflow as pf
 
 from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, HIDDEN, N_INPUTS, clock_one_hot,

@@ -23,8 +23,8 @@ from tqdm.auto import tqdm
 
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
-from gridhvac_env.homes.validate import run_deadband
 from gridhvac_env.homes.thermostat import random_setpoint_schedule
+from gridhvac_env.homes.validate import run_deadband
 
 from gridhvac_env.agents.dpc.data import _seed, day_exogenous
 from gridhvac_env.agents.dpc.dataset import DPCDataset

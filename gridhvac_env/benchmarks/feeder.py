@@ -47,8 +47,8 @@ class BareOpenDSSLoop:
     def __init__(self, feeder: Feeder):
         from dss import DSS as _DSS_PRIME
 
-        from gridhvac_env.grid.feeder import _Batch
         from gridhvac_env.grid.build import circuit_commands
+        from gridhvac_env.grid.feeder import _Batch
 
         self.ctx = _DSS_PRIME.NewContext()
         self.ctx.Text.Commands(circuit_commands(feeder.spec, modified=True))
@@ -139,8 +139,8 @@ def _feeder_run(feeder: Feeder, res: np.ndarray, pv: np.ndarray) -> tuple[float,
 
 def run(args: argparse.Namespace) -> dict:
     """Median per-step microseconds of both loops and their ratio."""
-    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.grid.day import day_profiles
+    from gridhvac_env.grid.feeder import Feeder
 
     steps, repeats = int(getattr(args, "steps", STEPS_PER_DAY)), int(getattr(args, "repeats", 5))
     if repeats < 1:

@@ -25,9 +25,9 @@ def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], li
     always run, first."""
     from gridhvac_env.agents.registry import resolve_agent_class
     from gridhvac_env.baselines.compare import COMPARE_REWARD, comparison_order, feeder_scenarios, scenario_env_ids
-    from gridhvac_env.sim.core import check_episode_window
     from gridhvac_env.days import parse_day
     from gridhvac_env.evaluation import paired_cells
+    from gridhvac_env.sim.core import check_episode_window
 
     scenarios = feeder_scenarios(args.feeder)
     if args.challenge:

@@ -37,8 +37,8 @@ def _validate_torch(args: argparse.Namespace) -> int:
 
 
 def _day(args: argparse.Namespace) -> int:
-    from gridhvac_env.grid.feeder import Feeder
     from gridhvac_env.grid.day import day_metrics, day_profiles, plot_day, run_day
+    from gridhvac_env.grid.feeder import Feeder
 
     feeder = Feeder(args.feeder)
     profiles = day_profiles(feeder, day=args.day, steps=args.steps, pv_scale=args.pv_scale)

@@ -175,14 +175,14 @@ def run_node(args: argparse.Namespace) -> int:
 
 def run_day(args: argparse.Namespace) -> int:
     """Simulate the day, print the summary, write the plot; returns 0."""
-    from gridhvac_env.grid.feeder import load_feeder_tables
+    from gridhvac_env.exogenous.pv import pv_systems_kw
+    from gridhvac_env.exogenous.weather import day_weather
     from gridhvac_env.feeders import feeder_spec
+    from gridhvac_env.grid.feeder import load_feeder_tables
     from gridhvac_env.homes import make_population
     from gridhvac_env.homes.day import simulate_homes_day
     from gridhvac_env.metrics import pv_by_load
-    from gridhvac_env.exogenous.pv import pv_systems_kw
     from gridhvac_env.scenarios import get_scenario
-    from gridhvac_env.exogenous.weather import day_weather
 
     row = get_scenario(args.scenario)
     spec = feeder_spec(row.feeder)

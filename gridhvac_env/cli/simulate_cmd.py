@@ -84,10 +84,10 @@ def default_out_dir(env_id: str, agent: str) -> Path:
 def check_args(args: argparse.Namespace):
     """Validate every input before anything is created; returns the evaluation cell."""
     from gridhvac_env.agents.registry import resolve_agent_class
-    from gridhvac_env.sim.core import check_episode_window
     from gridhvac_env.days import DEFAULT_DAY, parse_day
     from gridhvac_env.evaluation import Cell
     from gridhvac_env.rewards import resolve_reward
+    from gridhvac_env.sim.core import check_episode_window
 
     get_variant(args.env)
     resolve_agent_class(args.agent)

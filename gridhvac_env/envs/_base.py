@@ -12,14 +12,14 @@ import gymnasium
 import numpy as np
 import pandas as pd
 
-from gridhvac_env.sim.compose import compose
-from gridhvac_env.sim.core import CoSimulation
 from gridhvac_env.envs import episode
 from gridhvac_env.envs.oracle import OracleView, make_oracle_view
 from gridhvac_env.envs.render import render_frame
-from gridhvac_env.scenarios import EnvConfig
-from gridhvac_env.types import HomeInfo
 from gridhvac_env.scenarios import DAY_SETS, RENDER_MODES, resolve_days  # noqa: F401 - re-exported
+from gridhvac_env.scenarios import EnvConfig
+from gridhvac_env.sim.compose import compose
+from gridhvac_env.sim.core import CoSimulation
+from gridhvac_env.types import HomeInfo
 
 
 class EpisodeOverError(gymnasium.error.ResetNeeded, ValueError):

@@ -20,17 +20,17 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from gridhvac_env import observation as ob
-from gridhvac_env.exogenous.baseload import daily_baseload
 from gridhvac_env.constants import HORIZON_STEPS, PV_RESOLUTIONS, STEPS_PER_DAY
 from gridhvac_env.days import parse_day
-from gridhvac_env.grid.build import FeederTables
+from gridhvac_env.exogenous.baseload import daily_baseload
 from gridhvac_env.exogenous.forecast import NoisyForecast
+from gridhvac_env.exogenous.pv import pv_ac_per_kw, pv_signal, pv_systems_kw, spread_rooftops
+from gridhvac_env.exogenous.weather import DayWeather, block_mean_weather, day_weather
+from gridhvac_env.grid.build import FeederTables
 from gridhvac_env.homes import HomePopulation, is_double_wide
 from gridhvac_env.metrics import pv_by_load
-from gridhvac_env.exogenous.pv import pv_ac_per_kw, pv_signal, pv_systems_kw, spread_rooftops
 from gridhvac_env.seeding import Stream, stream_rng
 from gridhvac_env.types import DayData
-from gridhvac_env.exogenous.weather import DayWeather, block_mean_weather, day_weather
 
 H = HORIZON_STEPS
 T_DAY = STEPS_PER_DAY

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 from dss import DSS as _DSS_PRIME
 
-from gridhvac_env.grid.feeder import TAP_STEP_PU
 from gridhvac_env.grid.build import as_spec, circuit_commands, phase_letters, read_network, read_table
+from gridhvac_env.grid.feeder import TAP_STEP_PU
 from gridhvac_env.types import FeederSpec
 
 

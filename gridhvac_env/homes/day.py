@@ -12,11 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from gridhvac_env.exogenous.baseload import BaseloadDay, daily_baseload
 from gridhvac_env.constants import STEPS_PER_DAY
+from gridhvac_env.exogenous.baseload import BaseloadDay, daily_baseload
+from gridhvac_env.exogenous.weather import DayWeather
 from gridhvac_env.homes import HomePopulation, HomeThermalModel, initial_state, is_double_wide
 from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
-from gridhvac_env.exogenous.weather import DayWeather
 
 
 @dataclass(frozen=True)

@@ -35,8 +35,8 @@ from tqdm.auto import tqdm
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, HOME_FIT_DAYS as FIT_DAYS, HOME_TEST_DAYS as TEST_DAYS, parse_day  # noqa: F401
 from gridhvac_env.homes import HomeParams, HomeThermalModel, archetype_params, capacity_multiplier, eir_multiplier, load_archetypes
-from gridhvac_env.seeding import Stream, stream_rng
 from gridhvac_env.homes.thermostat import CompressorLockout, deadband_request, random_setpoint_schedule
+from gridhvac_env.seeding import Stream, stream_rng
 
 FIT_FIELDS: tuple[str, ...] = ("ua_w_k", "air_capacitance_j_k", "mass_capacitance_j_k",
                                "air_mass_conductance_w_k", "solar_aperture_m2", "ac_capacity_w")

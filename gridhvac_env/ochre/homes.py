@@ -43,11 +43,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from gridhvac_env.constants import STEPS_PER_DAY
+from gridhvac_env.exogenous.weather import DayWeather, day_weather
+from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 from gridhvac_env.ochre._compat import fix_event_times, require_ochre
 from gridhvac_env.ochre.weather import day_start, mains_and_ground_c, weather_metadata, write_weather_file
 from gridhvac_env.seeding import Stream, stream_seed
-from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
-from gridhvac_env.exogenous.weather import DayWeather, day_weather
 
 
 HEATING_OFF_SETPOINT_C = 5.0

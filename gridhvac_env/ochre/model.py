@@ -31,9 +31,9 @@ import numpy as np
 
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.homes import HomePopulation
+from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 from gridhvac_env.ochre._compat import require_ochre
 from gridhvac_env.ochre.homes import SHIPPED_HOMES, OchreHomes
-from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout, deadband_request
 from gridhvac_env.types import DayData, HomeState
 
 

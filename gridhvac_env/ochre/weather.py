@@ -25,8 +25,8 @@ import pandas as pd
 
 from gridhvac_env.constants import SITE_LATITUDE_DEG, SITE_LONGITUDE_DEG
 from gridhvac_env.days import parse_day
-from gridhvac_env.ochre._compat import require_ochre
 from gridhvac_env.exogenous.weather import NOMINAL_YEAR, DayWeather, _interp_hourly, load_tmy3_summer
+from gridhvac_env.ochre._compat import require_ochre
 
 SITE_UTC_OFFSET_H = -7
 """Local standard time of the TMY3 file (the env's SITE_TZ, Etc/GMT+7)."""

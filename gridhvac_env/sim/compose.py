@@ -16,7 +16,9 @@ rows (differing in day and home seed) a :class:`BatchedCoSimulation`.
 5. ``CoSimulation(feeder, population, homes, days, config)`` (batched:
    ``BatchedCoSimulation(feeders, reference, populations, homes, days, configs)``).
 
-Nothing below this module builds a part from a name.
+On the env's path nothing below this module builds a part from a name (a ``Feeder`` or a
+``BatchedFeeder`` made from a feeder name, as the tools and tests make them, looks it up
+through :func:`gridhvac_env.grid.build.as_spec`).
 """
 
 from __future__ import annotations
@@ -26,13 +28,13 @@ from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-from gridhvac_env.sim.core import CoSimulation
 from gridhvac_env.exogenous.daysource import home_pv_offsets
-from gridhvac_env.grid.feeder import Feeder
-from gridhvac_env.grid.build import build_circuit
 from gridhvac_env.feeders import feeder_spec
+from gridhvac_env.grid.build import build_circuit
+from gridhvac_env.grid.feeder import Feeder
 from gridhvac_env.homes import HomePopulation, make_population
 from gridhvac_env.scenarios import DAY_SOURCES, HOME_MODELS, EnvConfig, load_sizing_factors
+from gridhvac_env.sim.core import CoSimulation
 from gridhvac_env.types import DaySource, HomeModel
 
 if TYPE_CHECKING:       # the batched parts need torch: imported where they are built

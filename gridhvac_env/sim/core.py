@@ -38,10 +38,10 @@ from gymnasium.error import ResetNeeded
 
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.exogenous.daysource import noisy_exogenous_block
 from gridhvac_env.days import DEFAULT_DAY, parse_day
-from gridhvac_env.grid.feeder import Feeder, FeederError, FeederTables
+from gridhvac_env.exogenous.daysource import noisy_exogenous_block
 from gridhvac_env.exogenous.forecast import NoisyForecast
+from gridhvac_env.grid.feeder import Feeder, FeederError, FeederTables
 from gridhvac_env.homes import HomePopulation
 from gridhvac_env.metrics import comfort_distance_c, pv_by_load
 from gridhvac_env.rewards import (REWARD_FORMS, FormReward, RewardFn, RewardInputs, load_step_inputs,
@@ -49,8 +49,8 @@ from gridhvac_env.rewards import (REWARD_FORMS, FormReward, RewardFn, RewardInpu
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, check_forecast, data_options_dict
 from gridhvac_env.scenarios import (FORECASTS, MIN_EPISODE_MINUTES,  # noqa: F401 - re-exported
                                     check_episode_window)
-from gridhvac_env.sim import minute as mn
 from gridhvac_env.homes.thermostat import CompressorLockout
+from gridhvac_env.sim import minute as mn
 from gridhvac_env.types import DayData, DaySource, HomeModel, HomeState
 
 

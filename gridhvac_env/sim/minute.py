@@ -24,8 +24,8 @@ import numpy as np
 
 from gridhvac_env import observation as ob
 from gridhvac_env.exogenous.daysource import OBS_EXOGENOUS
-from gridhvac_env.rewards import RewardInputs
 from gridhvac_env.homes.thermostat import NO_LOCKOUT_MIN, CompressorLockout
+from gridhvac_env.rewards import RewardInputs
 
 __all__ = ["LockoutState", "ObservationWriter", "advance_lockout", "apply_lockout", "check_reward_fn",
            "load_sums_kw", "lockout_state", "previous_minute", "reset_lockout", "rewards_of",

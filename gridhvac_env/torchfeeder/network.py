@@ -29,8 +29,8 @@ import numpy as np
 from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.constants import STEPS_PER_DAY
-from gridhvac_env.grid.feeder import Feeder, FeederTables
 from gridhvac_env.grid.build import circuit_commands
+from gridhvac_env.grid.feeder import Feeder, FeederTables
 
 GROUND = -1
 # Branch kinds (how a branch's current depends on its voltage; see torchfeeder.loads).

@@ -25,8 +25,8 @@ import torch
 from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.constants import STEP_MINUTES
-from gridhvac_env.grid.feeder import DEFAULT_MAX_ITERATIONS
 from gridhvac_env.grid.build import circuit_commands
+from gridhvac_env.grid.feeder import DEFAULT_MAX_ITERATIONS
 from gridhvac_env.torchfeeder.batched import BatchedFeeder
 
 V_BOUND_PU = 1e-4

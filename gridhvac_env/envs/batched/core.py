@@ -40,15 +40,15 @@ import torch
 from gymnasium.error import ResetNeeded
 
 from gridhvac_env import observation as ob
-from gridhvac_env.sim.core import EpisodeRecord
 from gridhvac_env.exogenous.daysource import OBS_EXOGENOUS
 from gridhvac_env.grid.feeder import Feeder, FeederError
 from gridhvac_env.homes import EtpHomes, HomeParams, HomePopulation, ThermalDay
+from gridhvac_env.homes.thermostat import CompressorLockout
 from gridhvac_env.metrics import comfort_distance_c, pv_by_load
 from gridhvac_env.rewards import RewardFn, RewardInputs, load_step_inputs, resolve_reward
 from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, data_options_dict
 from gridhvac_env.sim import minute as mn
-from gridhvac_env.homes.thermostat import CompressorLockout
+from gridhvac_env.sim.core import EpisodeRecord
 from gridhvac_env.torchfeeder import BatchedFeeder, TorchFeederError
 from gridhvac_env.types import DayData, DaySource
 

@@ -28,13 +28,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from gridhvac_env.sim.compose import compose_batched
 from gridhvac_env.days import parse_day
 from gridhvac_env.envs import episode
 from gridhvac_env.envs._base import EpisodeOverError, check_binary_values
 from gridhvac_env.envs.batched.core import BatchedCoSimulation
 from gridhvac_env.observation import OBS_DIM
 from gridhvac_env.scenarios import TORCH_FEEDERS, EnvConfig, check_reset_options, per_env_kwargs
+from gridhvac_env.sim.compose import compose_batched
 from gridhvac_env.types import HomeInfo
 
 DTYPES: dict[str, torch.dtype] = {"float32": torch.float32, "float64": torch.float64}
