@@ -238,7 +238,7 @@ class PPOAgent(BatchAgent):
 
     def reset(self, seed: int | None = None) -> None:
         """New episode: reseed every home's stream (None -> 0); greedy agents ignore it."""
-        from gridhvac_env.agents.dithered import home_stream_seed
+        from gridhvac_env.seeding import home_stream_seed
 
         seed = 0 if seed is None else int(seed)
         self._rngs = [np.random.default_rng(home_stream_seed(seed, a)) for a in self.agent_ids] \
@@ -359,7 +359,7 @@ def train_from_args(args: argparse.Namespace) -> int:
 
     from gridhvac_env._version import __version__
     from gridhvac_env.envs.parallel import GridHVACParallelEnv
-    from gridhvac_env.outputs import to_jsonable
+    from gridhvac_env.evaluation.outputs import to_jsonable
 
     if args.timesteps <= 0:
         raise ValueError(f"--timesteps must be > 0, got {args.timesteps}")

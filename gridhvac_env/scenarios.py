@@ -1,7 +1,7 @@
 """The scenario table, the environments' keyword arguments and the registered ids, as data.
 
 A *scenario* (a row of :data:`SCENARIOS`) names the parts of the co-simulation (the feeder,
-the home model, the day source: :func:`gridhvac_env.compose.compose` builds them), how the
+the home model, the day source: :func:`gridhvac_env.sim.compose.compose` builds them), how the
 rooftop PV sees the sun and the seeds: ``nosync`` (the paper's IV-C.2: the PV models of a
 load that carries several, on IEEE 34 the three of each of its two largest PV loads, see the
 irradiance shifted by 0, 3 and 6 minutes), ``sync`` (IV-C.3: no shift anywhere, the worst
@@ -9,7 +9,7 @@ case) and ``spread`` (every home's rooftop sees its load's irradiance shifted by
 offset, drawn once from 0..``pv_spread_max_min`` minutes: a cloud front crossing a
 neighbourhood); ``ieee123_nosync`` / ``ieee123_sync`` are the first two on the IEEE 123
 feeder. The ``*_voltvar`` rows are those four scenarios with the PV inverters on IEEE 1547-2018
-Category B volt-var (``inverter_control``, :mod:`gridhvac_env.inverters`; every other row:
+Category B volt-var (``inverter_control``, :mod:`gridhvac_env.grid.inverters`; every other row:
 ``none``, unity power factor, today's dynamics). A *layout* says how homes are instantiated (``paper``: the feeder table's
 building-model instances, each representing ``scaling`` homes; ``individual``: every
 represented home simulated).
@@ -37,7 +37,7 @@ import numpy as np
 
 from gridhvac_env.constants import LAYOUTS, PV_RESOLUTIONS, STEPS_PER_DAY
 from gridhvac_env.days import DEFAULT_DAY, EVALUATION_DAYS, TRAINING_DAYS, parse_day
-from gridhvac_env.inverters import INVERTER_CONTROLS, check_inverter_control
+from gridhvac_env.grid.inverters import INVERTER_CONTROLS, check_inverter_control
 from gridhvac_env.rewards import DEFAULT_REWARD
 
 __all__ = ["INVERTER_CONTROLS", "LAYOUTS", "PV_RESOLUTIONS"]  # re-exported; the rest below
@@ -57,7 +57,7 @@ HOME_MODELS: dict[str, str] = {
 }
 """Home model backends by name: a class ``(population) -> HomeModel`` (gridhvac_env.types)."""
 DAY_SOURCES: dict[str, str] = {
-    "table": "gridhvac_env.daysource:TableDaySource",       # TMY3 + clouds, pvlib, base load
+    "table": "gridhvac_env.exogenous.daysource:TableDaySource",       # TMY3 + clouds, pvlib, base load
 }
 """Day sources by name: a class building DayData for a feeder and population (see compose.py)."""
 
@@ -66,6 +66,8 @@ LOAD_SIZINGS: tuple[str, ...] = ("instances", "table_iv")
 """``load_sizing``: instances × Table IV scaling (default), or re-weighted to Table IV's peaks."""
 PV_TIMINGS: tuple[str, ...] = ("paper", "spread")
 """``pv_timing``: per-PV-system offsets of the scenario row, or per-home rooftop offsets."""
+DEFAULT_HOME_SEED: int = 0
+"""Seed of a scenario row's home population unless the row names another."""
 DEFAULT_PV_SPREAD_MAX_MIN: int = 6
 """Largest rooftop offset under ``pv_timing="spread"`` unless ``pv_spread_max_min`` says."""
 MAX_PV_SPREAD_MIN: int = 60
@@ -107,7 +109,7 @@ class Scenario:
     """Under ``pv_timing="paper"``: the k-th PV system (k = 0, 1, ... in the feeder's table
     order) of a load that carries several sees the irradiance k × this many minutes late
     (``nosync``: 3, so 0 / 3 / 6 minutes); 0: every system the same minute."""
-    home_seed: int = 0
+    home_seed: int = DEFAULT_HOME_SEED
     """Seed of the home population (archetypes, setpoints, parameters)."""
     weather_seed: int = 0
     """Seed of the generated 1-minute cloud irradiance (same for every controller)."""
@@ -338,7 +340,7 @@ def check_forecast(forecast: str | Mapping) -> dict | None:
         if forecast == "noisy":
             return {}
     elif isinstance(forecast, Mapping):
-        from gridhvac_env.forecast import NoisyForecast
+        from gridhvac_env.exogenous.forecast import NoisyForecast
 
         unknown = sorted(set(forecast) - set(_NOISY_PARAMS))
         if unknown:
@@ -437,7 +439,7 @@ class EnvConfig:
     """The metric definitions reported (:data:`METRICS_VERSIONS`; the v0 ids set 0)."""
     inverter_control: str | None = None
     """None: the scenario's (``none`` but on the ``*_voltvar`` rows): the PV inverters' control,
-    one of :data:`INVERTER_CONTROLS` (:mod:`gridhvac_env.inverters`)."""
+    one of :data:`INVERTER_CONTROLS` (:mod:`gridhvac_env.grid.inverters`)."""
 
     def __post_init__(self) -> None:
         from gridhvac_env.rewards import resolve_reward
@@ -505,6 +507,11 @@ class EnvConfig:
         return SCENARIOS[self.scenario]
 
     @property
+    def home_seed_used(self) -> int:
+        """The seed of the home population (the kwarg, else the scenario's)."""
+        return self.scenario_row.home_seed if self.home_seed is None else self.home_seed
+
+    @property
     def inverter_control_name(self) -> str:
         """The PV inverters' control of this configuration (the kwarg, else the scenario's)."""
         return self.inverter_control or self.scenario_row.inverter_control
@@ -570,3 +577,25 @@ def load_sizing_factors(feeder: str, layout: str, load_names: Sequence[str]) -> 
     if missing:
         raise ValueError(f"{path}: no {layout!r} factor for loads {missing}")
     return np.array([factors[name] for name in load_names])
+
+
+def per_env_kwargs(num_envs: int, kwargs: Mapping[str, Any], days: Sequence[Any] | None = None,
+                   home_seeds: Sequence[int | None] | None = None, *, unit: str = "env") -> list[dict[str, Any]]:
+    """The kwargs of each of `num_envs` envs: `kwargs` for all, plus ``day=days[i]`` and
+    ``home_seed=home_seeds[i]`` where given (one per env). ValueError for a bad count, a list
+    of the wrong length, or a name given both for all and per env (`unit`: "env" or
+    "sub-env", in the messages). The kwargs are not validated here."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    out = [dict(kwargs) for _ in range(int(num_envs))]
+    for name, values in (("day", days), ("home_seed", home_seeds)):
+        if values is None:
+            continue
+        if isinstance(values, str) or not isinstance(values, Sequence) or len(values) != num_envs:
+            raise ValueError(f"{name}s must be a list of one {name} per {unit} ({num_envs}), got {values!r}")
+        if name in kwargs:
+            raise ValueError(f"give {name} either for all {unit}s ({name}=...) or per {unit} ({name}s=[...]), "
+                             "not both")
+        for kw, value in zip(out, values):
+            kw[name] = value
+    return out

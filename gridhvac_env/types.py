@@ -1,7 +1,7 @@
 """The parts a co-simulation is composed of, as small typed descriptions.
 
-:class:`gridhvac_env.core.CoSimulation` receives three parts, built from a scenario row by
-:func:`gridhvac_env.compose.compose` (docs/extending.md):
+:class:`gridhvac_env.sim.core.CoSimulation` receives three parts, built from a scenario row by
+:func:`gridhvac_env.sim.compose.compose` (docs/extending.md):
 
 * FeederSpec (feeder area): what the generic feeder code needs to know about one feeder. Each
   feeder package ``gridhvac_env.feeders.<name>`` has a factory ``spec()`` that returns one;
@@ -12,7 +12,10 @@
   :class:`AffineHomes` is the optional capability ``x' = A x + c(u)`` that the MPC oracle, the
   oracle view and the DPC closed loop check for.
 * :class:`DaySource`: weather, PV and base load of a day, as a :class:`DayData`
-  (:class:`gridhvac_env.daysource.TableDaySource`).
+  (:class:`gridhvac_env.exogenous.daysource.TableDaySource`).
+* :class:`FeederBackend`: the solved feeder one core steps, whatever computes it (OpenDSS:
+  :class:`gridhvac_env.grid.feeder.Feeder`, arrays ``(n,)``; torch:
+  :class:`gridhvac_env.torchfeeder.BatchedFeeder`, tensors ``(B, n)``).
 
 Also here: :class:`HomeInfo`, the public nameplate of a home (agents and envs both use it, so it
 lives below both). This module imports only numpy and the standard library at run time.
@@ -28,7 +31,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:  # annotations only: types never imports the core at run time
-    from gridhvac_env.feeder_build import FeederNetwork
+    from gridhvac_env.grid.build import FeederNetwork
 
 
 # --- HomeInfo ------------------------------------------------------------------------------------
@@ -101,6 +104,56 @@ class FeederSpec:
         return bus not in self.source_held_buses and bus not in self.no_customer_buses
 
 
+# --- FeederBackend -------------------------------------------------------------------------------
+
+@runtime_checkable
+class FeederBackend(Protocol):
+    """A feeder a core steps one minute at a time, built from its network by the composition
+    root (arrays of the backend's library: numpy ``(n,)`` for one feeder, torch ``(B, n)`` for B).
+
+    Inputs in the orders of the feeder's ``FeederTables``: kW per residential load
+    (``load_names``) and kW per PV system (``pv_names``). A failed solve raises the backend's
+    error and leaves the feeder as before the step.
+    """
+
+    @property
+    def minute(self) -> int:
+        """Minute of day of the next step."""
+        ...
+
+    def reset(self, residential_kw: Any = None, pv_kw: Any = None, *, start_minute: int = 0) -> None:
+        """Back to `start_minute`: the regulators settle on these injections (kW)."""
+        ...
+
+    def step(self, residential_kw: Any, pv_kw: Any) -> None:
+        """Solve the next minute with these injections (kW)."""
+        ...
+
+    def voltages_pu(self) -> Any:
+        """Every node's voltage magnitude after the last solve, p.u."""
+        ...
+
+    def load_voltages_pu(self) -> Any:
+        """Each residential load's voltage (mean over its nodes), p.u."""
+        ...
+
+    def tap_positions(self) -> Any:
+        """Regulator tap positions (int, -16..16)."""
+        ...
+
+    def capacitor_states(self) -> Any:
+        """Capacitors in service (0/1)."""
+        ...
+
+    def substation_power(self) -> Any:
+        """Power drawn at the substation, (kW, kvar)."""
+        ...
+
+    def losses_kw(self) -> Any:
+        """Active losses of the feeder, kW."""
+        ...
+
+
 # --- DaySource -----------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -121,7 +174,7 @@ class DayData:
     obs_group_index: np.ndarray          # (n_homes,) int: the home's row of obs_exogenous
     #   (pv_timing "paper": its load; "spread": its (load profile, rooftop offset) group)
     group_pv_fraction: np.ndarray        # (T + H, n_groups) PV / rated kW of each group
-    weather: Any = None                  # the gridhvac_env.weather.DayWeather it came from
+    weather: Any = None                  # the gridhvac_env.exogenous.weather.DayWeather it came from
     #   (a home model that needs more than t_out / GHI, e.g. OCHRE, reads it)
 
 

@@ -25,8 +25,8 @@ import torch
 from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.constants import STEP_MINUTES
-from gridhvac_env.feeder import DEFAULT_MAX_ITERATIONS
-from gridhvac_env.feeder_build import circuit_commands
+from gridhvac_env.grid.build import circuit_commands
+from gridhvac_env.grid.feeder import DEFAULT_MAX_ITERATIONS
 from gridhvac_env.torchfeeder.batched import BatchedFeeder
 
 V_BOUND_PU = 1e-4
@@ -60,6 +60,7 @@ def record_opendss_day(env_id: str | None = None, *, seed: int = 0, episode_minu
     from gridhvac_env import scenarios
     from gridhvac_env.agents.deadband import DeadbandAgent
     from gridhvac_env.envs.episode import columns
+    from gridhvac_env.evaluation import run_episode
 
     env_id = env_id or scenarios.DEFAULT_ENV_ID
     kwargs = dict(env_kwargs)
@@ -68,11 +69,7 @@ def record_opendss_day(env_id: str | None = None, *, seed: int = 0, episode_minu
     env = gym.make(env_id, **kwargs)
     try:
         base = env.unwrapped
-        agent = DeadbandAgent(base.agent_metadata())
-        obs, _ = env.reset(seed=seed)
-        truncated = terminated = False
-        while not (truncated or terminated):
-            obs, _, terminated, truncated, _ = env.step(agent.act_array(obs))
+        run_episode(env, DeadbandAgent(base.agent_metadata()), seed=seed, progress=False)
         ts = base.timeseries()
     finally:
         env.close()

@@ -31,9 +31,10 @@ from gymnasium.vector.utils import batch_space
 from gridhvac_env.days import parse_day
 from gridhvac_env.envs import episode
 from gridhvac_env.envs._base import EpisodeOverError, check_binary_values
-from gridhvac_env.envs.batched.core import BatchedCoSimulation, compose_batched
+from gridhvac_env.envs.batched.core import BatchedCoSimulation
 from gridhvac_env.observation import OBS_DIM
-from gridhvac_env.scenarios import TORCH_FEEDERS, EnvConfig, check_reset_options
+from gridhvac_env.scenarios import TORCH_FEEDERS, EnvConfig, check_reset_options, per_env_kwargs
+from gridhvac_env.sim.compose import compose_batched
 from gridhvac_env.types import HomeInfo
 
 DTYPES: dict[str, torch.dtype] = {"float32": torch.float32, "float64": torch.float64}
@@ -128,9 +129,7 @@ def check_memory(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] | No
     sub-envs exceeds :func:`available_memory_bytes`; returns the estimate (bytes). Reads the
     feeder once (sub-env 0's config; nodes, regulators, homes of the layout); the day-table
     count is its upper bound, min(B, distinct home seeds x days a reset may draw)."""
-    from gridhvac_env.compose import make_population_of
-    from gridhvac_env.feeder import Feeder
-    from gridhvac_env.feeders import feeder_spec
+    from gridhvac_env.sim.compose import make_feeder, make_population_of
 
     first = dict(kwargs)
     if days is not None and len(days):
@@ -157,7 +156,7 @@ def check_memory(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] | No
             except ValueError as exc:
                 raise ValueError(f"sub-env {i} of {num_envs}: {exc}") from None
         n_days = len(drawn)
-    feeder = Feeder(feeder_spec(c0.scenario_row.feeder))
+    feeder = make_feeder(c0, inverter_control="none")
     try:
         n_homes = make_population_of(c0, feeder).n
         n_nodes, n_regs = len(feeder.node_names), len(feeder.regulator_names)
@@ -203,18 +202,7 @@ def batched_configs(num_envs: int, kwargs: dict[str, Any], days: Sequence[Any] |
     """One validated EnvConfig per sub-env: `kwargs` for all, ``day=days[i]`` /
     ``home_seed=home_seeds[i]`` where given. ValueError (naming the sub-env) for a bad value, an
     option the batched env does not support, or a feeder the torch feeder does not model."""
-    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-    per_env = [dict(kwargs) for _ in range(int(num_envs))]
-    for name, values in (("day", days), ("home_seed", home_seeds)):
-        if values is None:
-            continue
-        if isinstance(values, str) or not isinstance(values, Sequence) or len(values) != num_envs:
-            raise ValueError(f"{name}s must be a list of one {name} per sub-env ({num_envs}), got {values!r}")
-        if name in kwargs:
-            raise ValueError(f"give {name} either for all sub-envs ({name}=...) or per sub-env ({name}s=[...]), not both")
-        for kw, value in zip(per_env, values):
-            kw[name] = value
+    per_env = per_env_kwargs(num_envs, kwargs, days, home_seeds, unit="sub-env")
     configs = []
     for i, kw in enumerate(per_env):
         try:

@@ -22,7 +22,7 @@ Errors raised by an agent, or by the env on the agent's action, are re-raised as
 
 Many cells: :func:`run_cells` runs a list of :class:`Job` (agent spec × cell) through a
 :class:`CellRunner`, serially in this process or on a Ray cluster
-(:mod:`gridhvac_env.distributed`), and returns the results in job order, the same bit for bit
+(:mod:`gridhvac_env.evaluation.distributed`), and returns the results in job order, the same bit for bit
 either way. Serially the first failing cell stops the run with its own error; on Ray a failed
 cell is retried, the other cells go on, and :class:`CellsFailedError` then names every cell
 that failed on all its attempts. A runner's ``cell_timeout_s`` fails a cell that runs longer
@@ -123,13 +123,15 @@ def _reraise(exc: BaseException, where: dict[str, Any], what: str, blame_agent: 
 # -- one episode --------------------------------------------------------------------------------
 
 def run_episode(env: Any, agent: Any, *, seed: int | None = 0, options: dict[str, Any] | None = None,
-                progress: bool = True, desc: str = "episode",
-                agent_name: str | None = None) -> tuple[dict[str, Any], float]:
+                progress: bool = True, desc: str = "episode", agent_name: str | None = None,
+                agent_seed: int | None = None) -> tuple[dict[str, Any], float]:
     """Run one whole episode of a GridHVAC Gymnasium env under `agent`; returns (its metrics,
-    its return: Σ over minutes of the env's mean reward over homes).
+    its return: Σ over minutes of the env's mean reward over homes). The one episode loop:
+    the CLI, the leaderboard, the benches and the scripts call it.
 
     `agent` is a :class:`~gridhvac_env.agents.base.BatchAgent` (``act_array``) or any
-    dict-form :class:`~gridhvac_env.agents.base.Agent`. Errors: module docstring.
+    dict-form :class:`~gridhvac_env.agents.base.Agent`; it is reset with `agent_seed` (None:
+    `seed`), the env with `seed`. Errors: module docstring.
     """
     from tqdm.auto import tqdm
 
@@ -144,7 +146,7 @@ def run_episode(env: Any, agent: Any, *, seed: int | None = 0, options: dict[str
         agent, tuple(base.possible_agents))
     if hasattr(agent, "reset"):
         try:
-            agent.reset(seed=seed)
+            agent.reset(seed=seed if agent_seed is None else agent_seed)
         except Exception as exc:  # noqa: BLE001 - re-raised with where it happened
             _reraise(exc, where, "agent reset failed", blame_agent=True)
     obs, _ = env.reset(seed=seed, options=options)
@@ -411,7 +413,7 @@ def run_cells(fn: CellFunction, jobs: Sequence[Job], runner: CellRunner | None =
     past ``runner.cell_timeout_s`` has failed (:class:`CellTimeoutError` serially)."""
     from tqdm.auto import tqdm
 
-    from gridhvac_env.distributed import EventLog, run_jobs_on_ray
+    from gridhvac_env.evaluation.distributed import EventLog, run_jobs_on_ray
 
     runner = (runner or CellRunner()).check()
     jobs = list(jobs)
