@@ -22,7 +22,7 @@ close to "always off", which already beats random: greedy returns do not show le
     python examples/sb3_ppo.py              # 405,504 home-steps (6,144 env steps), a few minutes
     python examples/sb3_ppo.py --quick      # smoke run: 60-minute episodes, two tiny rollouts
 
-What the full run printed is quoted in the README ("Training with Stable-Baselines3").
+What the full run printed is quoted in docs/usage.md ("Training with Stable-Baselines3").
 """
 
 from __future__ import annotations

@@ -29,3 +29,8 @@ requires_learn = pytest.mark.skipif(
     importlib.util.find_spec("torch") is None or importlib.util.find_spec("stable_baselines3") is None,
     reason="needs the 'learn' extra (torch and stable_baselines3)")
 """Mark of a test that needs torch and SB3 where the missing module cannot be seen otherwise."""
+
+requires_docs = pytest.mark.skipif(
+    importlib.util.find_spec("sphinx") is None or importlib.util.find_spec("myst_parser") is None,
+    reason="needs the 'docs' extra (sphinx and myst_parser)")
+"""Mark of a test that builds the docs site (Sphinx with MyST-Parser)."""

@@ -1,8 +1,8 @@
 """Docs that run: every ```python block of README.md, docs/*.md and leaderboard/README.md runs
-as written, and the SB3 example runs (quick mode here; the full run, slow, must print what the
-README quotes).
+as written, and the SB3 example runs (quick mode here; the full run, slow, must print what
+docs/usage.md quotes).
 
-The convention, for whoever writes docs (also in the README, "Tests and CI"):
+The convention, for whoever writes docs (also in docs/install.md, "Tests and CI"):
 
 * A block fenced ```python (or ```py) is a program. The blocks of one Markdown file run in
   order, each in a fresh interpreter, in one temporary working directory per file (so a
@@ -114,6 +114,14 @@ def test_the_readme_has_the_blocks_a_new_user_runs():
     assert "## Writing an agent" in text and "agent_metadata()" in text and "act_array" in text
 
 
+def test_the_readme_gives_the_install_and_test_commands_ci_runs():
+    """.ci/run installs and tests with the README's commands: the same pip line, then `pytest`."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    install = next(line for line in ci if "pip install" in line).removeprefix("python -m ").replace(" -q", "")
+    assert f"{install} && pytest" in readme and "pytest" in ci
+
+
 def test_block_parser_follows_the_convention(tmp_path):
     md = tmp_path / "x.md"
     md.write_text("text\n```python\nprint(1)\n```\n\n<!-- docs-test: slow -->\n```py\n# file: mod.py\n"
@@ -150,10 +158,10 @@ def _without_times(text: str) -> list[str]:
 
 
 @pytest.mark.slow
-def test_sb3_example_prints_what_the_readme_quotes(tmp_path):
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    quoted = re.search(r"<!-- sb3_ppo output -->\n```text\n(.*?)```", readme, re.S)
-    assert quoted, "README: the output of `python examples/sb3_ppo.py` is not quoted"
+def test_sb3_example_prints_what_the_docs_quote(tmp_path):
+    page = (ROOT / "docs" / "usage.md").read_text(encoding="utf-8")
+    quoted = re.search(r"<!-- sb3_ppo output -->\n```text\n(.*?)```", page, re.S)
+    assert quoted, "docs/usage.md: the output of `python examples/sb3_ppo.py` is not quoted"
     run = subprocess.run([sys.executable, str(EXAMPLE), "--out", "runs/sb3_ppo"], cwd=tmp_path,
                          capture_output=True, text=True, timeout=3000)
     assert run.returncode == 0, run.stderr[-3000:]
