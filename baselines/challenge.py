@@ -6,7 +6,7 @@ every (scenario, layout) *group*, on the mean over its cells of the paired chang
 reference (``paired`` of compare.json), plus one target across scenarios
 (:data:`SYNC_TAPS`) and the moonshot (:data:`MOONSHOT`). :func:`verdicts` applies them;
 :func:`format_challenge` / :func:`challenge_markdown` print the table ``gridhvac compare
---challenge`` shows (and the README copies).
+--challenge`` shows (and docs/results.md copies).
 
 An agent *meets the challenge* when every target holds in every group and the sync target
 holds in both layouts. The issue asks for one such shipped controller per leaderboard track

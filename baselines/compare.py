@@ -229,7 +229,8 @@ def run_comparison(agents: Sequence[str], cells: Sequence[Cell], *, progress: bo
     references first), through `runner` (default: serially here, with a progress bar if
     `progress`; a given runner's own ``progress`` applies). Returns
     (per_cell runs ``{env_id: {agent: {label: run}}}``, first cell of each env id ``{env_id:
-    {agent: {"metrics", "timeseries"}}}`` for the figures); `on_cell(agent, cell, run)` is called
+    {agent: {"metrics", "timeseries", "run"}}}`` for the figures; ``run``: the cell's identity,
+    as :func:`~gridhvac_env.evaluation.run_cell` gives it); `on_cell(agent, cell, run)` is called
     for every run, in job order, once all have run."""
     order = list(dict.fromkeys(agents))
     first_label: dict[str, str] = {}
@@ -244,7 +245,7 @@ def run_comparison(agents: Sequence[str], cells: Sequence[Cell], *, progress: bo
     for job, run in zip(jobs, runs):
         if job.options:
             first.setdefault(job.cell.env_id, {})[job.agent] = {
-                "metrics": run["metrics"], "timeseries": run.pop("timeseries")}
+                "metrics": run["metrics"], "timeseries": run.pop("timeseries"), "run": run["run"]}
         per_cell.setdefault(job.cell.env_id, {}).setdefault(job.agent, {})[job.cell.label] = run
         if on_cell is not None:
             on_cell(job.agent, job.cell, run)

@@ -2,7 +2,8 @@
 
 Bar charts and the load panel (the feeder's panel load) reuse :mod:`gridhvac_env.plots`; the voltage envelopes and the
 feeder's residential net load are drawn here. Inputs: the time series and metrics of the
-first evaluation day of every (scenario, agent).
+first cell (day, home seed) of every (env id, agent); every figure's title names that cell
+(:func:`cell_label`), since it shows one episode, not the mean over cells.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from gridhvac_env import plots
-from gridhvac_env.constants import ANSI_HIGH_PU, ANSI_LOW_PU
+from gridhvac_env.constants import ANSI_HIGH_PU, ANSI_LOW_PU, STEPS_PER_DAY
 from gridhvac_env.envs.episode import columns
 
 
@@ -64,36 +65,56 @@ def plot_residential_net_load(runs: dict[str, pd.DataFrame], title: str) -> Figu
     return fig
 
 
-def save_comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]], out_dir: str | Path,
-                            base_agent: str = "deadband", dpi: int = 110) -> list[Path]:
-    """Write every figure; `first_day` is {env_id: {agent: {"metrics", "timeseries"}}}."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths: list[Path] = []
+def cell_label(run: dict[str, Any], ts: pd.DataFrame) -> str:
+    """The cell a figure shows, two title lines: ``"GridHVAC-NoSync-v1 · nosync, paper layout"`` and
+    ``"first cell: day 07-08 · home seed 0"`` (``· minutes 720-740`` for a window shorter than
+    the day). `run` is :func:`~gridhvac_env.evaluation.run_cell`'s ``run``; `ts` its time series."""
+    parts = [f"day {run['day']}", f"home seed {run['home_seed']}"]
+    start, minutes = int(run.get("start_minute") or 0), run.get("episode_minutes")
+    if start or (minutes is not None and minutes < STEPS_PER_DAY):
+        parts.append(f"minutes {start}-{start + int(minutes if minutes is not None else STEPS_PER_DAY - start)}")
+    return (f"{run['env_id']} · {ts.attrs['scenario']}, {ts.attrs['layout']} layout\n"
+            f"first cell: {' · '.join(parts)}")
 
-    def save(fig: Figure, name: str) -> None:
-        path = out / name
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
 
+def comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]],
+                       base_agent: str = "deadband") -> list[tuple[str, Figure]]:
+    """Every comparison figure with its file name; `first_day` is {env_id: {agent: {"metrics",
+    "timeseries", "run"}}} (:func:`~gridhvac_env.baselines.compare.run_comparison`). Each title
+    names the cell (:func:`cell_label`)."""
+    figures: list[tuple[str, Figure]] = []
     for env_id, agents in first_day.items():
         tag = plots.safe_name(re.sub(r"-v\d+$", "", env_id.removeprefix("GridHVAC-")).lower())
         metrics = {a: r["metrics"] for a, r in agents.items()}
         ts = {a: r["timeseries"] for a, r in agents.items()}
-        save(plots.plot_vfi_by_bus(metrics), f"{tag}_vfi_by_bus.png")
-        save(plots.plot_tap_changes(metrics), f"{tag}_tap_changes.png")
-        save(plots.plot_net_energy(metrics), f"{tag}_net_energy_by_bus.png")
-        save(plot_residential_net_load(ts, f"{env_id}: residential net load"), f"{tag}_residential_net_load.png")
+        first = next(iter(agents.values()))
+        cell = cell_label(first["run"], first["timeseries"])
+        figures += [(f"{tag}_vfi_by_bus.png", plots.plot_vfi_by_bus(metrics, label=cell)),
+                    (f"{tag}_tap_changes.png", plots.plot_tap_changes(metrics, label=cell)),
+                    (f"{tag}_net_energy_by_bus.png", plots.plot_net_energy(metrics, label=cell)),
+                    (f"{tag}_residential_net_load.png", plot_residential_net_load(ts, f"Residential net load\n{cell}"))]
         for agent in agents:
             if agent == base_agent or base_agent not in ts:
                 continue
-            save(plot_voltage_envelopes({base_agent: ts[base_agent], agent: ts[agent]},
-                                        f"{env_id}: voltage envelope, {base_agent} vs {agent}"),
-                 f"{tag}_voltage_envelope_{plots.safe_name(agent)}.png")
-            save(plots.plot_load_panel(ts[agent]), f"{tag}_{_panel(ts[agent])}_panel_{plots.safe_name(agent)}.png")
+            figures.append((f"{tag}_voltage_envelope_{plots.safe_name(agent)}.png", plot_voltage_envelopes(
+                {base_agent: ts[base_agent], agent: ts[agent]}, f"Voltage envelope, {base_agent} vs {agent}\n{cell}")))
+            figures.append((f"{tag}_{_panel(ts[agent])}_panel_{plots.safe_name(agent)}.png",
+                            plots.plot_load_panel(ts[agent], label=f"{agent} · {cell}")))
         if base_agent in ts:
-            save(plots.plot_load_panel(ts[base_agent]),
-                 f"{tag}_{_panel(ts[base_agent])}_panel_{plots.safe_name(base_agent)}.png")
+            figures.append((f"{tag}_{_panel(ts[base_agent])}_panel_{plots.safe_name(base_agent)}.png",
+                            plots.plot_load_panel(ts[base_agent], label=f"{base_agent} · {cell}")))
+    return figures
+
+
+def save_comparison_figures(first_day: dict[str, dict[str, dict[str, Any]]], out_dir: str | Path,
+                            base_agent: str = "deadband", dpi: int = 110) -> list[Path]:
+    """Write every figure of :func:`comparison_figures` into `out_dir`; returns their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    for name, fig in comparison_figures(first_day, base_agent):
+        fig.savefig(out / name, dpi=dpi)
+        paths.append(out / name)
     return paths
 
 
