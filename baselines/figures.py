@@ -71,8 +71,9 @@ def cell_label(run: dict[str, Any], ts: pd.DataFrame) -> str:
     the day). `run` is :func:`~gridhvac_env.evaluation.run_cell`'s ``run``; `ts` its time series."""
     parts = [f"day {run['day']}", f"home seed {run['home_seed']}"]
     start, minutes = int(run.get("start_minute") or 0), run.get("episode_minutes")
-    if start or (minutes is not None and minutes < STEPS_PER_DAY):
-        parts.append(f"minutes {start}-{start + int(minutes if minutes is not None else STEPS_PER_DAY - start)}")
+    end = STEPS_PER_DAY if minutes is None else start + int(minutes)
+    if (start, end) != (0, STEPS_PER_DAY):
+        parts.append(f"minutes {start}-{end}")
     return (f"{run['env_id']} · {ts.attrs['scenario']}, {ts.attrs['layout']} layout\n"
             f"first cell: {' · '.join(parts)}")
 

@@ -1,12 +1,15 @@
-"""examples/tutorial.py runs as docs/tutorial.md shows it (a one-hour window here; the whole day
-is the script's default) and prints what its metrics.json holds."""
+"""examples/tutorial.py runs as docs/tutorial.md shows it: a one-hour window in the quick suite;
+with no arguments (the whole day, slow) it prints what the page quotes."""
 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TUTORIAL = ROOT / "examples" / "tutorial.py"
@@ -35,3 +38,14 @@ def test_tutorial_docs_page_shows_the_script_and_its_commands():
     page = (ROOT / "docs" / "tutorial.md").read_text(encoding="utf-8")
     assert "../examples/tutorial.py" in page and "literalinclude" in page
     assert "python examples/tutorial.py --start-minute 720 --minutes 60" in page
+
+
+@pytest.mark.slow
+def test_tutorial_with_no_arguments_prints_what_the_page_quotes(tmp_path):
+    run = subprocess.run([sys.executable, str(TUTORIAL)], cwd=tmp_path, capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    page = (ROOT / "docs" / "tutorial.md").read_text(encoding="utf-8")
+    quoted = re.search(r"```text\n(GridHVAC-NoSync-v1, 1440 minutes.*?)```", page, re.S)
+    assert quoted and run.stdout == quoted.group(1)
+    assert (tmp_path / "runs" / "tutorial" / "tutorial.png").is_file()
