@@ -29,6 +29,7 @@ actions bit for bit.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,12 @@ HIDDEN: tuple[int, ...] = (64, 64)
 PHASE_TAG, UNIFORM_TAG = 3, 4
 """Third entropy word of the per-home streams (apart from dithered/slotted/dpc-phase/-stochastic)."""
 POLICY_FILE, CARD_FILE = "policy.npz", "card.json"
+WEIGHTS_ENV = "GRIDHVAC_DPC_FEEDER_WEIGHTS"
+"""Environment variable naming the weights folder ``dpc-feeder`` loads when built without
+`weights_dir` (e.g. by ``gridhvac compare``); unset or empty: the shipped folder."""
+DETERMINISTIC_KEY = "deterministic"
+"""Entry of ``policy.npz`` marking a policy trained with deterministic actions: every home
+requests AC on iff p > 0.5 and reads phase offset 0 (no per-home randomness)."""
 
 
 def clock_one_hot(minute: int, offsets_min: np.ndarray) -> np.ndarray:
@@ -127,19 +134,25 @@ class DPCFeederAgent(BatchAgent):
     homes:
         The homes in environment order (``env.agent_metadata()``).
     weights_dir:
-        Folder of ``policy.npz`` (default: the shipped ``agents/dpc/weights/feeder``).
+        Folder of ``policy.npz`` (default: ``$GRIDHVAC_DPC_FEEDER_WEIGHTS`` if set, else the
+        shipped ``agents/dpc/weights/feeder``).
     """
 
     def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None):
         super().__init__(homes)
         if not self.homes:
             raise ValueError("DPCFeederAgent needs at least one home")
-        self.arrays, self.card = load_feeder_policy(weights_dir)
+        self.arrays, self.card = load_feeder_policy(weights_dir or os.environ.get(WEIGHTS_ENV) or None)
         self.reset(0)
 
     def reset(self, seed: int | None = None) -> None:
-        """New episode: draw every home's phase offset and per-minute uniforms (None -> seed 0)."""
+        """New episode: draw every home's phase offset and per-minute uniforms (None -> seed 0);
+        a deterministic policy (:data:`DETERMINISTIC_KEY`) gets offsets 0 and uniforms 0.5."""
         seed = 0 if seed is None else int(seed)
+        if DETERMINISTIC_KEY in self.arrays:
+            self.offsets_min = np.zeros(len(self.agent_ids), dtype=np.int64)
+            self._uniform = np.full((len(self.agent_ids), STEPS_PER_DAY), 0.5, dtype=np.float32)
+            return
         self.offsets_min = np.array([np.random.default_rng([*home_stream_seed(seed, a), PHASE_TAG])
                                      .integers(0, CLOCK_PERIOD_MIN) for a in self.agent_ids], dtype=np.int64)
         self._uniform = np.stack([np.random.default_rng([*home_stream_seed(seed, a), UNIFORM_TAG])

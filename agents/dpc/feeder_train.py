@@ -32,10 +32,21 @@ band) / half band the band excursion of regulator r's control voltage (what its 
 counts before a tap: the differentiable surrogate of tap moves). Grid terms are per feeder,
 averaged over the batch.
 
+Options (:class:`FeederTrainConfig`; the defaults are the shipped recipe): ``w_energy`` adds
+w_E · (net energy per home, kWh: Σ_t Σ_loads max(0, P_res − P_pv) / 60 / Σw) to L; ``grid_loss``
+takes the grid terms' gradient from the power flow (``"feeder"``), from fixed sensitivities
+dV = S · dP estimated once per scenario by central differences of the torch feeder at a nominal
+point (``"linear"``: same voltages, gradient S, :func:`linear_sensitivity`), or drops them
+(``"off"``: no solve); ``actions="deterministic"`` requests AC on iff p > 0.5 (the relaxation
+σ(logit p / τ)) with every home's phase offset 0; ``accumulate`` averages windows per step,
+``lr_half_life`` decays the learning rate, ``ema`` validates a parameter average;
+``selection="constrained"`` ranks snapshots within both the comfort and energy limits first,
+and ``adapt`` > 1 multiplies w_hot (w_E) after a validation that breaks its limit.
+
 Validation (selection of the snapshot): the numpy agent on fixed validation days *of the
 training list* and fixed home seeds, hard actions, the torch feeder's real control loop;
-VFI (mean over customer nodes of mean |ΔV|), tap changes and hot-side comfort (°C·h per
-home-day, weighted) against the deadband thermostat on the same cells.
+VFI (mean over customer nodes of mean |ΔV|), tap changes, hot-side comfort (°C·h per
+home-day, weighted) and net energy against the deadband thermostat on the same cells.
 """
 
 from __future__ import annotations
@@ -43,7 +54,7 @@ from __future__ import annotations
 import copy
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import torch
@@ -56,8 +67,8 @@ from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_su
 from gridhvac_env.thermostat import deadband_request
 from gridhvac_env.torchfeeder import powerflow as pf
 
-from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, HIDDEN, N_INPUTS, clock_one_hot,
-                                                    mlp_numpy, policy_input)
+from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, DETERMINISTIC_KEY, HIDDEN, N_INPUTS,
+                                                    clock_one_hot, mlp_numpy, policy_input)
 
 VALIDATION_DAYS: tuple[str, ...] = ("07-13", "08-23")
 """Validation days: inside the training list, never trained on."""
@@ -87,6 +98,15 @@ class FeederTrainConfig:
     val_days: tuple[str, ...] = VALIDATION_DAYS
     val_home_seeds: tuple[int, ...] = (VAL_HOME_SEED0, VAL_HOME_SEED0 + 1)
     comfort_slack_deg_h: float = 0.25                 # selection: allowed hot-side comfort over deadband
+    w_energy: float = 0.0          # per kWh of net energy (Σ max(load − PV, 0)) per home
+    grid_loss: str = "feeder"      # grid terms' gradient: "feeder" (power flow), "linear" (fixed S), "off"
+    actions: str = "stochastic"    # "stochastic" (U < p, per-home phase) or "deterministic" (p > 0.5, no phase)
+    accumulate: int = 1            # training windows averaged per optimizer step
+    lr_half_life: float | None = None   # optimizer steps over which the learning rate halves (None: constant)
+    ema: float = 0.0               # parameter averaging of the validated policy (0: the live policy)
+    selection: str = "score"       # "score" (selection_score) or "constrained" (feasible snapshots first)
+    energy_slack_pct: float = 1.0  # constrained selection / adaptation: allowed net energy over deadband (%)
+    adapt: float = 1.0             # > 1: after each validation, w_hot (w_energy) ×adapt if its limit is broken
     train_days: tuple[str, ...] = field(default_factory=lambda: tuple(d for d in TRAINING_DAYS
                                                                         if d not in VALIDATION_DAYS))
 
@@ -137,8 +157,15 @@ def _start(core, rng: np.random.Generator, days: list[str], first_minute: int, m
     core.reset([np.random.default_rng(int(s)) for s in rng.integers(2**31, size=core.batch_size)], days)
 
 
-def _offsets(core, rng: np.random.Generator) -> np.ndarray:
-    return rng.integers(0, CLOCK_PERIOD_MIN, size=core.batch_size * core.n_homes)
+def _offsets(core, rng: np.random.Generator, cfg: "FeederTrainConfig") -> np.ndarray:
+    """Per-home phase offsets (minutes); all 0 for deterministic actions (no per-home phase)."""
+    offsets = rng.integers(0, CLOCK_PERIOD_MIN, size=core.batch_size * core.n_homes)
+    return offsets if cfg.actions == "stochastic" else np.zeros_like(offsets)
+
+
+def _uniform(cfg: "FeederTrainConfig", draws: np.ndarray) -> np.ndarray:
+    """The action's uniforms: `draws` (stochastic) or 0.5 everywhere (deterministic: p > 0.5)."""
+    return draws if cfg.actions == "stochastic" else np.full_like(draws, 0.5)
 
 
 def _act_numpy(arrays: dict[str, np.ndarray], core, offsets: np.ndarray, uniform: np.ndarray) -> np.ndarray:
@@ -153,11 +180,12 @@ class WindowLoss:
     """The loss of one training sample and its parts (scalars)."""
 
     total: torch.Tensor
-    homes: torch.Tensor     # mean per-home objective over the window
+    homes: torch.Tensor     # mean per-home objective over the window (with the energy term)
     vfi: torch.Tensor       # Σ_t mean_i |ΔV| per feeder (p.u.)
     band: torch.Tensor      # Σ_t Σ_r excursion per feeder
     home_minutes: int
     t_air_end_c: torch.Tensor   # (B n,) the shadow homes' indoor temperature after the window
+    energy_kwh: torch.Tensor    # net energy per home over the window (kWh)
 
 
 def solve_window(feeder, res_kw: torch.Tensor, pv_kw: torch.Tensor, minutes: torch.Tensor, taps: torch.Tensor,
@@ -179,18 +207,51 @@ def band_excursion(feeder, v_ctrl: torch.Tensor) -> torch.Tensor:
     return torch.relu((v_ctrl - p.vreg_v).abs() - p.half_band_v) / p.half_band_v
 
 
+def linear_sensitivity(core, h_kw: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """(S_v (n_nodes, n_loads) p.u./kW, S_c (R, n_loads) V/kW): central differences of the node
+    voltages and the regulators' control voltages in each residential load's kW, at feeder 0's
+    present operating point (its last minute's loads, PV and taps), one batch of 2 n_loads solves."""
+    feeder, m = core.feeder, core.minute - 1
+    res0 = torch.as_tensor(core._net_kw_prev[0] + core._pv_load_kw(m)[0], dtype=feeder.dtype)
+    n_loads = res0.shape[0]
+    step = h_kw * torch.eye(n_loads, dtype=feeder.dtype)
+    res = torch.cat([res0 + step, res0 - step])
+    rows = 2 * n_loads
+    pv = torch.as_tensor(core._pv_kw(m)[0]).expand(rows, -1)
+    taps = feeder.tap_positions()[0].expand(rows, -1)
+    x0 = feeder._v[0].detach().expand(rows, -1)
+    with torch.no_grad():
+        v, vc = solve_window(feeder, res, pv, torch.full((rows,), m), taps, x0)
+    s_v = (v[:n_loads] - v[n_loads:]).T / (2.0 * h_kw)
+    s_c = (vc[:n_loads] - vc[n_loads:]).T / (2.0 * h_kw)
+    return s_v.double(), s_c.double()
+
+
+def nominal_sensitivity(core, cfg: "FeederTrainConfig", rng: np.random.Generator,
+                        minute: int = 900) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`linear_sensitivity` of `core` after a deadband burn-in to `minute` on the first
+    training day (the nominal point of ``grid_loss="linear"``)."""
+    _start(core, rng, [cfg.train_days[0]] * core.batch_size, minute - cfg.burn_in_min, cfg.burn_in_min + 1)
+    for _ in range(cfg.burn_in_min):
+        core.step(deadband_act(core, None, None))
+    return linear_sensitivity(core)
+
+
 def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Generator, days: list[str],
-                start: int, soft: bool = False, noise: torch.Generator | None = None) -> WindowLoss:
+                start: int, soft: bool = False, noise: torch.Generator | None = None,
+                sensitivity: tuple[torch.Tensor, torch.Tensor] | None = None) -> WindowLoss:
     """Burn-in, then one differentiable window on `core` (module docstring). `soft`: the
     relaxed action drives the shadow homes and the feeder's kW (forward smooth in the
     policy's parameters, for the finite-difference check); the env still steps on the hard
-    requests, whose taps the solve uses."""
+    requests, whose taps the solve uses. ``cfg.grid_loss``: "feeder" differentiates the power
+    flow; "linear" keeps its voltages but takes the gradient from `sensitivity` (the fixed
+    matrices of :func:`linear_sensitivity`); "off" drops the grid terms (no solve)."""
     b, n = core.batch_size, core.n_homes
     _start(core, rng, days, start - cfg.burn_in_min, cfg.burn_in_min + cfg.window_min)
-    offsets = _offsets(core, rng)
+    offsets = _offsets(core, rng, cfg)
     arrays = policy.arrays()
     for _ in range(cfg.burn_in_min):
-        core.step(_act_numpy(arrays, core, offsets, rng.random(b * n)))
+        core.step(_act_numpy(arrays, core, offsets, _uniform(cfg, rng.random(b * n))))
     feeder = core.feeder
     dt = torch.float64
     homes_a = core.homes.thermal.a                                      # (B n, 2, 2)
@@ -205,7 +266,7 @@ def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Gen
     w_home = torch.as_tensor(np.tile(core.weight, b), dtype=dt)
     flat_load = torch.as_tensor(core._flat_load)
     v_before = feeder.voltages_pu().to(dt).clone()                       # (B, n_nodes)
-    res_all, pv_all, taps_all, x_all, minutes = [], [], [], [], []
+    res_all, pv_all, pvl_all, taps_all, x_all, minutes = [], [], [], [], [], []
     j_sum = torch.zeros((), dtype=dt)
     for _ in range(cfg.window_min):
         m = core.minute
@@ -215,6 +276,8 @@ def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Gen
         x = policy_input(obs_in, torch.as_tensor(clock_one_hot(m, offsets), dtype=dt), _cat, t_in_c=t_air)
         logit_p = policy.logit(x)
         unif = torch.rand(b * n, dtype=dt, generator=noise).clamp(1e-6, 1 - 1e-6)
+        if cfg.actions != "stochastic":
+            unif = torch.full_like(unif, 0.5)
         relaxed = torch.sigmoid((logit_p - torch.logit(unif)) / cfg.relax_temperature)
         hard = (unif < torch.sigmoid(logit_p)).to(dt).detach()
         req = relaxed if soft else hard + relaxed - relaxed.detach()
@@ -228,6 +291,7 @@ def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Gen
         kw = off_rows[2] + u * d[2]
         res_all.append(torch.zeros(b * core.n_loads, dtype=dt).index_add(0, flat_load, kw).view(b, -1))
         pv_all.append(torch.as_tensor(core._pv_kw(m)))
+        pvl_all.append(torch.as_tensor(core._pv_load_kw(m), dtype=dt))
         taps_all.append(feeder.tap_positions())
         x_all.append(feeder._v.detach().clone())
         minutes.append(m)
@@ -239,19 +303,32 @@ def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Gen
         u_prev, pvs_prev = u, pvs
     homes = j_sum / (w_home.sum())
     tw = cfg.window_min
+    energy = torch.relu(torch.stack(res_all) - torch.stack(pvl_all)).sum() / 60.0 / w_home.sum()
+    homes = homes + cfg.w_energy * energy
+    if cfg.grid_loss == "off":
+        zero = torch.zeros((), dtype=dt)
+        return WindowLoss(total=homes, homes=homes, vfi=zero, band=zero, home_minutes=tw * b * n,
+                          t_air_end_c=t_air.detach(), energy_kwh=energy.detach())
     res = torch.stack(res_all).reshape(tw * b, -1)
     pv = torch.stack(pv_all).reshape(tw * b, -1)
     taps = torch.stack(taps_all).reshape(tw * b, -1)
     x0 = torch.stack(x_all).reshape(tw * b, -1)
     mins = torch.as_tensor(np.repeat(minutes, b))
-    v, v_ctrl = solve_window(feeder, res, pv, mins, taps, x0)
+    if cfg.grid_loss == "linear":
+        s_v, s_c = sensitivity
+        with torch.no_grad():
+            v0, vc0 = solve_window(feeder, res.detach(), pv, mins, taps, x0)
+        d_res = (res - res.detach()).to(s_v.dtype)
+        v, v_ctrl = v0 + d_res @ s_v.T, vc0 + d_res @ s_c.T
+    else:
+        v, v_ctrl = solve_window(feeder, res, pv, mins, taps, x0)
     mask = torch.as_tensor(feeder.customer_node_mask)
     v = torch.cat([v_before[None], v.to(dt).view(tw, b, -1)])[:, :, mask]       # (T + 1, B, n_cust)
     vfi = (v[1:] - v[:-1]).abs().mean(dim=2).sum(dim=0).mean()
     band = band_excursion(feeder, v_ctrl).view(tw, b, -1).sum(dim=(0, 2)).mean().to(dt)
     total = homes + cfg.w_vfi * vfi + cfg.w_band * band
     return WindowLoss(total=total, homes=homes, vfi=vfi, band=band, home_minutes=tw * b * n,
-                      t_air_end_c=t_air.detach())
+                      t_air_end_c=t_air.detach(), energy_kwh=energy.detach())
 
 
 def deadband_init(policy: Policy, cores: list, cfg: FeederTrainConfig, rng: np.random.Generator) -> dict:
@@ -263,7 +340,7 @@ def deadband_init(policy: Policy, cores: list, cfg: FeederTrainConfig, rng: np.r
         days = list(rng.choice(cfg.train_days, size=core.batch_size))
         start = int(rng.integers(*cfg.window_start_min))
         _start(core, rng, days, start - cfg.burn_in_min, cfg.burn_in_min + cfg.window_min)
-        offsets = _offsets(core, rng)
+        offsets = _offsets(core, rng, cfg)
         for _ in range(cfg.burn_in_min + cfg.window_min):
             obs = core.write_observation().reshape(-1, ob.OBS_DIM).astype(np.float64)
             t = obs[:, ob.T_IN] * (ob.T_MAX_C - ob.T_MIN_C)
@@ -288,22 +365,24 @@ def deadband_init(policy: Policy, cores: list, cfg: FeederTrainConfig, rng: np.r
 
 def validate(act, cores: list, cfg: FeederTrainConfig, seed: int) -> dict[str, float]:
     """VFI (p.u./min, mean over customer nodes), tap changes per feeder-window and hot-side
-    comfort (°C·h per home-day, weighted) of `act(core, offsets, uniform) -> (B, n)` on the
-    validation cells (every core: all validation days × home seeds)."""
+    comfort (°C·h per home-day, weighted) and net energy (kWh per feeder-window, Σ max(load − PV, 0)
+    over the residential loads) of `act(core, offsets, uniform) -> (B, n)` on the validation
+    cells (every core: all validation days × home seeds)."""
     first, last = cfg.val_window_min
-    vfi, taps, hot = [], [], []
+    vfi, taps, hot, energy = [], [], [], []
     for k, core in enumerate(cores):
         rng = np.random.default_rng([seed, k])
         days = [d for d in cfg.val_days for _ in cfg.val_home_seeds]
         _start(core, rng, days, first, last - first)
-        offsets = _offsets(core, rng)
-        uniform = rng.random((last - first, core.batch_size * core.n_homes))
+        offsets = _offsets(core, rng, cfg)
+        uniform = _uniform(cfg, rng.random((last - first, core.batch_size * core.n_homes)))
         mask = core.feeder.customer_node_mask
         v_prev = core.feeder.voltages_pu().double().numpy()[:, mask]
         tap_prev = core.feeder.tap_positions().numpy()
         dv = np.zeros(core.batch_size)
         dtap = np.zeros(core.batch_size)
         hot_c_min = np.zeros((core.batch_size, core.n_homes))
+        net_kwh = np.zeros(core.batch_size)
         for i in range(last - first):
             core.step(act(core, offsets, uniform[i]))
             v = core.feeder.voltages_pu().double().numpy()[:, mask]
@@ -312,12 +391,14 @@ def validate(act, cores: list, cfg: FeederTrainConfig, seed: int) -> dict[str, f
             dtap += np.abs(t - tap_prev).sum(axis=1)
             v_prev, tap_prev = v, t
             hot_c_min += np.maximum(core.home_state[0].reshape(core.batch_size, -1) - core.comfort_high_c, 0.0)
+            net_kwh += np.maximum(core._net_kw_prev, 0.0).sum(axis=1) / 60.0
         w = core.weight
         vfi.append(dv / (last - first))
         taps.append(dtap)
         hot.append((hot_c_min * w).sum(axis=1) / w.sum() / 60.0)
+        energy.append(net_kwh)
     return {"vfi_pu": float(np.mean(np.concatenate(vfi))), "taps": float(np.mean(np.concatenate(taps))),
-            "hot_deg_h": float(np.mean(np.concatenate(hot)))}
+            "hot_deg_h": float(np.mean(np.concatenate(hot))), "energy_kwh": float(np.mean(np.concatenate(energy)))}
 
 
 def deadband_act(core, offsets: np.ndarray, uniform: np.ndarray) -> np.ndarray:
@@ -333,11 +414,47 @@ def policy_act(arrays: dict[str, np.ndarray]):
     return act
 
 
-def selection_score(m: dict[str, float], ref: dict[str, float], slack_deg_h: float) -> float:
-    """Lower is better: VFI and taps relative to deadband, plus 10 per °C·h of hot-side comfort
-    beyond deadband + slack."""
-    return (m["vfi_pu"] / ref["vfi_pu"] + m["taps"] / max(ref["taps"], 1e-9)
-            + 10.0 * max(0.0, m["hot_deg_h"] - ref["hot_deg_h"] - slack_deg_h))
+def limit_excess(m: dict[str, float], ref: dict[str, float], cfg: FeederTrainConfig) -> tuple[float, float]:
+    """(hot-side comfort beyond deadband + ``comfort_slack_deg_h`` (°C·h), net energy beyond
+    deadband + ``energy_slack_pct`` (%)); each 0 when within its limit."""
+    hot = max(0.0, m["hot_deg_h"] - ref["hot_deg_h"] - cfg.comfort_slack_deg_h)
+    energy = max(0.0, 100.0 * (m["energy_kwh"] / ref["energy_kwh"] - 1.0) - cfg.energy_slack_pct)
+    return hot, energy
+
+
+def selection_score(m: dict[str, float], ref: dict[str, float], cfg: FeederTrainConfig) -> float:
+    """Lower is better: VFI and taps relative to deadband, plus (``selection="score"``) 10 per
+    °C·h of hot-side comfort beyond deadband + slack, or (``"constrained"``) 100 + 10 per °C·h
+    + 1 per % of energy beyond the limits when either is broken (any snapshot within both
+    limits ranks before every one that breaks one)."""
+    base = m["vfi_pu"] / ref["vfi_pu"] + m["taps"] / max(ref["taps"], 1e-9)
+    hot, energy = limit_excess(m, ref, cfg)
+    if cfg.selection == "score":
+        return base + 10.0 * hot
+    return base if hot == 0.0 and energy == 0.0 else 100.0 + 10.0 * hot + energy
+
+
+def check_config(cfg: FeederTrainConfig) -> None:
+    """ValueError on an option outside its range."""
+    choices = {"grid_loss": ("feeder", "linear", "off"), "actions": ("stochastic", "deterministic"),
+               "selection": ("score", "constrained")}
+    for key, allowed in choices.items():
+        if getattr(cfg, key) not in allowed:
+            raise ValueError(f"{key} must be one of {', '.join(allowed)}, got {getattr(cfg, key)!r}")
+    if cfg.feeders_per_batch < 1 or cfg.accumulate < 1:
+        raise ValueError("--feeders and --accumulate must be >= 1")
+    if min(cfg.w_vfi, cfg.w_band, cfg.w_hot, cfg.w_energy) < 0:
+        raise ValueError("the loss weights must be >= 0")
+    if not 0.0 <= cfg.ema < 1.0 or cfg.adapt < 1.0 or (cfg.lr_half_life is not None and not cfg.lr_half_life > 0):
+        raise ValueError("--ema must be in [0, 1), --adapt >= 1 and --lr-half-life > 0")
+
+
+def load_policy(policy: Policy, arrays: dict[str, np.ndarray]) -> None:
+    """Copy exported arrays (``w0, b0, ...``) into `policy`'s parameters."""
+    with torch.no_grad():
+        for i, layer in enumerate(policy.layers):
+            layer.weight.copy_(torch.as_tensor(arrays[f"w{i}"].T, dtype=torch.float64))
+            layer.bias.copy_(torch.as_tensor(arrays[f"b{i}"], dtype=torch.float64))
 
 
 @dataclass
@@ -357,9 +474,12 @@ class FitOutcome:
 
 
 def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, max_iterations: int | None = None,
-                      progress: bool = True, wall_budget_s: float | None = None) -> FitOutcome:
+                      progress: bool = True, wall_budget_s: float | None = None,
+                      init_arrays: dict[str, np.ndarray] | None = None) -> FitOutcome:
     """Train until `cpu_budget_s` of this process's CPU time, `wall_budget_s` of wall time or
-    `max_iterations` (each None: no limit but the CPU budget) is spent."""
+    `max_iterations` training windows (each None: no limit but the CPU budget) is spent.
+    `init_arrays`: start from this policy instead of the deadband imitation."""
+    check_config(cfg)
     check_training_days(cfg.train_days + cfg.val_days)
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
@@ -369,57 +489,96 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
     val_seeds = [s for _ in cfg.val_days for s in cfg.val_home_seeds]
     val_cores = [make_core(s, cfg.layout, val_seeds) for s in cfg.scenarios]
     policy = Policy(seed)
-    init = deadband_init(policy, cores, cfg, rng)
+    if init_arrays is None:
+        init = deadband_init(policy, cores, cfg, rng)
+    else:
+        load_policy(policy, init_arrays)
+        init = {"from_arrays": True}
+    sens = ([nominal_sensitivity(c, cfg, rng) for c in cores] if cfg.grid_loss == "linear"
+            else [None] * len(cores))
     ref = validate(deadband_act, val_cores, cfg, seed)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
+    sched = (torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 ** (k / cfg.lr_half_life))
+             if cfg.lr_half_life is not None else None)
+    averaged = copy.deepcopy(policy)
+    weights = {"w_hot": cfg.w_hot, "w_energy": cfg.w_energy}
     noise = torch.Generator().manual_seed(seed + 1)
-    home_steps, it = 0, 0
+    home_steps, it, windows = 0, 0, 0
     skipped: list[dict] = []
 
     def evaluate_now() -> dict:
-        m = validate(policy_act(policy.arrays()), val_cores, cfg, seed)
+        m = validate(policy_act(averaged.arrays()), val_cores, cfg, seed)
         m.update(iteration=it, home_steps=home_steps, cpu_s=round(time.process_time() - t_cpu, 1),
-                 score=selection_score(m, ref, cfg.comfort_slack_deg_h))
+                 score=selection_score(m, ref, cfg), **weights)
         return m
+
+    def adapt(m: dict) -> None:
+        """Raise the weight of a broken limit by ``adapt`` (lower it back towards its start when kept)."""
+        hot, energy = limit_excess(m, ref, cfg)
+        for key, broken, floor in (("w_hot", hot > 0, cfg.w_hot), ("w_energy", energy > 0, cfg.w_energy)):
+            weights[key] = (max(weights[key], 1.0) * cfg.adapt if broken
+                            else max(floor, weights[key] / np.sqrt(cfg.adapt)))
 
     first = evaluate_now()
     curve = [first]
-    best, best_arrays = first, policy.arrays()
+    best, best_arrays = first, averaged.arrays()
     while (time.process_time() - t_cpu < cpu_budget_s and (max_iterations is None or it < max_iterations)
            and (wall_budget_s is None or time.perf_counter() - t_wall < wall_budget_s)):
-        core = cores[it % len(cores)]
-        days = list(rng.choice(cfg.train_days, size=core.batch_size))
-        start = int(rng.integers(*cfg.window_start_min))
-        try:
-            wl = window_loss(policy, core, cfg, rng, days, start, noise=noise)
-        except (RuntimeError, FeederError) as exc:      # e.g. the torch RegControl's action queue full
-            skipped.append({"iteration": it, "days": days, "start_minute": start, "error": str(exc)[:200]})
-            it += 1
-            continue
+        step_cfg = replace(cfg, **weights)
         opt.zero_grad(set_to_none=True)
-        wl.total.backward()
+        parts = []
+        for _ in range(cfg.accumulate):
+            k = windows % len(cores)
+            core = cores[k]
+            windows += 1
+            days = list(rng.choice(cfg.train_days, size=core.batch_size))
+            start = int(rng.integers(*cfg.window_start_min))
+            try:
+                wl = window_loss(policy, core, step_cfg, rng, days, start, noise=noise, sensitivity=sens[k])
+            except (RuntimeError, FeederError) as exc:      # e.g. the torch RegControl's action queue full
+                skipped.append({"iteration": it, "days": days, "start_minute": start, "error": str(exc)[:200]})
+                continue
+            (wl.total / cfg.accumulate).backward()
+            parts.append(wl)
+            home_steps += (cfg.burn_in_min + cfg.window_min) * core.batch_size * core.n_homes
+        it += 1
+        if not parts:
+            continue
         nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
         opt.step()
-        it += 1
-        home_steps += (cfg.burn_in_min + cfg.window_min) * core.batch_size * core.n_homes
+        if sched is not None:
+            sched.step()
+        with torch.no_grad():
+            for pa, pl in zip(averaged.parameters(), policy.parameters()):
+                pa.mul_(cfg.ema).add_((1.0 - cfg.ema) * pl)
+        wl = WindowLoss(*(sum(getattr(w, f).detach() for w in parts) / len(parts)
+                          for f in ("total", "homes", "vfi", "band")),
+                        home_minutes=sum(w.home_minutes for w in parts), t_air_end_c=parts[-1].t_air_end_c,
+                        energy_kwh=sum(w.energy_kwh for w in parts) / len(parts))
         if progress:
             print(f"it {it} loss {float(wl.total):.2f} homes {float(wl.homes):.2f} vfi {float(wl.vfi):.4f} "
-                  f"band {float(wl.band):.3f} cpu {time.process_time() - t_cpu:.0f}s", file=sys.stderr, flush=True)
+                  f"band {float(wl.band):.3f} energy {float(wl.energy_kwh):.3f} cpu {time.process_time() - t_cpu:.0f}s",
+                  file=sys.stderr, flush=True)
         if it % cfg.val_every == 0:
             m = evaluate_now()
             m.update(train_loss=float(wl.total), train_homes=float(wl.homes), train_vfi=float(wl.vfi),
-                     train_band=float(wl.band))
+                     train_band=float(wl.band), train_energy_kwh=float(wl.energy_kwh))
             curve.append(m)
             if progress:
                 print(f"  val {m}", file=sys.stderr, flush=True)
             if m["score"] < best["score"]:
-                best, best_arrays = m, policy.arrays()
+                best, best_arrays = m, averaged.arrays()
+            if cfg.adapt > 1.0:
+                adapt(m)
     if curve[-1]["iteration"] != it:
         m = evaluate_now()
         curve.append(m)
         if m["score"] < best["score"]:
-            best, best_arrays = m, policy.arrays()
-    return FitOutcome(arrays=copy.deepcopy(best_arrays), best=best, deadband=ref, curve=curve, iterations=it,
+            best, best_arrays = m, averaged.arrays()
+    arrays = copy.deepcopy(best_arrays)
+    if cfg.actions == "deterministic":
+        arrays[DETERMINISTIC_KEY] = np.ones(1, dtype=np.float32)
+    return FitOutcome(arrays=arrays, best=best, deadband=ref, curve=curve, iterations=it,
                       home_steps=home_steps, init=init, skipped=skipped, cpu_s=time.process_time() - t_cpu,
                       wall_s=time.perf_counter() - t_wall)
 
@@ -445,10 +604,11 @@ def plot_curve(path, curve: list[dict], ref: dict[str, float]) -> None:
     import matplotlib.pyplot as plt
 
     x = [c["home_steps"] for c in curve]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
-    for ax, key, label in zip(axes, ("vfi_pu", "taps", "hot_deg_h"),
-                              ("VFI (p.u./min, customer nodes)", "tap changes per feeder-window",
-                               "hot-side comfort (°C·h per home-day)")):
+    panels = (("vfi_pu", "VFI (p.u./min, customer nodes)"), ("taps", "tap changes per feeder-window"),
+              ("hot_deg_h", "hot-side comfort (°C·h per home-day)"),
+              ("energy_kwh", "net energy (kWh per feeder-window)"))
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
+    for ax, (key, label) in zip(axes, panels):
         ax.plot(x, [c[key] for c in curve], marker=".", color="tab:blue", label="dpc-feeder")
         ax.axhline(ref[key], color="tab:red", ls="--", label="deadband")
         ax.set_xlabel("training home-steps")
@@ -467,58 +627,89 @@ def write_feeder_readme(folder, card: dict) -> None:
 
     run, best, ref = card["run"], card["validation"]["best"], card["validation"]["deadband"]
     rel = lambda k: 100.0 * (best[k] / ref[k] - 1.0) if ref[k] else float("nan")  # noqa: E731
+    init = card["init"]
+    start = f"the policy in {init['policy']['from']}" if "policy" in init else "deadband imitation"
     lines = ["# DPC variant `feeder` (agent `dpc-feeder`)", "", card["summary"], "",
              "Generated from `card.json` by `gridhvac train dpc --variant feeder`.", "",
              f"* command: `{run['command']}`", f"* seed: {run['seed']}", f"* started (UTC): {run['started_utc']}",
              f"* CPU time: {run['cpu_s']:.0f} s, wall time {run['wall_s']:.0f} s, {run['threads']} torch thread(s)",
              f"* training: {card['training']['iterations']} iterations, {card['training']['home_steps']:,} home-steps",
-             f"* selected snapshot: iteration {best['iteration']} ({best['home_steps']:,} home-steps)", "",
+             f"* selected snapshot: iteration {best['iteration']} ({best['home_steps']:,} home-steps)",
+             f"* start: {start}",
+             "",
              "Validation (torch feeder, training-list days, home seeds "
              f"{card['config']['val_home_seeds']}, {card['config']['val_window_min']} minutes of day):", "",
-             "| | VFI (p.u./min) | taps per feeder-window | hot °C·h per home-day |", "|---|---:|---:|---:|",
-             f"| deadband | {ref['vfi_pu']:.3e} | {ref['taps']:.1f} | {ref['hot_deg_h']:.3f} |",
-             f"| dpc-feeder | {best['vfi_pu']:.3e} ({rel('vfi_pu'):+.1f} %) | {best['taps']:.1f} ({rel('taps'):+.1f} %) "
-             f"| {best['hot_deg_h']:.3f} |", "", f"Learning curve: `{CURVE_FILE}`."]
+             "| | VFI (p.u./min) | taps per feeder-window | hot °C·h per home-day | net kWh per feeder-window |",
+             "|---|---:|---:|---:|---:|",
+             f"| deadband | {ref['vfi_pu']:.3e} | {ref['taps']:.1f} | {ref['hot_deg_h']:.3f} "
+             f"| {ref['energy_kwh']:.0f} |",
+             f"| dpc-feeder | {best['vfi_pu']:.3e} ({rel('vfi_pu'):+.1f} %) | {best['taps']:.1f} "
+             f"({rel('taps'):+.1f} %) "
+             f"| {best['hot_deg_h']:.3f} | {best['energy_kwh']:.0f} ({rel('energy_kwh'):+.1f} %) |", "",
+             f"Learning curve: `{CURVE_FILE}`."]
     (Path(folder) / "README.md").write_text("\n".join(lines) + "\n")
+
+
+FEEDER_CONFIG_OPTIONS: tuple[tuple[str, str, type], ...] = (
+    ("vfi_weight", "w_vfi", float), ("band_weight", "w_band", float), ("feeders", "feeders_per_batch", int),
+    ("hot_weight", "w_hot", float), ("energy_weight", "w_energy", float), ("grid_loss", "grid_loss", str),
+    ("actions", "actions", str), ("accumulate", "accumulate", int), ("lr", "lr", float),
+    ("lr_half_life", "lr_half_life", float), ("ema", "ema", float), ("selection", "selection", str),
+    ("comfort_slack", "comfort_slack_deg_h", float), ("energy_slack_pct", "energy_slack_pct", float),
+    ("adapt", "adapt", float))
+"""`train dpc --variant feeder` options (argparse attribute) -> FeederTrainConfig field, type."""
+
+
+def config_from_args(args) -> FeederTrainConfig:
+    """The shipped config with the options given on the command line; ValueError when out of range."""
+    cfg = FeederTrainConfig()
+    for attr, field_name, kind in FEEDER_CONFIG_OPTIONS:
+        value = getattr(args, attr, None)
+        if value is not None:
+            setattr(cfg, field_name, kind(value))
+    check_config(cfg)
+    return cfg
 
 
 def train_feeder_variant(args, command: str, progress: bool) -> dict:
     """Run `gridhvac train dpc --variant feeder`: fit, then write policy.npz, card.json,
     the learning-curve PNG and README.md into ``--out`` (default: the shipped folder)."""
     import datetime as dt
+    import hashlib
     import json
     import platform
     from pathlib import Path
 
     from gridhvac_env._version import __version__
 
-    from gridhvac_env.agents.dpc.feeder_policy import CARD_FILE, POLICY_FILE, shipped_feeder_dir
+    from gridhvac_env.agents.dpc.feeder_policy import CARD_FILE, POLICY_FILE, load_feeder_policy, shipped_feeder_dir
     from gridhvac_env.agents.dpc.variants import get_variant
 
-    cfg = FeederTrainConfig()
-    if args.vfi_weight is not None:
-        cfg.w_vfi = float(args.vfi_weight)
-    if args.band_weight is not None:
-        cfg.w_band = float(args.band_weight)
-    if args.feeders is not None:
-        cfg.feeders_per_batch = int(args.feeders)
+    cfg = config_from_args(args)
     budget = DEFAULT_CPU_BUDGET_S if args.cpu_budget_s is None else float(args.cpu_budget_s)
-    if not budget > 0 or (args.iterations is not None and args.iterations < 0) or cfg.feeders_per_batch < 1:
-        raise ValueError("--cpu-budget-s must be > 0, --iterations >= 0 and --feeders >= 1")
-    if cfg.w_vfi < 0 or cfg.w_band < 0:
-        raise ValueError("--vfi-weight and --band-weight must be >= 0")
+    if not budget > 0 or (args.iterations is not None and args.iterations < 0):
+        raise ValueError("--cpu-budget-s must be > 0 and --iterations >= 0")
     started = dt.datetime.now(dt.timezone.utc)
     wall = args.wall_budget_s
     if wall is not None and not wall > 0:
         raise ValueError("--wall-budget-s must be > 0")
-    fit = fit_feeder_policy(cfg, args.seed, budget, args.iterations, progress, wall)
+    init_from = getattr(args, "init_from", None)
+    init_arrays, init_card = load_feeder_policy(init_from) if init_from is not None else (None, {})
+    digest = hashlib.sha256((Path(init_from) / POLICY_FILE).read_bytes()).hexdigest() if init_from is not None else ""
+    fit = fit_feeder_policy(cfg, args.seed, budget, args.iterations, progress, wall, init_arrays)
+    if init_from is not None:
+        fit.init = {"from": str(init_from), "policy_sha256": digest, "run": init_card.get("run", {}),
+                    "config": init_card.get("config", {})}
     out = Path(args.out) if args.out is not None else shipped_feeder_dir()
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / POLICY_FILE, **fit.arrays)
     variant = get_variant("feeder")
     card = {"variant": "feeder", "agent": variant.agent, "summary": variant.summary,
-            "policy": {"inputs": N_INPUTS, "hidden": list(HIDDEN), "output": "sigmoid: P(AC on); U < p"},
-            "config": config_dict(cfg), "init": {"deadband_imitation": fit.init},
+            "policy": {"inputs": N_INPUTS, "hidden": list(HIDDEN),
+                       "output": "sigmoid: P(AC on); U < p" if cfg.actions == "stochastic"
+                       else "sigmoid: P(AC on); on iff p > 0.5, phase offset 0"},
+            "config": config_dict(cfg),
+            "init": {"deadband_imitation": fit.init} if init_from is None else {"policy": fit.init},
             "training": {"iterations": fit.iterations, "home_steps": fit.home_steps,
                          "cpu_budget_s": budget, "wall_budget_s": wall, "max_iterations": args.iterations,
                          "skipped_windows": fit.skipped},
@@ -543,10 +734,7 @@ def gradient_signal(arrays: dict[str, np.ndarray], cfg: FeederTrainConfig, seed:
     rng = np.random.default_rng(seed)
     core = make_core(cfg.scenarios[0], cfg.layout, [TRAIN_HOME_SEED0 + i for i in range(cfg.feeders_per_batch)])
     policy = Policy(seed)
-    with torch.no_grad():
-        for i, layer in enumerate(policy.layers):
-            layer.weight.copy_(torch.as_tensor(arrays[f"w{i}"].T, dtype=torch.float64))
-            layer.bias.copy_(torch.as_tensor(arrays[f"b{i}"], dtype=torch.float64))
+    load_policy(policy, arrays)
     noise = torch.Generator().manual_seed(seed)
     grads: dict[str, list[torch.Tensor]] = {"total": [], "grid": []}
     for _ in range(batches):

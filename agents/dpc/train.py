@@ -70,12 +70,44 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="--variant feeder: weight of the feeder's voltage variation (default 300; 0: none)")
     p.add_argument("--band-weight", type=float, default=None, metavar="W",
                    help="--variant feeder: weight of the regulators' band excursion (default 0.5; 0: none)")
+    p.add_argument("--hot-weight", type=float, default=None, metavar="W",
+                   help="--variant feeder: weight per °C·minute above the comfort band per home (default 5)")
+    p.add_argument("--energy-weight", type=float, default=None, metavar="W",
+                   help="--variant feeder: weight per kWh of net energy per home (default 0)")
+    p.add_argument("--grid-loss", default=None, choices=("feeder", "linear", "off"),
+                   help="--variant feeder: gradient of the grid terms: the power flow's (default), a fixed "
+                        "linear voltage sensitivity's, or no grid terms")
+    p.add_argument("--actions", default=None, choices=("stochastic", "deterministic"),
+                   help="--variant feeder: U < p with per-home phase (default), or p > 0.5 without")
+    p.add_argument("--accumulate", type=int, default=None, metavar="K",
+                   help="--variant feeder: training windows averaged per optimizer step (default 1)")
+    p.add_argument("--lr", type=float, default=None, help="--variant feeder: Adam learning rate (default 1e-3)")
+    p.add_argument("--lr-half-life", type=float, default=None, metavar="K",
+                   help="--variant feeder: optimizer steps over which the learning rate halves (default: constant)")
+    p.add_argument("--ema", type=float, default=None, metavar="A",
+                   help="--variant feeder: parameter averaging of the validated policy, in [0, 1) (default 0)")
+    p.add_argument("--selection", default=None, choices=("score", "constrained"),
+                   help="--variant feeder: snapshot selection: score (default) or constrained (within the "
+                        "comfort and energy limits first)")
+    p.add_argument("--comfort-slack", type=float, default=None, metavar="DEG_H",
+                   help="--variant feeder: selection's hot-side comfort allowed over deadband (default 0.25)")
+    p.add_argument("--energy-slack-pct", type=float, default=None, metavar="PCT",
+                   help="--variant feeder: constrained selection's net energy allowed over deadband (default 1)")
+    p.add_argument("--adapt", type=float, default=None, metavar="F",
+                   help="--variant feeder: after each validation multiply the hot (energy) weight by F "
+                        "while its limit is broken (default 1: fixed weights)")
+    p.add_argument("--init-from", type=Path, default=None, metavar="DIR",
+                   help="--variant feeder: start from the policy in DIR instead of the deadband imitation")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
 
 
 FEEDER_OPTIONS = (("--cpu-budget-s", "cpu_budget_s"), ("--wall-budget-s", "wall_budget_s"), ("--iterations", "iterations"), ("--feeders", "feeders"),
-                  ("--vfi-weight", "vfi_weight"), ("--band-weight", "band_weight"))
+                  ("--vfi-weight", "vfi_weight"), ("--band-weight", "band_weight"), ("--hot-weight", "hot_weight"),
+                  ("--energy-weight", "energy_weight"), ("--grid-loss", "grid_loss"), ("--actions", "actions"),
+                  ("--accumulate", "accumulate"), ("--lr", "lr"), ("--lr-half-life", "lr_half_life"),
+                  ("--ema", "ema"), ("--selection", "selection"), ("--comfort-slack", "comfort_slack"),
+                  ("--energy-slack-pct", "energy_slack_pct"), ("--adapt", "adapt"), ("--init-from", "init_from"))
 """Options of `train dpc` that only ``--variant feeder`` takes (flag, attribute)."""
 
 
