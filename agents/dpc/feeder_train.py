@@ -628,7 +628,11 @@ def write_feeder_readme(folder, card: dict) -> None:
     run, best, ref = card["run"], card["validation"]["best"], card["validation"]["deadband"]
     rel = lambda k: 100.0 * (best[k] / ref[k] - 1.0) if ref[k] else float("nan")  # noqa: E731
     init = card["init"]
-    start = f"the policy in {init['policy']['from']}" if "policy" in init else "deadband imitation"
+    start = "deadband imitation"
+    if "policy" in init:
+        prev = init["policy"]
+        start = (f"the policy in {prev['from']} (policy.npz sha256 {prev['policy_sha256'][:12]}…, written by "
+                 f"`{prev['run'].get('command', '?')}`, seed {prev['run'].get('seed', '?')})")
     lines = ["# DPC variant `feeder` (agent `dpc-feeder`)", "", card["summary"], "",
              "Generated from `card.json` by `gridhvac train dpc --variant feeder`.", "",
              f"* command: `{run['command']}`", f"* seed: {run['seed']}", f"* started (UTC): {run['started_utc']}",
