@@ -186,3 +186,23 @@ def test_dpc_feeder_loads_the_weights_folder_named_by_the_environment(tmp_path, 
     monkeypatch.setenv(WEIGHTS_ENV, str(tmp_path / "missing"))
     with pytest.raises(FileNotFoundError, match="missing"):
         DPCFeederAgent(homes)
+
+
+def test_recorded_command_line_reproduces_the_feeder_options():
+    import argparse
+
+    from gridhvac_env.agents.dpc.feeder_train import config_from_args
+    from gridhvac_env.agents.dpc.train import add_train_arguments, command_line
+
+    parser = argparse.ArgumentParser()
+    add_train_arguments(parser)
+    argv = ["--variant", "feeder", "--grid-loss", "linear", "--actions", "deterministic", "--energy-weight", "5",
+            "--ema", "0.8", "--selection", "constrained", "--init-from", "some/dir"]
+    line = command_line(parser.parse_args(argv))
+    assert command_line(parser.parse_args(line.split()[3:])) == line
+    cfg = config_from_args(parser.parse_args(line.split()[3:]))
+    assert (cfg.grid_loss, cfg.actions, cfg.w_energy, cfg.ema, cfg.selection) == ("linear", "deterministic", 5.0, 0.8,
+                                                                                  "constrained")
+    shipped = config_from_args(parser.parse_args(["--variant", "feeder"]))
+    assert (shipped.grid_loss, shipped.actions, shipped.w_energy, shipped.selection) == ("feeder", "stochastic", 0.0,
+                                                                                        "score")
