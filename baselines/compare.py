@@ -28,11 +28,11 @@ DEFAULT_FEEDER = "ieee34"
 """The feeder compared by default (the paper's)."""
 
 
-def _scenario_pair(feeder: str) -> tuple[str, str] | None:
+def _scenario_pair(feeder: str, inverter_control: str = "none") -> tuple[str, str] | None:
     from gridhvac_env.scenarios import SCENARIOS as TABLE, scenario_names
 
     rows = [TABLE[n] for n in scenario_names(feeder=feeder, pv_timing="paper")
-            if TABLE[n].inverter_control == "none"]       # the unity-power-factor rows
+            if TABLE[n].inverter_control == inverter_control]
     nosync = [r.name for r in rows if r.pv_stagger_min > 0]
     sync = [r.name for r in rows if r.pv_stagger_min == 0]
     return (nosync[0], sync[0]) if len(nosync) == 1 and len(sync) == 1 else None
@@ -47,8 +47,8 @@ def compare_feeders() -> tuple[str, ...]:
 
 def feeder_scenarios(feeder: str = DEFAULT_FEEDER) -> tuple[str, str]:
     """The no-sync and the sync scenario of `feeder`, in that order, from the scenario table
-    (its rows of the paper's PV timing: staggered, then synchronized irradiance); ValueError
-    naming the feeders that have both."""
+    (its unity-power-factor rows of the paper's PV timing: staggered, then synchronized
+    irradiance); ValueError naming the feeders that have both."""
     pair = _scenario_pair(feeder)
     if pair is None:
         raise ValueError(f"no no-sync/sync scenario pair for feeder {feeder!r} in the scenario table; "
@@ -70,6 +70,52 @@ PAIRED_KEYS: tuple[str, ...] = (
     "dpc_objective_per_home",
 )
 """Metrics with paired statistics in ``compare.json``."""
+
+
+def inverter_scenarios(feeder: str, inverter_control: str) -> tuple[tuple[str, str], tuple[tuple[str, Any], ...]]:
+    """((no-sync, sync) scenario names, extra ``gym.make`` kwargs) that run `feeder`'s pair with
+    the PV inverters under `inverter_control`: the scenario table's rows of that control where
+    it has them (``volt-var``: the ``*_voltvar`` rows, the VoltVar ids), else the unity rows
+    with ``inverter_control`` passed as a kwarg (``none``: the unity rows as they are)."""
+    from gridhvac_env.inverters import check_inverter_control
+
+    check_inverter_control(inverter_control)
+    base = feeder_scenarios(feeder)
+    rows = _scenario_pair(feeder, inverter_control)
+    if rows is not None:
+        return rows, ()
+    return base, (("inverter_control", inverter_control),)
+
+
+def inverter_paired(per_cell: Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]],
+                    pairs: Mapping[str, Sequence[tuple[str, str]]], base_agent: str = REFERENCE_AGENTS[0],
+                    keys: Sequence[str] = PAIRED_KEYS) -> dict[str, Any]:
+    """Each agent under an inverter control against the same cells without it: ``{mode: {env
+    id under mode: {"without": env id, "vs_base_without": {agent: stats}, "vs_self_without":
+    {agent: stats}}}}`` (stats as ``evaluation.paired_stats``; base: `base_agent` on the
+    unity-power-factor env id, self: the same agent there). `pairs`: ``{mode: [(env id
+    without, env id with)]}``; cells are aligned by label."""
+    from gridhvac_env.evaluation import paired_stats
+
+    out: dict[str, Any] = {}
+    for mode, env_pairs in pairs.items():
+        out[mode] = {}
+        for without, with_ in env_pairs:
+            plain, smart = per_cell[without], per_cell[with_]
+            labels = list(plain[base_agent])
+            block: dict[str, Any] = {"without": without, "vs_base_without": {}, "vs_self_without": {}}
+            for agent, cells in smart.items():
+                if set(cells) != set(labels) or agent not in plain:
+                    raise ValueError(f"{agent} on {with_} and {without} ran different cells; "
+                                     "a paired comparison needs the same cells")
+                runs = [cells[c]["metrics"] for c in labels]
+                present = [k for k in keys if has_metric(runs[0], k)]
+                block["vs_base_without"][agent] = paired_stats(
+                    runs, [plain[base_agent][c]["metrics"] for c in labels], present)
+                block["vs_self_without"][agent] = paired_stats(
+                    runs, [plain[agent][c]["metrics"] for c in labels], present)
+            out[mode][with_] = block
+    return out
 
 
 def scenario_env_ids(layout: str, scenarios: Sequence[str] = SCENARIOS) -> tuple[str, ...]:
@@ -214,6 +260,43 @@ def format_table(result: Mapping[str, Any], n_cells: int, cell_text: str = "") -
                              for k in ref_numbers if k in keys]
                     lines.append(f"ours  ({agent} vs {ref}):".ljust(21) + ", ".join(parts))
     return "\n".join(lines)
+
+
+INVERTER_ROWS: tuple[str, ...] = ("vfi_mean", "tap_changes_total", "violations.over.count",
+                                  "violations.under.count", "violations.minutes", "net_energy_kwh",
+                                  "comfort_hot_deg_h")
+"""Metrics of :func:`format_inverter_table` (rows of `TABLE_ROWS`)."""
+
+
+def format_inverter_table(result: Mapping[str, Any], keys: Sequence[str] = INVERTER_ROWS) -> str:
+    """Markdown: per inverter mode, no-sync/sync pair and metric, each agent's mean paired
+    change ± 95 % CI on the same cells, with four bases: (A) the agent without the inverter
+    control vs the deadband without it, (B) with vs the deadband with it, (C) with vs itself
+    without, (D) with vs the deadband without (A + C's path: both together); "" without
+    ``inverter_paired``."""
+    blocks = result.get("inverter_paired") or {}
+    rows = {key: (label.strip(), mode, fmt) for label, key, fmt, mode in TABLE_ROWS}
+    base = REFERENCE_AGENTS[0]
+    paired = result.get("paired", {}).get(base, {})
+    out = []
+    for mode, envs in blocks.items():
+        for with_, block in envs.items():
+            without = block["without"]
+            out.append(f"\n**{with_}** ({mode}) vs **{without}**: mean paired change over "
+                       f"{result.get('config', {}).get('cells_per_env', '?')} cell(s) ± 95 % CI\n")
+            out.append(f"| metric | agent | (A) without vs {base} without | (B) with vs {base} with "
+                       f"| (C) with vs itself without | (D) with vs {base} without |")
+            out.append("|---|---|---|---|---|---|")
+            for key in keys:
+                label, kind, fmt = rows[key]
+                for agent in block["vs_base_without"]:
+                    a = paired.get(without, {}).get(agent, {}).get(key) if agent != base else None
+                    b = paired.get(with_, {}).get(agent, {}).get(key) if agent != base else None
+                    c = block["vs_self_without"][agent].get(key)
+                    d = block["vs_base_without"][agent].get(key)
+                    cells = [paired_text(x, kind, fmt) if x else "—" for x in (a, b, c, d)]
+                    out.append(f"| {label} | {agent} | " + " | ".join(cells) + " |")
+    return "\n".join(out).lstrip("\n")
 
 
 def comparison_order(agents: Sequence[str], references: Sequence[str] = REFERENCE_AGENTS) -> list[str]:

@@ -14,11 +14,14 @@ kW set in bulk as ``irradiance`` = kW / rating) under one OpenDSS ``InvControl``
 
 The curves are IEEE 1547-2018's Category B defaults (Table 8: V1..V4 = 0.92, 0.98, 1.02,
 1.08 p.u., Q = +0.44 / 0 / 0 / -0.44 of the nameplate apparent power; Table 10: P = 1.0 at
-1.06 p.u. falling to 0.2 at 1.10 p.u.), held constant outside their first and last points
+1.06 p.u. falling to 0.2 at 1.10 p.u., P2 = the lesser of 0.2 and Pmin for a generate-only
+DER, with Pmin taken >= 0.2; sources checked in feeders/ieee34/README.md), held constant
+outside their first and last points
 (OpenDSS's XYCurve extrapolates linearly, so the commands pad both ends). The response is
 OpenDSS's iterative InvControl inside each one-minute solution (control iterations in
 ``ControlMode=TIME``) with tight tolerances (`VAR_CHANGE_TOLERANCE_PU`, ...): at a one-minute
 step the inverters sit on the curve (the 1547 open-loop response times are 5 s and 10 s).
+The torch feeder reproduces that iteration (:mod:`gridhvac_env.torchfeeder.inverters`).
 OpenDSS's PVSystem gives reactive power priority by default: when the curve's kvar and the
 available kW exceed the kVA rating, active power is curtailed (counted in ``pv_curtailed_kwh``).
 

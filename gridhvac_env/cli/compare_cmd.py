@@ -10,6 +10,7 @@ from gridhvac_env.cli.runner_args import add_runner_arguments, runner_from_args
 from gridhvac_env.provenance import library_versions
 from gridhvac_env.days import DEFAULT_DAY, PAIRED_EVALUATION_DAYS
 from gridhvac_env.evaluation import BASE_AGENT, PAIRED_HOME_SEEDS, PAIRED_RESET_SEED, REFERENCE_AGENTS
+from gridhvac_env.inverters import INVERTER_CONTROLS
 from gridhvac_env.scenarios import LAYOUTS, SCENARIOS
 
 FEEDERS: tuple[str, ...] = tuple(dict.fromkeys(s.feeder for s in SCENARIOS.values()))
@@ -19,17 +20,23 @@ DEFAULT_AGENTS = ("deadband", "dpc", "ppo")
 FAST_AGENTS = ("deadband", "dpc", "ppo")
 
 
-def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], list[str], list, tuple[str, str]]:
+def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], list[str], list, tuple[str, str],
+                                            dict[str, list[tuple[str, str]]]]:
     """Validate every argument (before any output exists): agents, days, home seeds, layouts,
-    cells, the feeder's (no-sync, sync) scenarios. The references (deadband, dithered) are
-    always run, first."""
+    cells, the feeder's (no-sync, sync) scenarios (of the first ``--inverter-control``) and
+    ``{mode: [(env id without, env id with)]}`` for every mode but ``none`` when ``none`` is
+    asked too. The references (deadband, dithered) are always run, first."""
     from gridhvac_env.agents.registry import resolve_agent_class
-    from gridhvac_env.baselines.compare import COMPARE_REWARD, comparison_order, feeder_scenarios, scenario_env_ids
+    from gridhvac_env.baselines.compare import COMPARE_REWARD, comparison_order, inverter_scenarios, scenario_env_ids
     from gridhvac_env.core import check_episode_window
     from gridhvac_env.days import parse_day
     from gridhvac_env.evaluation import paired_cells
 
-    scenarios = feeder_scenarios(args.feeder)
+    modes = list(dict.fromkeys(args.inverter_control))
+    plans = {m: inverter_scenarios(args.feeder, m) for m in modes}
+    scenarios = plans[modes[0]][0]
+    if args.challenge and len(modes) > 1:
+        raise ValueError("--challenge runs one --inverter-control at a time")
     if args.challenge:
         from gridhvac_env.baselines.challenge import LAYOUTS as CHALLENGE_LAYOUTS
         from gridhvac_env.leaderboard.tracks import builtin_controllers
@@ -62,10 +69,19 @@ def _plan(args: argparse.Namespace) -> tuple[list[str], list[str], list[int], li
         home_seeds = list(dict.fromkeys(PAIRED_HOME_SEEDS if args.home_seeds is None else args.home_seeds))
     if args.minutes is not None or args.start_minute:
         check_episode_window(args.start_minute, args.minutes)
-    env_ids = [e for layout in layouts for e in scenario_env_ids(layout, scenarios)]
-    cells = paired_cells(env_ids, days, home_seeds, args.seed, reward=COMPARE_REWARD,
-                         start_minute=args.start_minute, episode_minutes=args.minutes)
-    return agents, days, home_seeds, layouts, cells, scenarios
+    cells, env_ids, owner = [], {}, {}
+    for mode, (pair, env_kwargs) in plans.items():
+        env_ids[mode] = [e for layout in layouts for e in scenario_env_ids(layout, pair)]
+        for e in env_ids[mode]:
+            if e in owner:
+                raise ValueError(f"--inverter-control {owner[e]} and {mode} both run {e} (a mode without "
+                                 "scenario rows runs the unity-power-factor ids with that inverter_control): "
+                                 "run it in a compare of its own")
+            owner[e] = mode
+        cells += paired_cells(env_ids[mode], days, home_seeds, args.seed, reward=COMPARE_REWARD,
+                              start_minute=args.start_minute, episode_minutes=args.minutes, env_kwargs=env_kwargs)
+    pairs = ({m: list(zip(env_ids["none"], env_ids[m])) for m in modes if m != "none"} if "none" in modes else {})
+    return agents, days, home_seeds, layouts, cells, scenarios, pairs
 
 
 def _preflight(agents: list[str], cells: list) -> None:
@@ -88,10 +104,10 @@ def _preflight(agents: list[str], cells: list) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gridhvac_env.baselines.compare import aggregate, format_table, run_comparison
+    from gridhvac_env.baselines.compare import aggregate, format_table, inverter_paired, run_comparison
     from gridhvac_env.outputs import OutputClaim, json_text
 
-    agents, days, home_seeds, layouts, cells, scenarios = _plan(args)
+    agents, days, home_seeds, layouts, cells, scenarios, pairs = _plan(args)
     runner = runner_from_args(args, progress=not args.quiet)
     claim = OutputClaim(args.out, overwrite=args.overwrite).claim()    # refused before any run
     figures = not args.no_figures
@@ -101,11 +117,14 @@ def _run(args: argparse.Namespace) -> int:
         per_cell, first = run_comparison(agents, cells, keep_first_timeseries=figures and not args.challenge,
                                          runner=runner)
         result = aggregate(per_cell)
+        if pairs:
+            result["inverter_paired"] = inverter_paired(per_cell, pairs)
         n_cells = len(days) * len(home_seeds)
         result["config"] = {
             "agents": agents, "references": [r for r in REFERENCE_AGENTS if r in agents],
             "feeder": args.feeder, "scenarios": list(scenarios), "env_ids": list(per_cell), "days": days, "home_seeds": home_seeds,
             "seed": args.seed, "layouts": layouts, "challenge": bool(args.challenge),
+            "inverter_control": list(dict.fromkeys(args.inverter_control)),
             "fast": bool(args.fast), "start_minute": args.start_minute, "episode_minutes": args.minutes, "cells_per_env": n_cells,
             "reward": cells[0].reward, "wall_time_s": round(time.perf_counter() - t0, 1),
             "runner": {"mode": runner.mode, "address": runner.ray},
@@ -127,6 +146,11 @@ def _run(args: argparse.Namespace) -> int:
             (tmp / "compare.json").write_text(json_text(result, indent=1))
             (tmp / "table.txt").write_text(text.lstrip("\n") + "\n")
             written = ["compare.json", "table.txt"]
+            if pairs:
+                from gridhvac_env.baselines.compare import format_inverter_table
+
+                (tmp / "inverters.md").write_text(format_inverter_table(result) + "\n")
+                written.append("inverters.md")
             if args.challenge:
                 (tmp / "challenge.txt").write_text(shown.lstrip("\n") + "\n")
                 (tmp / "challenge.md").write_text(challenge_markdown(result))
@@ -252,5 +276,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true",
                    help="print compare.json (every metric, the paired statistics, per cell) instead "
                         "of the summary")
+    p.add_argument("--inverter-control", nargs="+", default=["none"], choices=INVERTER_CONTROLS,
+                   metavar="MODE",
+                   help="the PV inverters' control (one or more of "
+                        f"{', '.join(INVERTER_CONTROLS)}; default none): volt-var runs the VoltVar ids "
+                        "of the scenario table, a mode without rows the unity ids with that "
+                        "inverter_control; with none and another mode, compare.json's "
+                        "'inverter_paired' gives each agent under the mode against the deadband "
+                        "and against itself without it, on the same cells")
     add_runner_arguments(p)
     p.set_defaults(func=_run)

@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 
 from gridhvac_env.cli._common import print_json
+from gridhvac_env.inverters import INVERTER_CONTROLS
 
 
 def _validate(args: argparse.Namespace) -> int:
     if args.backend == "torch":
         return _validate_torch(args)
+    if args.inverter_control != "none":
+        raise ValueError("--inverter-control applies to --backend torch (the IEEE check is of the unmodified feeder)")
     from gridhvac_env.feeder_validate import passed, validate
 
     result = validate(args.feeder)
@@ -31,7 +34,8 @@ def _validate_torch(args: argparse.Namespace) -> int:
     from gridhvac_env.torchfeeder.validate import validate
 
     result = validate(args.feeder, n_snapshots=args.snapshots, seed=args.seed,
-                      dtype={"float64": torch.float64, "float32": torch.float32}[args.dtype])
+                      dtype={"float64": torch.float64, "float32": torch.float32}[args.dtype],
+                      inverter_control=args.inverter_control)
     print_json(result)
     return 0 if result["meets_bounds"] else 1
 
@@ -91,6 +95,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="random snapshots compared (--backend torch; default 20)")
     v.add_argument("--seed", type=int, default=0,
                    help="seed of the snapshots and of the base-case day (--backend torch; default 0)")
+    v.add_argument("--inverter-control", choices=INVERTER_CONTROLS, default="none",
+                   help="the PV inverters' control in both feeders (--backend torch; default none: unity "
+                        "power factor); the day is the OpenDSS env's with that inverter_control")
     v.set_defaults(func=_validate)
 
     d = fsub.add_parser(

@@ -21,9 +21,10 @@ import numpy as np
 import torch
 
 from gridhvac_env.constants import STEP_MINUTES, STEPS_PER_DAY
-from gridhvac_env.feeder import DEFAULT_MAX_CONTROL_ITER, RESET_MAX_CONTROL_ITER
+from gridhvac_env.feeder import DEFAULT_MAX_CONTROL_ITER, INVERTER_MAX_CONTROL_ITER, RESET_MAX_CONTROL_ITER
 from gridhvac_env.torchfeeder import powerflow as pf
 from gridhvac_env.torchfeeder import regcontrol as rc
+from gridhvac_env.torchfeeder.inverters import InverterState, inverter_model
 from gridhvac_env.torchfeeder.loads import injection_maps, pair_currents
 from gridhvac_env.torchfeeder.network import MINUTES_PER_DAY, Network, extract_network
 
@@ -117,25 +118,31 @@ class BatchedFeeder:
 
     Arguments: `batch_size` B; `dtype` float64 (validated against OpenDSS) or float32;
     `device`; `tol_pu` the power-flow tolerance (max |dV| between iterations, p.u.);
-    `max_iterations` per solution; `max_control_iter` per step (OpenDSS's MaxControlIterations);
+    `max_iterations` per solution; `max_control_iter` per step (OpenDSS's MaxControlIterations;
+    default as the OpenDSS `Feeder`'s: more under an inverter control);
     `network` a prebuilt `extract_network` result (else read from a `Feeder(name)`); `compile`
     runs the power-flow iteration through ``torch.compile`` (faster steps after a one-off
     compilation; the results agree with the eager ones to rounding); `regulator_delay_s` maps
     regulator bank names (regulators.csv `bank`) to the RegControl time delay (s), as the OpenDSS `Feeder`'s
     option of that name (None: the tables' delays); `solver` one of `SOLVERS` (the chord
     preconditioner is rebuilt from the batch's mean state at reset, every `CHORD_REFRESH_STEPS`
-    steps and after a slow solve).
+    steps and after a slow solve); `inverter_control` one of ``inverters.INVERTER_CONTROLS``:
+    ``none`` (unity power factor) or the PV inverters on their curves, settled within each
+    control loop as OpenDSS's InvControl (:mod:`gridhvac_env.torchfeeder.inverters`).
     """
 
     def __init__(self, name: str = "ieee34", batch_size: int = 1, *, dtype: torch.dtype = torch.float64,
                  device: torch.device | str = "cpu", tol_pu: float = DEFAULT_TOL_PU,
-                 max_iterations: int = DEFAULT_MAX_ITERATIONS, max_control_iter: int = DEFAULT_MAX_CONTROL_ITER,
+                 max_iterations: int = DEFAULT_MAX_ITERATIONS, max_control_iter: int | None = None,
                  network: Network | None = None, compile: bool = False,
-                 regulator_delay_s: Mapping[str, float] | None = None, solver: str = "chord"):
+                 regulator_delay_s: Mapping[str, float] | None = None, solver: str = "chord",
+                 inverter_control: str = "none"):
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; valid: {', '.join(SOLVERS)}")
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if max_control_iter is None:
+            max_control_iter = DEFAULT_MAX_CONTROL_ITER if inverter_control == "none" else INVERTER_MAX_CONTROL_ITER
         if dtype not in (torch.float64, torch.float32):
             raise ValueError(f"dtype must be torch.float64 or torch.float32, got {dtype}")
         if not tol_pu > 0 or max_iterations < 1 or max_control_iter < 1:
@@ -167,6 +174,9 @@ class BatchedFeeder:
         self.params = rc.RegParams.from_regulators(net.regulators, self.device)
         self._woodbury = WoodburyCache(self.ops)
         self._build_injection_maps()
+        self.inverters = inverter_model(net, inverter_control, self._c_pv)
+        """The PV inverters' model (None: unity power factor)."""
+        self.inverter_control: str = inverter_control
         self.reset()
 
     # --- construction -------------------------------------------------------------------------
@@ -232,18 +242,25 @@ class BatchedFeeder:
         return v.index_copy(0, rows, v_new), j.index_copy(0, rows, j_new)
 
     def _control_loop(self, minute: torch.Tensor, y_nom: torch.Tensor, s: rc.RegState, v, j, m, taps,
-                      static: bool, max_iter: int, step: int | None):
+                      static: bool, max_iter: int, step: int | None, inv: InverterState | None = None):
         """OpenDSS's SolveSnap: solve / sample / act until no feeder ran an action. Returns new
-        (v, j, m, taps); `s` is updated. A feeder whose actions moved no tap is not solved again
-        (its voltages are those OpenDSS's repeated solve converges to); it is sampled again."""
+        (v, j, m, taps); `s` (and `inv`, whose output replaces the PV of `y_nom`) are updated. A
+        feeder whose actions moved no tap and no inverter is not solved again (its voltages are
+        those OpenDSS's repeated solve converges to); it is sampled again. The inverters step at
+        every iteration; in STATIC mode their zero-delay actions come first, so a feeder's
+        regulators act only in an iteration where its inverters did not move."""
         now_s = minute.to(torch.float64) * 60.0
         rows: torch.Tensor | None = None
         active = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
-        for _ in range(max_iter):
+        changed = torch.zeros_like(active)
+        for it in range(max_iter):
             if rows is None or rows.numel():
+                y_nom = y_nom if inv is None else inv.y_nom()
                 v, j = self._solve_rows(rows, v, j, m, y_nom, step)
             rc.sample(s, self.params, self._v_ctrl(v, taps), now_s, active)
-            ran = (rc.do_nearest_actions(s, self.params, active) if static
+            if inv is not None:
+                changed = inv.control_step(pf.node_voltages_real(self.ops, j, m), active, first=it == 0)
+            ran = (rc.do_nearest_actions(s, self.params, active & ~changed) if static
                    else rc.do_actions(s, self.params, now_s, active))
             new_taps = s.taps(self.params)
             moved = (new_taps != taps).any(dim=1)
@@ -251,11 +268,22 @@ class BatchedFeeder:
                 idx = torch.nonzero(moved).flatten()
                 m = m.index_copy(0, idx, self._woodbury(new_taps[idx]))
                 taps = new_taps
-            if not bool(ran.any()):
+            if not bool((ran | changed).any()):
                 return v, j, m, taps
-            active = ran
-            rows = torch.nonzero(ran & moved).flatten()
+            active = ran | changed
+            rows = torch.nonzero((ran & moved) | changed).flatten()
         raise TorchFeederError(f"max control iterations ({max_iter}) exceeded", step)
+
+    def _inverter_state(self, res: torch.Tensor, pv: torch.Tensor, minute: torch.Tensor,
+                        fresh: bool) -> InverterState | None:
+        """The inverters at the start of a control loop (None without): `fresh` as a rebuilt
+        circuit, else carried from the last step (a copy: the loop replaces its tensors)."""
+        if self.inverters is None:
+            return None
+        y_rest = self.y_nom(res, torch.zeros_like(pv), minute)
+        if fresh:
+            return InverterState.fresh(self.inverters, pv, y_rest)
+        return self._inv.next_step(pv, y_rest)
 
     # --- public API ---------------------------------------------------------------------------------
     @property
@@ -278,14 +306,18 @@ class BatchedFeeder:
         j = torch.zeros(self.batch_size, 2 * self.ops.nb, dtype=self.dtype, device=self.device)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
+            inv = self._inverter_state(res, pv, minute, fresh=True)
             self._chord = pf.chord_matrix(self.ops, y_nom, v, m) if self.solver == "chord" else None
             self._chord_age = 0
             v, j, m, taps = self._control_loop(minute, y_nom, s, v, j, m, taps, static=True,
-                                               max_iter=RESET_MAX_CONTROL_ITER, step=None)
+                                               max_iter=RESET_MAX_CONTROL_ITER if inv is None else self.max_control_iter,
+                                               step=None, inv=inv)
         s.clear_queue()                                   # TIME mode from here on
         self._reg, self._v, self._j, self._m, self._taps = s, v, j, m, taps
-        self._y_nom = y_nom
+        self._inv = inv
+        self._y_nom = y_nom if inv is None else inv.y_nom()
         self.step_count = int(start_minute) // STEP_MINUTES
+        self._pv_set = pv
         self._read = _Readings()
 
     def step(self, residential_kw, pv_kw) -> None:
@@ -300,18 +332,22 @@ class BatchedFeeder:
         chord_before = (self._chord, self._chord_age, self._last_iterations)
         with torch.no_grad():
             y_nom = self.y_nom(res, pv, minute)
+            inv = self._inverter_state(res, pv, minute, fresh=False)
             if self.solver == "chord" and (self._chord is None or self._chord_age >= CHORD_REFRESH_STEPS
                                            or self._last_iterations > CHORD_REFRESH_ITERATIONS):
                 self._chord, self._chord_age = pf.chord_matrix(self.ops, y_nom, self._v, self._m), 0
             try:
                 v, j, m, taps = self._control_loop(minute, y_nom, s, self._v, self._j, self._m, self._taps,
-                                                   static=False, max_iter=self.max_control_iter, step=self.step_count)
+                                                   static=False, max_iter=self.max_control_iter, step=self.step_count,
+                                                   inv=inv)
             except TorchFeederError:
                 self._chord, self._chord_age, self._last_iterations = chord_before
                 raise
         self._chord_age += 1
-        self._reg, self._v, self._j, self._m, self._taps, self._y_nom = s, v, j, m, taps, y_nom
+        self._reg, self._v, self._j, self._m, self._taps = s, v, j, m, taps
+        self._inv, self._y_nom = inv, (y_nom if inv is None else inv.y_nom())
         self.step_count += 1
+        self._pv_set = pv
         self._read = _Readings()
 
     def voltages_pu(self) -> torch.Tensor:
@@ -324,6 +360,20 @@ class BatchedFeeder:
     def load_voltages_pu(self) -> torch.Tensor:
         """(B, n_res) voltage at each residential load: mean p.u. magnitude over its nodes."""
         return self.voltages_pu() @ self._load_w.T
+
+    def pv_output_kw(self) -> torch.Tensor:
+        """(B, n_pv) kW each PV system delivered at the last step (under an inverter control
+        after volt-watt and the kVA limit; else the kW set)."""
+        if self._inv is None:
+            return self._pv_set.clone()
+        return self._inv.delivered_kw()
+
+    def pv_kvar(self) -> torch.Tensor:
+        """(B, n_pv) kvar each PV inverter injected at the last step (absorbed: negative; zeros
+        at unity power factor)."""
+        if self._inv is None:
+            return torch.zeros_like(self._pv_set)
+        return self._inv.q_kvar.clone()
 
     def tap_positions(self) -> torch.Tensor:
         """(B, R) regulator tap positions (int64), `regulator_names` order."""
@@ -376,7 +426,8 @@ class BatchedFeeder:
                        *, v0: torch.Tensor | None = None) -> torch.Tensor:
         """(N, n_nodes) complex node voltages (p.u.) of N independent power flows: kW (N, n_res),
         (N, n_pv), `minute` int or (N,), `taps` (N, R) or (R,). Differentiable in the kW inputs
-        (autograd through the unrolled iteration). N need not equal `batch_size`."""
+        (autograd through the unrolled iteration). N need not equal `batch_size`. Under an
+        inverter control the PV sits on its curves: solved to the fixed point from 0 kvar."""
         res, pv = _tensor(residential_kw, self.dtype, self.device), _tensor(pv_kw, self.dtype, self.device)
         n = res.shape[0]
         minute = torch.as_tensor(minute, dtype=torch.long, device=self.device).expand(n)
@@ -387,5 +438,12 @@ class BatchedFeeder:
         if v0 is None:
             v0 = pf.no_load_state(self.ops, m)
         chord = pf.chord_matrix(self.ops, y_nom.detach(), v0.detach(), m) if self.solver == "chord" else None
-        x, c, _ = pf.solve(self.ops, y_nom, m, v0, tol_pu=self.tol_pu, max_iter=self.max_iterations, chord=chord)
-        return pf.node_voltages(self.ops, c, m)
+        inv = None if self.inverters is None else InverterState.fresh(
+            self.inverters, pv, self.y_nom(res, torch.zeros_like(pv), minute))
+        x = v0
+        for _ in range(1 if inv is None else self.max_control_iter):
+            x, c, _ = pf.solve(self.ops, y_nom if inv is None else inv.y_nom(), m, x, tol_pu=self.tol_pu,
+                               max_iter=self.max_iterations, chord=chord)
+            if inv is None or not bool(inv.settle_step(pf.node_voltages_real(self.ops, c, m)).any()):
+                return pf.node_voltages(self.ops, c, m)
+        raise TorchFeederError(f"the inverters did not settle in {self.max_control_iter} iterations")

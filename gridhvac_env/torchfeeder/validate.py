@@ -13,6 +13,13 @@ Three comparisons, one JSON-ready dict (`validate`):
    steps the recorded injections with its own RegControl logic; its taps are compared with
    OpenDSS's minute by minute (fraction equal) and in tap-change totals per regulator
    (sum |dtap| including the first minute's change from the initial taps, as the metrics count).
+
+Under an ``inverter_control`` (``validate(..., inverter_control="volt-var")``) every comparison
+runs with the PV inverters on their curves: the torch feeder with
+:mod:`gridhvac_env.torchfeeder.inverters`, the snapshots in an OpenDSS context with the PVSystems
+and InvControls (``ControlMode=STATIC`` with the regulators disabled at the given taps, so only
+the InvControls iterate, to ``INVERTER_MAX_CONTROL_ITER``), and the day is the OpenDSS env's
+with that ``inverter_control``.
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ import torch
 from dss import DSS as _DSS_PRIME
 
 from gridhvac_env.constants import STEP_MINUTES
-from gridhvac_env.feeder import DEFAULT_MAX_ITERATIONS
+from gridhvac_env.feeder import DEFAULT_MAX_ITERATIONS, INVERTER_MAX_CONTROL_ITER
 from gridhvac_env.feeder_build import circuit_commands
 from gridhvac_env.torchfeeder.batched import BatchedFeeder
 
@@ -89,23 +96,35 @@ def record_opendss_day(env_id: str | None = None, *, seed: int = 0, episode_minu
 def _opendss_context(feeder: BatchedFeeder, tolerance: float | None):
     ctx = _DSS_PRIME.NewContext()
     ctx.AllowForms = False
-    ctx.Text.Commands(circuit_commands(feeder.name, modified=feeder.network.modified))
+    smart = feeder.inverter_control != "none"
+    ctx.Text.Commands(circuit_commands(feeder.name, modified=feeder.network.modified,
+                                       inverter_control=feeder.inverter_control))
     ctx.ActiveCircuit.Solution.MaxIterations = DEFAULT_MAX_ITERATIONS   # as the Feeder
     if tolerance is not None:
         ctx.Text.Command = f"set tolerance={tolerance:g} maxiterations=500"
-    ctx.Text.Command = f"set mode=daily stepsize={STEP_MINUTES}m number=1 controlmode=off"
+    if smart:                         # only the InvControls act: regulators held at the given taps
+        ctx.Text.Command = "batchedit regcontrol..* enabled=no"
+        ctx.ActiveCircuit.Solution.MaxControlIterations = INVERTER_MAX_CONTROL_ITER
+    ctx.Text.Command = (f"set mode=daily stepsize={STEP_MINUTES}m number=1 "
+                        f"controlmode={'static' if smart else 'off'}")
     return ctx
 
 
 def opendss_snapshot(ctx, feeder: BatchedFeeder, res_kw, pv_kw, minute: int, taps) -> np.ndarray:
-    """(n_nodes,) |V| p.u. of one OpenDSS solve at `minute` with these kW and taps (controls off)."""
+    """(n_nodes,) |V| p.u. of one OpenDSS solve at `minute` with these kW and taps (controls
+    off; under an inverter control the InvControls settle, from the last snapshot's output)."""
     c = ctx.ActiveCircuit
     for name, kw in zip(feeder.tables.load_names, res_kw):
         c.Loads.Name = name
         c.Loads.kW = float(kw)
-    for name, kw in zip(feeder.tables.pv_names, pv_kw):
-        c.Generators.Name = name
-        c.Generators.kW = float(kw)
+    smart = feeder.inverter_control != "none"
+    for name, kw, rated in zip(feeder.tables.pv_names, pv_kw, feeder.tables.pv_kw_rated):
+        if smart:
+            c.PVSystems.Name = name
+            c.PVSystems.Irradiance = float(kw) / float(rated)
+        else:
+            c.Generators.Name = name
+            c.Generators.kW = float(kw)
     for name, tap in zip(feeder.regulator_elements, taps):
         c.RegControls.Name = name
         c.RegControls.TapNumber = int(tap)
@@ -170,15 +189,20 @@ def tap_change_totals(taps: np.ndarray, initial_taps: np.ndarray) -> np.ndarray:
 
 
 def validate(name: str = "ieee34", *, n_snapshots: int = 20, seed: int = 0, env_id: str | None = None,
-             day: RecordedDay | None = None, dtype: torch.dtype = torch.float64) -> dict:
+             day: RecordedDay | None = None, dtype: torch.dtype = torch.float64,
+             inverter_control: str = "none", episode_minutes: int | None = None) -> dict:
     """The three comparisons of the module docstring; JSON-ready dict (the keys of docs/torch_feeder.md)
-    (``max_abs_err_pu_vs_opendss``, ``tap_agreement_fraction``, ``tap_changes_total_err_pct``)."""
+    (``max_abs_err_pu_vs_opendss``, ``tap_agreement_fraction``, ``tap_changes_total_err_pct``).
+    `inverter_control`: the PV inverters' mode in both feeders (a given `day` must have been
+    recorded under it); `episode_minutes`: a shorter recorded day (None: the whole day)."""
     t0 = time.perf_counter()
-    feeder = BatchedFeeder(name, batch_size=1, dtype=dtype)
+    feeder = BatchedFeeder(name, batch_size=1, dtype=dtype, inverter_control=inverter_control)
     cases = random_cases(feeder, n_snapshots, seed=seed)
     snap = snapshot_errors(feeder, cases)
     snap_tight = snapshot_errors(feeder, cases, tolerance=1e-10)
-    day = day if day is not None else record_opendss_day(env_id, seed=seed)
+    if day is None:
+        day = record_opendss_day(env_id, seed=seed, episode_minutes=episode_minutes,
+                                 **({} if inverter_control == "none" else {"inverter_control": inverter_control}))
     if tuple(day.node_names) != tuple(feeder.node_names):
         raise ValueError("the recorded day's nodes differ from the torch feeder's")
     same = day_same_taps_error(feeder, day)
@@ -193,6 +217,7 @@ def validate(name: str = "ieee34", *, n_snapshots: int = 20, seed: int = 0, env_
         "feeder": name,
         "backend": "torch",
         "dtype": str(dtype).replace("torch.", ""),
+        "inverter_control": inverter_control,
         "max_abs_err_pu_vs_opendss": max_err,
         "tap_agreement_fraction": agree,
         "tap_changes_total_err_pct": err_pct,
