@@ -230,12 +230,29 @@ def test_a_failed_step_under_volt_var_leaves_the_feeder_as_a_clean_run():
     assert np.array_equal(run(2), run(None))
 
 
-def test_the_batched_env_refuses_an_inverter_control_it_does_not_model():
-    import gymnasium as gym
-    import pytest
-
+def test_the_batched_env_under_volt_var_matches_the_opendss_env_on_a_window():
+    """B = 1, the deadband agent, 16:00 window: the torch feeder's inverters give the OpenDSS
+    env's metrics (the inverter keys included) within 1e-4 p.u. / 1e-3 relative, same taps."""
     pytest.importorskip("torch", reason="needs the 'learn' extra")
-    import gridhvac_env  # noqa: F401
+    from test_batched_env import _run_pair, assert_metrics_match
 
-    with pytest.raises(ValueError, match="unity power factor only.*volt-var"):
-        gym.make("GridHVAC-Batched-NoSync-v1", inverter_control="volt-var", episode_minutes=2)
+    window = {"start_minute": 960, "episode_minutes": 20}
+    batched = gym.make("GridHVAC-Batched-NoSync-v1", inverter_control="volt-var", dtype="float64", **window)
+    reference = gym.make("GridHVAC-NoSync-VoltVar-v1", **window)
+    _, rewards, m_b, m_r = _run_pair(batched, reference, seed=3)
+    batched.close()
+    reference.close()
+    assert np.array_equal(rewards[:, 0], rewards[:, 1])
+    assert m_r["inverter_kvarh"] > 1.0 and m_r["tap_changes_total"] > 0
+    for key in INVERTER_KEYS:
+        assert m_b.pop(key) == pytest.approx(m_r.pop(key), rel=1e-3, abs=1e-3), key
+    assert_metrics_match(m_b, m_r)
+
+
+def test_a_batched_env_runs_one_inverter_control():
+    pytest.importorskip("torch", reason="needs the 'learn' extra")
+    from gridhvac_env.envs.batched.core import compose_batched
+
+    with pytest.raises(ValueError, match="share one inverter_control"):
+        compose_batched([EnvConfig(scenario="nosync", inverter_control="volt-var"),
+                         EnvConfig(scenario="nosync")])

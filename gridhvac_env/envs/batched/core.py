@@ -42,6 +42,7 @@ from gymnasium.error import ResetNeeded
 from gridhvac_env import observation as ob
 from gridhvac_env.core import EpisodeRecord
 from gridhvac_env.daysource import OBS_EXOGENOUS
+from gridhvac_env.envs.batched.inverters import InverterRecord
 from gridhvac_env.feeder import Feeder, FeederError
 from gridhvac_env.homes import EtpHomes, HomeParams, HomePopulation, ThermalDay
 from gridhvac_env.metrics import comfort_distance_c, pv_by_load
@@ -101,6 +102,7 @@ class BatchedRecord:
     ac_on: np.ndarray              # (T, B, n) bool applied AC state
     overridden: np.ndarray         # (T, B, n) bool: the lockout overrode the request
     reward_mean: np.ndarray        # (T, B) mean reward over each sub-env's homes
+    inverters: InverterRecord | None = None   # losses, PV kW and kvar under an inverter control
 
     @classmethod
     def allocate(cls, steps: int, batch: int, n_nodes: int, n_regs: int, n_homes: int,
@@ -233,6 +235,8 @@ class BatchedCoSimulation:
         record = (BatchedRecord.allocate(self.episode_minutes, b, len(self.reference.node_names),
                                          len(self.reference.regulator_names), self.n_homes, self._v_dtype)
                   if self.keep_record else None)
+        if record is not None:
+            record.inverters = InverterRecord.allocate(self.feeder, self.episode_minutes)
         self._combos = None                       # the feeders are about to change: no episode
         try:
             self.feeder.reset(res0, pv_kw(m0), start_minute=m0)
@@ -377,6 +381,8 @@ class BatchedCoSimulation:
             rec.ac_on[k] = applied
             rec.overridden[k] = overridden
             rec.reward_mean[k] = self.reward_mean
+            if rec.inverters is not None:
+                rec.inverters.write(k, self.feeder)
         self.steps_done, self.minute = k + 1, m + 1
 
     # -- one sub-env, as the OpenDSS env's core -------------------------------------------------
@@ -406,6 +412,8 @@ class SubEnvView:
         homes = core.homes_by_pop[id(pop)]
         self.steps_done, self.n_homes, self.n_loads = k, pop.n, core.n_loads
         self.feeder, self.tables, self.data = core.reference, core.tables, data
+        if rec.inverters is not None:
+            self.feeder = rec.inverters.view(core.reference, i, k)
         self.population, self.scenario, self.layout, self.day = pop, core.scenario, core.layout, core.days_now[i]
         self.comfort_low_c, self.comfort_high_c = core.comfort_low_c[i], core.comfort_high_c[i]
         self.weight, self.load_index = core.weight, core.load_index
@@ -446,10 +454,9 @@ def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype = torch.
     from gridhvac_env.torchfeeder import extract_network
 
     c0 = configs[0]
-    modes = sorted({c.inverter_control_name for c in configs} - {"none"})
-    if modes:
-        raise ValueError(f"the torch feeder models PV inverters at unity power factor only: "
-                         f"inverter_control {modes[0]!r} needs the OpenDSS env (a GridHVAC-*-VoltVar id)")
+    modes = sorted({c.inverter_control_name for c in configs})
+    if len(modes) > 1:
+        raise ValueError(f"the sub-envs of a batched env share one inverter_control, got {modes}")
     delays = c0.data_options().regulator_delay_s
     delays = None if delays is None else dict(delays)
     reference = Feeder(feeder_spec(c0.scenario_row.feeder), regulator_delay_s=delays)
@@ -459,7 +466,7 @@ def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype = torch.
         network = _NETWORKS[reference.name]
     net = network
     feeder = BatchedFeeder(network=net, batch_size=len(configs), dtype=dtype, device=device, compile=compile,
-                           regulator_delay_s=delays)
+                           regulator_delay_s=delays, inverter_control=modes[0])
     pops: dict[Any, HomePopulation] = {}
     per_env = []
     for config in configs:
