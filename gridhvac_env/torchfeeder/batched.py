@@ -370,7 +370,8 @@ class BatchedFeeder:
 
     def pv_kvar(self) -> torch.Tensor:
         """(B, n_pv) kvar each PV inverter injected at the last step (absorbed: negative; zeros
-        at unity power factor)."""
+        at unity power factor): the inverter's setpoint, which is what it delivers while its
+        phases are above the PVSystem's vminpu (below, OpenDSS's model is a constant impedance)."""
         if self._inv is None:
             return torch.zeros_like(self._pv_set)
         return self._inv.q_kvar.clone()
