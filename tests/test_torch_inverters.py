@@ -163,3 +163,7 @@ def test_opendss_env_timeseries_minutes_lie_on_the_volt_var_curve(network):
         assert np.abs(q[name].to_numpy(float)[power] / kva - on_curve).max() <= 2e-3, name
         checked += int(power.sum())
     assert checked >= 0.8 * 15 * 20               # the far end falls below vminpu when every AC runs
+
+
+def test_validate_takes_an_inverter_control_only_with_the_torch_backend(cli_error):
+    cli_error(["feeder", "validate", "ieee34", "--inverter-control", "volt-var"], "applies to --backend torch")
