@@ -62,12 +62,9 @@ def _noon_inputs(tables, k: int) -> tuple[np.ndarray, np.ndarray]:
     return res, tables.pv_kw_rated * (1.0 - 0.04 * k)
 
 
-@pytest.mark.parametrize("mode, minutes", [("volt-var", 5), ("volt-watt", 3), ("volt-var+volt-watt", 3)])
-def test_torch_feeder_steps_as_opendss_under_each_inverter_control(network, mode, minutes):
-    """Reset and noon minutes: voltages, taps, the inverters' kvar and kW, and the losses.
-    Volt-var follows OpenDSS's iteration; the volt-watt modes settle the fixed point, whose
-    intermediate voltages differ from OpenDSS's damped path, so a regulator near its rounding
-    threshold can tap a minute apart (these inputs: at minute 4 under volt-var+volt-watt)."""
+@pytest.mark.parametrize("mode", ["volt-var", "volt-watt", "volt-var+volt-watt"])
+def test_torch_feeder_steps_as_opendss_under_each_inverter_control(network, mode):
+    """Reset and five noon minutes: voltages, taps, the inverters' kvar and kW, and the losses."""
     f, bf = Feeder("ieee34", inverter_control=mode), _torch_feeder(network, mode)
     t = f.tables
     res, pv = _noon_inputs(t, 0)
@@ -75,7 +72,7 @@ def test_torch_feeder_steps_as_opendss_under_each_inverter_control(network, mode
     bf.reset(res, pv, start_minute=720)
     assert np.array_equal(bf.tap_positions()[0].numpy(), f.tap_positions())
     kva = PV_KVA_PER_KW * t.pv_kw_rated
-    for k in range(minutes):
+    for k in range(5):
         res, pv = _noon_inputs(t, k)
         f.step(res, pv)
         bf.step(res, pv)

@@ -16,13 +16,13 @@ with ``%cutin = %cutout = 0`` the inverter stays on, so Q follows the curve at n
 The batched feeder runs the InvControls inside its control loop, one `InverterState.control_step`
 per control iteration, beside the regulators (sampled at every iteration, as OpenDSS's are):
 
-- ``volt-var`` follows OpenDSS's own iteration (`InverterState.opendss_volt_var_step`: the
-  triggers, the adaptive ``deltaQ_factor`` carried from step to step, the fresh state of a
-  rebuilt circuit), so the regulators see the intermediate voltages OpenDSS's see and tap
-  where OpenDSS taps;
-- the volt-watt modes take the plain fixed point ``Q = kVA · vv(V)``, ``limit = Pmpp ·
-  vw(V)`` (`InverterState.settle_step`: the settled state OpenDSS converges to, the loop gain
-  being well below 1), not OpenDSS's damped path to it.
+- the kvar (``volt-var``, ``volt-var+volt-watt``) follows OpenDSS's own volt-var iteration
+  (`InverterState.opendss_volt_var_step`: the triggers, the adaptive ``deltaQ_factor`` carried
+  from step to step, the fresh state of a rebuilt circuit), so the regulators see the
+  intermediate voltages OpenDSS's see and tap where OpenDSS taps;
+- the volt-watt kW limit takes the plain fixed point ``limit = Pmpp · vw(V)``
+  (`InverterState.limit_step`: the settled state OpenDSS converges to, the loop gain being
+  well below 1), not OpenDSS's damped ``deltaP_factor`` path to it.
 
 `BatchedFeeder.solve_voltages` (control-free, taps given) settles the fixed point with
 `settle_step`; the step is differentiable (min, clamp, abs), so the unrolled iteration carries
@@ -208,12 +208,23 @@ class InverterState:
     def control_step(self, v_real: torch.Tensor, rows: torch.Tensor, first: bool) -> torch.Tensor:
         """One control iteration of the InvControls after a solve: node voltages [Re | Im] p.u.
         (B, 2 n_nodes), the feeders in the loop `rows` (B,) bool, `first` the step's first
-        iteration. Volt-var alone follows OpenDSS's iteration (`opendss_volt_var_step`); the
-        volt-watt modes take a fixed-point step (`settle_step`). (B,) bool: feeders whose
-        inverters acted (the loop solves them again)."""
-        if self.model.volt_var and not self.model.volt_watt:
-            return self.opendss_volt_var_step(v_real, rows, first)
-        return self.settle_step(v_real, rows)
+        iteration. The kvar follows OpenDSS's volt-var iteration (`opendss_volt_var_step`), the
+        volt-watt kW limit a fixed-point step (`limit_step`). (B,) bool: feeders whose inverters
+        acted (the loop solves them again)."""
+        acted = self.opendss_volt_var_step(v_real, rows, first) if self.model.volt_var else None
+        if not self.model.volt_watt:
+            return acted
+        moved = self.limit_step(v_real, rows)
+        return moved if acted is None else acted | moved
+
+    def limit_step(self, v_real: torch.Tensor, rows: torch.Tensor, tol_pu: float = TORCH_INVERTER_TOL_PU) -> torch.Tensor:
+        """The kW limit set to ``Pmpp · vw(V)`` where it moved more than `tol_pu` × Pmpp (only
+        the feeders `rows`); (B,) bool, feeders where it moved."""
+        m = self.model
+        lim = m.pmpp_kw * curve_values(m.curves[1], m.monitored_v_pu(v_real))
+        moved = ((lim - self.limit_kw).abs() > tol_pu * m.pmpp_kw).any(1) & rows
+        self.limit_kw = torch.where(moved.unsqueeze(1), lim, self.limit_kw)
+        return moved
 
     def opendss_volt_var_step(self, v_real: torch.Tensor, rows: torch.Tensor, first: bool) -> torch.Tensor:
         """InvControl ``Sample`` + ``DoPendingAction`` in VOLTVAR mode: an inverter acts at the
