@@ -27,7 +27,7 @@ import gridhvac_env  # noqa: E402,F401  (registers the GridHVAC-* ids)
 from gridhvac_env.agents.registry import make_agent  # noqa: E402
 from gridhvac_env.constants import ANSI_HIGH_PU  # noqa: E402
 from gridhvac_env.envs.episode import columns  # noqa: E402
-from gridhvac_env.plots import customer_voltages  # noqa: E402
+from gridhvac_env.evaluation.plots import customer_voltages  # noqa: E402
 
 ENV_ID = "GridHVAC-NoSync-v1"
 AGENTS = ("deadband", "slotted")

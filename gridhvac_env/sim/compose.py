@@ -134,10 +134,9 @@ def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype | None =
     from gridhvac_env.torchfeeder import BatchedFeeder, extract_network
 
     c0 = configs[0]
-    modes = sorted({c.inverter_control_name for c in configs} - {"none"})
-    if modes:
-        raise ValueError(f"the torch feeder models PV inverters at unity power factor only: "
-                         f"inverter_control {modes[0]!r} needs the OpenDSS env (a GridHVAC-*-VoltVar id)")
+    modes = sorted({c.inverter_control_name for c in configs})
+    if len(modes) > 1:
+        raise ValueError(f"the sub-envs of a batched env share one inverter_control, got {modes}")
     delays = c0.data_options().regulator_delay_s
     delays = None if delays is None else dict(delays)
     reference = make_feeder(c0)
@@ -147,7 +146,7 @@ def compose_batched(configs: Sequence[EnvConfig], *, dtype: torch.dtype | None =
         network = _NETWORKS[reference.name]
     feeder = BatchedFeeder(network=network, batch_size=len(configs),
                            dtype=torch.float32 if dtype is None else dtype, device=device, compile=compile,
-                           regulator_delay_s=delays)
+                           regulator_delay_s=delays, inverter_control=modes[0])
     pops: dict[Any, HomePopulation] = {}
     per_env = []
     for config in configs:
