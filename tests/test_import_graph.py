@@ -30,7 +30,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("physics", tuple(_P + m for m in ("grid", "feeders", "homes", "ochre", "exogenous", "torchfeeder"))),
     ("scenarios", (_P + "scenarios",)),
     ("core", tuple(_P + m for m in ("sim", "envs", "envs._base", "envs.episode", "envs.oracle", "envs.render",
-                                    "envs.batched.core"))),
+                                    "envs.batched.core", "envs.batched.inverters"))),
     ("facades", tuple(_P + m for m in ("envs.gym", "envs.parallel", "envs.vector", "envs.registration",
                                        "envs.batched", "envs.batched.env"))),
     ("agents", (_P + "agents",)),
