@@ -40,10 +40,27 @@ VALIDATION_METRICS: tuple[str, ...] = ("vfi_mean", "tap_changes_total", "comfort
 """Episode metrics reported at each validation (mean over the validation days)."""
 
 
+class SigmoidTanh(torch.autograd.Function):
+    """``tanh(x)`` as ``2 sigmoid(2x) - 1`` (float32: within 2e-7 of ``torch.tanh``, whose CPU
+    kernel takes about twice as long here); the backward is tanh's own, ``(1 - y^2) g``."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        y = torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
 class ActorCritic(torch.nn.Module):
     """A tanh MLP trunk over the features with two linear heads: the actor's logit of "on" and
     the critic's value. The actor (trunk + its head) is what the agent runs, by the same
-    :func:`~gridhvac_env.agents.ppo_batched.mlp`; sharing the trunk halves the passes per sample."""
+    :func:`~gridhvac_env.agents.ppo_batched.mlp`; sharing the trunk halves the passes per sample.
+    Training (`forward`) takes the trunk's tanh as `SigmoidTanh`."""
 
     def __init__(self, hidden: list[int]):
         super().__init__()
@@ -63,7 +80,7 @@ class ActorCritic(torch.nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(logit (N,), value (N,)) of features (N, N_FEATURES)."""
         for w, b in self.trunk:
-            x = torch.tanh(torch.addmm(b, x, w))
+            x = SigmoidTanh.apply(torch.addmm(b, x, w))
         both = torch.addmm(torch.cat([self.actor_head[1], self.critic_head[1]]), x,
                            torch.cat([self.actor_head[0], self.critic_head[0]], dim=1))
         return both[:, 0], both[:, 1]

@@ -43,34 +43,45 @@ WOODBURY_CACHE_SIZE = 4096
 class WoodburyCache:
     """``powerflow.woodbury`` per tap vector, memoized: the B feeders of a batch mostly share a
     few hundred tap vectors, and a tap vector's matrix never changes. Keys are the tap vectors
-    as integers (sorted tensor, `torch.searchsorted`); no Python loop over feeders."""
+    as integers (sorted tensor, `torch.searchsorted`), each pointing at its matrix's row of a
+    preallocated store (a new matrix is written once, never moved); no Python loop over feeders."""
 
     def __init__(self, ops: pf.Operators, size: int = WOODBURY_CACHE_SIZE):
         self.ops, self.size = ops, int(size)
         n_taps = ops.yprim_by_tap.shape[1]
         nr = ops.yprim_by_tap.shape[0]
-        self._radix = torch.tensor([n_taps] * nr, dtype=torch.int64, device=ops.a_x.device).cumprod(0) // n_taps
-        self._keys = torch.empty(0, dtype=torch.int64, device=ops.a_x.device)
-        self._values = torch.empty(0, 2 * ops.np_, ops.np_, dtype=ops.a_x.dtype, device=ops.a_x.device)
+        dev = ops.a_x.device
+        self._radix = torch.tensor([n_taps] * nr, dtype=torch.int64, device=dev).cumprod(0) // n_taps
+        self._keys = torch.empty(0, dtype=torch.int64, device=dev)        # sorted
+        self._slots = torch.empty(0, dtype=torch.int64, device=dev)       # store row of each key
+        self._values = torch.empty(self.size, 2 * ops.np_, 2 * ops.np_, dtype=ops.a_x.dtype, device=dev)
 
     def __call__(self, taps: torch.Tensor) -> torch.Tensor:
-        """(N, 2nP, nP) as ``powerflow.woodbury(ops, taps)`` for taps (N, R)."""
+        """(N, 2nP, 2nP) as ``powerflow.woodbury(ops, taps)`` for taps (N, R)."""
         keys = ((taps - self.ops.tap_min) * self._radix).sum(1)                        # (N,)
-        uniq, inverse = torch.unique(keys, return_inverse=True)
-        pos = torch.searchsorted(self._keys, uniq).clamp(max=max(len(self._keys) - 1, 0))
-        hit = (self._keys[pos] == uniq) if len(self._keys) else torch.zeros_like(uniq, dtype=torch.bool)
-        if not bool(hit.all()):
-            miss = ~hit
-            first = torch.zeros_like(uniq).scatter_(0, inverse, torch.arange(len(keys), device=keys.device))
-            if len(self._keys) + int(miss.sum()) > self.size:     # full: start over from this call's vectors
-                self._keys, self._values = self._keys[:0], self._values[:0]
-                miss = torch.ones_like(hit)
-            new = pf.woodbury(self.ops, taps[first[miss]])
-            keys_all = torch.cat([self._keys, uniq[miss]])
-            order = torch.argsort(keys_all)
-            self._keys, self._values = keys_all[order], torch.cat([self._values, new])[order]
-            pos = torch.searchsorted(self._keys, uniq)
-        return self._values[pos[inverse]]
+        n = len(self._keys)
+        if n:
+            pos = torch.searchsorted(self._keys, keys).clamp_(max=n - 1)
+            hit = self._keys[pos] == keys
+            if bool(hit.all()):
+                return self._values[self._slots[pos]]
+            miss = torch.nonzero(~hit).flatten()
+        else:
+            miss = torch.arange(len(keys), device=keys.device)
+        uniq, inverse = torch.unique(keys[miss], return_inverse=True)
+        if n + len(uniq) > self.size:            # full: start over from this call's vectors
+            n, miss = 0, torch.arange(len(keys), device=keys.device)
+            uniq, inverse = torch.unique(keys, return_inverse=True)
+            if len(uniq) > self.size:
+                self._keys, self._slots = self._keys[:0], self._slots[:0]
+                return pf.woodbury(self.ops, taps)
+        first = torch.zeros_like(uniq).scatter_(0, inverse, miss)                      # a row of each key
+        self._values[n:n + len(uniq)] = pf.woodbury(self.ops, taps[first])
+        keys_all = torch.cat([self._keys[:n], uniq])
+        order = torch.argsort(keys_all)
+        slots = torch.cat([self._slots[:n], torch.arange(n, n + len(uniq), device=keys.device)])
+        self._keys, self._slots = keys_all[order], slots[order]
+        return self._values[self._slots[torch.searchsorted(self._keys, keys)]]
 
 
 def _tensor(values, dtype: torch.dtype, device: torch.device) -> torch.Tensor:

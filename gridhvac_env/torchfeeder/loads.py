@@ -145,21 +145,22 @@ def pair_currents(m: SlotModel, y_slot: torch.Tensor, x: torch.Tensor, half: int
     """(B, 2 n_pairs) total current of every pair (A, from its first node to its second) as
     [real | imaginary] halves, from ``y_slot = direction * conj(S) * pair base / vbase**2`` per
     slot (B, 2 k n_pairs; A per p.u.) and the pair voltages (p.u.): the first n_pairs columns
-    of each half of `x` (halves of width `half`)."""
+    of each half of `x` (B, 2 half)."""
     k, npr = m.k0.shape
-    vr, vi = x[:, :npr], x[:, half:half + npr]
     bsz = x.shape[0]
-    s = (vr * vr + vi * vi).unsqueeze(1) * m.inv_vbase2                          # x**2, (B, k, np)
+    v = x.reshape(bsz, 2, half)[:, :, :npr]                                       # (B, 2, np) [vr; vi]
+    s = (v * v).sum(1, keepdim=True) * m.inv_vbase2                              # x**2, (B, k, np)
     r = torch.rsqrt(s)                                                             # 1 / x
     u = torch.maximum(r, m.inv_hi)
-    g = torch.minimum(m.c0 * torch.minimum(r, m.inv_lo) + m.c1, m.k0 + (m.k1 + m.k2 * u) * u)
+    g = torch.minimum(torch.addcmul(m.c1, m.c0, torch.minimum(r, m.inv_lo)),
+                      torch.addcmul(m.k0, torch.addcmul(m.k1, m.k2, u), u))
     if m.exact.numel():
         se = s.reshape(bsz, -1).index_select(1, m.exact)
         ge = torch.where(se <= m.exact_lo, m.exact_g_lo,
                          torch.where(se > m.exact_hi, m.exact_g_hi, m.exact_k2 / se))
         g = g.reshape(bsz, -1).index_copy(1, m.exact, ge).reshape(bsz, k, npr)
-    y = y_slot.view(bsz, 2, k, npr)
-    yr, yi = (y[:, 0] * g).sum(1), (y[:, 1] * g).sum(1)                          # (B, np)
+    y = (y_slot.view(bsz, 2, k, npr) * g.unsqueeze(1)).sum(2)                     # (B, 2, np) [yr; yi]
+    yr, yi, vr, vi = y[:, 0], y[:, 1], v[:, 0], v[:, 1]
     return torch.cat([yr * vr - yi * vi, yr * vi + yi * vr], dim=1)
 
 

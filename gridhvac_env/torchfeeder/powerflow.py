@@ -23,8 +23,8 @@ regulator-node voltage is ``<= tol`` p.u. (the state is per unit of the node bas
 the iterations. All node voltages follow from the final c and d by one more GEMM.
 
 Complex quantities are real tensors: n complex entries are (B, 2n) [real | imaginary]; a complex
-matrix A acting on row vectors is ``[[Re A, Im A], [-Im A, Re A]]`` (`row_matrix`), M acting on
-column vectors ``[[Re M, -Im M], [Im M, Re M]]``. torch's CPU complex128 matmul and several
+matrix A acting on row vectors is ``[[Re A, Im A], [-Im A, Re A]]`` (`row_matrix`; M too, one
+(2nP, 2nP) matrix per feeder). torch's CPU complex128 matmul and several
 complex elementwise ops are an order of magnitude slower than these real ones.
 """
 
@@ -156,10 +156,10 @@ def operators(net: Network, dtype: torch.dtype = torch.float64, device: torch.de
 
 
 def woodbury(ops: Operators, taps: torch.Tensor) -> torch.Tensor:
-    """(B, 2nP, nP) ``[Re; Im]`` of T^-1 M(t) U^-1, M(t) = (I + D W)^-1 D, for integer taps
-    (B, R): it maps the state's u to the correction currents d'. Computed in complex128 as
-    ``solve((I + D W) T, D U^-1)`` with D block diagonal (one 2x2 block per regulator); the
-    stacked real and imaginary parts halve the memory a batch reads per iteration."""
+    """(B, 2nP, 2nP) row form (`row_matrix`, batched) of T^-1 M(t) U^-1, M(t) = (I + D W)^-1 D,
+    for integer taps (B, R): ``[Re u | Im u] @ it`` gives the correction currents
+    ``[Re d' | Im d']`` of the state's u. Computed in complex128 as
+    ``solve((I + D W) T, D U^-1)`` with D block diagonal (one 2x2 block per regulator)."""
     bsz, nr = taps.shape
     k = taps - ops.tap_min
     r = torch.arange(nr, device=taps.device)
@@ -169,16 +169,14 @@ def woodbury(ops: Operators, taps: torch.Tensor) -> torch.Tensor:
     lhs = lhs + ops.t_mat
     rhs = torch.zeros(bsz, nr, 2, nr, 2, dtype=du.dtype, device=du.device)
     rhs.diagonal(dim1=1, dim2=3).copy_(du.permute(0, 2, 3, 1))                      # block diagonal
-    m = torch.linalg.solve(lhs, rhs.reshape(bsz, 2 * nr, 2 * nr)) * ops.base_p     # u in p.u.
-    return torch.cat([m.real, m.imag], dim=1).to(ops.a_x.dtype)
+    mt = (torch.linalg.solve(lhs, rhs.reshape(bsz, 2 * nr, 2 * nr)) * ops.base_p).mT   # u in p.u.
+    rows = torch.cat([torch.cat([mt.real, mt.imag], dim=2), torch.cat([-mt.imag, mt.real], dim=2)], dim=1)
+    return rows.to(ops.a_x.dtype)
 
 
 def tap_correction(ops: Operators, x_pre: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
     """(B, 2nP) correction currents d' = (T^-1 M U^-1) u_pre (real [re | im]), m as `woodbury`."""
-    npp = ops.np_
-    u = x_pre.index_select(1, ops.p_index).view(-1, 2, npp).transpose(1, 2)        # (B, nP, 2)
-    out = torch.bmm(m, u)                                                          # (B, 2nP, 2)
-    return torch.cat([out[:, :npp, 0] - out[:, npp:, 1], out[:, npp:, 0] + out[:, :npp, 1]], dim=1)
+    return torch.bmm(x_pre.index_select(1, ops.p_index).unsqueeze(1), m).squeeze(1)
 
 
 def linear_part(ops: Operators, c: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
@@ -194,9 +192,7 @@ def no_load_state(ops: Operators, m: torch.Tensor) -> torch.Tensor:
 
 def change_pu(dx: torch.Tensor) -> torch.Tensor:
     """(B,) largest |dv| (p.u.) over the pair and regulator-node voltages of a state change."""
-    nx = dx.shape[1] // 2
-    re, im = dx[:, :nx], dx[:, nx:]
-    return torch.sqrt((re * re + im * im).amax(dim=1))
+    return (dx * dx).view(dx.shape[0], 2, -1).sum(1).amax(dim=1).sqrt()
 
 
 def _ratio(num: torch.Tensor, den: torch.Tensor) -> torch.Tensor:
@@ -325,7 +321,7 @@ def solve(ops: Operators, y_nom: torch.Tensor, m: torch.Tensor, x0: torch.Tensor
             err = change_pu(r)
         live = ~(err <= tol_pu)                         # NaN (a diverged row) counts as live
         n_live = int(live.sum())
-        if n_live and not bool(torch.isfinite(err[live]).all()):
+        if n_live and not bool(torch.isfinite(err).all()):     # a converged row's err is finite
             bad = (rows if rows is not None else torch.arange(bsz, device=x0.device))[~torch.isfinite(err)]
             raise PowerFlowError(bad.tolist(), it, float("nan"))
         if chord is not None:
