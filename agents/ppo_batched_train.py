@@ -178,11 +178,14 @@ class Trainer:
         self._reset_seed = None
         return out
 
-    def features(self, obs: list[torch.Tensor]) -> torch.Tensor:
-        """(homes, N_FEATURES) of every window's homes, window by window."""
-        flat = torch.cat([o.reshape(self.b * self.n, -1) for o in obs]) if len(obs) > 1 \
-            else obs[0].reshape(self.homes, -1)
-        return policy_features(flat, self.phase, torch)
+    def features(self, obs: list[torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
+        """(homes, N_FEATURES) of every window's homes, window by window (written into `out` if
+        given; each window's features from its own observations, no copy of those)."""
+        bn = self.b * self.n
+        out = torch.empty(self.homes, N_FEATURES) if out is None else out
+        for k, o in enumerate(obs):
+            out[k * bn:(k + 1) * bn] = policy_features(o.reshape(bn, -1), self.phase[k * bn:(k + 1) * bn], torch)
+        return out
 
     def _step(self, actions: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, bool]:
         """Every window's env one minute: actions (homes,) bool -> (observations, rewards (homes,), done)."""
@@ -198,11 +201,10 @@ class Trainer:
         raw = 0.0
         with torch.no_grad():
             for t in range(cfg.rollout):
-                x = self.features(obs)
-                logit, v = net(x)
+                logit, v = net(self.features(obs, out=self.buf_x[t]))
                 a = torch.rand(self.homes, generator=self.gen) < torch.sigmoid(logit)
                 af = a.float()
-                self.buf_x[t], self.buf_a[t], self.buf_v[t] = x, af, v
+                self.buf_a[t], self.buf_v[t] = af, v
                 self.buf_logp[t] = _bernoulli_logp(logit, af)
                 obs, r, done = self._step(a)
                 raw += float(r.sum())
@@ -235,13 +237,12 @@ class Trainer:
         steps = 0
         for _ in range(cfg.epochs):
             for idx in torch.randperm(x.shape[0], generator=self.gen).split(cfg.minibatch):
-                xb = x[idx]
-                logit, v = net(xb)
-                logp = _bernoulli_logp(logit, a[idx])
-                ratio = torch.exp(logp - logp_old[idx])
-                ab = adv[idx]
+                logit, v = net(x.index_select(0, idx))      # row gathers: index_select, ~10x x[idx] here
+                logp = _bernoulli_logp(logit, a.index_select(0, idx))
+                ratio = torch.exp(logp - logp_old.index_select(0, idx))
+                ab = adv.index_select(0, idx)
                 pg = -torch.min(ratio * ab, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * ab).mean()
-                vl = 0.5 * (v - ret[idx]).square().mean()
+                vl = 0.5 * (v - ret.index_select(0, idx)).square().mean()
                 ent = _entropy(logit).mean()
                 loss = pg + cfg.vf_coef * vl - cfg.ent_coef * ent
                 self.opt.zero_grad(set_to_none=True)
