@@ -86,6 +86,29 @@ def test_tiny_training_writes_weights_card_and_curve_and_is_deterministic(tmp_pa
     assert wa["w0"].shape == (N_FEATURES, init.hidden[0]) and wa[wa.files[-2]].shape == (init.hidden[-1], 1)
 
 
+def test_the_training_tanh_is_tanh_and_its_gradient():
+    from gridhvac_env.agents.ppo_batched_train import SigmoidTanh
+
+    x = torch.linspace(-12.0, 12.0, 20001)
+    assert float((SigmoidTanh.apply(x) - torch.tanh(x)).abs().max()) < 3e-7
+    xd = torch.linspace(-3.0, 3.0, 41, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(SigmoidTanh.apply, (xd,))
+
+
+def test_the_trainer_features_are_policy_features_of_every_window_in_order():
+    from gridhvac_env.agents.ppo_batched_train import Trainer
+
+    cfg = PPOConfig(num_envs=2, windows=2, rollout=12, episode_minutes=48, start_minute=960, validation_days=1,
+                    validations=0, progress=False)
+    trainer = Trainer(cfg)
+    try:
+        obs = trainer._reset()
+        flat = torch.cat([o.reshape(trainer.b * trainer.n, -1) for o in obs])
+        assert torch.equal(trainer.features(obs), policy_features(flat, trainer.phase, torch))
+    finally:
+        trainer.close()
+
+
 def test_the_agent_acts_in_every_env_form_and_draws_per_home(tmp_path):
     _train(tmp_path)
     path = tmp_path / WEIGHTS_FILE
