@@ -116,14 +116,13 @@ def control_voltage(p: RegParams, v_in: torch.Tensor, v_out: torch.Tensor, y_reg
 
 
 def _push(s: RegState, where: torch.Tensor, due_s: torch.Tensor, handle: bool) -> None:
-    """Queue one action at due_s (B, R) for every (feeder, regulator) in `where` (B, R)."""
-    if not bool(where.any()):
-        return
+    """Queue one action at due_s (B, R) for every (feeder, regulator) in `where` (B, R; at
+    least one True: the callers check)."""
     empty = torch.isinf(s.q_time)
-    if bool((where & ~empty.any(dim=2)).any()):
-        raise RuntimeError(f"regulator action queue full ({QUEUE_SLOTS} slots)")
-    slot = torch.argmax(empty.to(torch.int8), dim=2, keepdim=True)                  # first empty
+    slot = torch.argmax(empty.to(torch.int8), dim=2, keepdim=True)                  # first empty (0: none)
     put = torch.zeros_like(s.q_handle).scatter_(2, slot, where.unsqueeze(2))
+    if bool((put & ~empty).any()):                          # a queue without an empty slot
+        raise RuntimeError(f"regulator action queue full ({QUEUE_SLOTS} slots)")
     s.q_time = torch.where(put, due_s.unsqueeze(2), s.q_time)
     if handle:
         s.q_handle = torch.where(where.unsqueeze(2), put, s.q_handle)
@@ -139,22 +138,24 @@ def sample(s: RegState, p: RegParams, v_ctrl: torch.Tensor, now_s: torch.Tensor 
            feeders: torch.Tensor) -> None:
     """RegControl.Sample for the feeders in `feeders` (B,) bool, control voltages (B, R),
     at solution time `now_s` (s, scalar or (B,))."""
-    now = _now(now_s, s)
     on = feeders.unsqueeze(1)
     err = p.vreg_v - v_ctrl
     need = on & (err.abs() > p.half_band_v)
     calm = on & ~need
     change = torch.round(err * p.pt_ratio / p.winding_vbase_v / p.increment).to(torch.int64)
     s.pending = torch.where(need, change, torch.where(calm, 0, s.pending))
-    can_move = ((change > 0) & (s.ratio < p.ratio_max)) | ((change < 0) & (s.ratio > p.ratio_min))
+    can_move = torch.where(change > 0, s.ratio < p.ratio_max, s.ratio > p.ratio_min)    # (change != 0 below)
     push = need & (change != 0) & ~s.armed & can_move
-    _push(s, push, now + p.delay_s, handle=True)
-    s.armed = s.armed | push
+    if bool(push.any()):
+        _push(s, push, _now(now_s, s) + p.delay_s, handle=True)
+        s.armed = s.armed | push
     # back in band: delete the sample's queued action (if still queued), disarm
-    drop = (calm & s.armed).unsqueeze(2) & s.q_handle
-    s.q_time = torch.where(drop, float("inf"), s.q_time)
-    s.q_handle = s.q_handle & ~drop
-    s.armed = s.armed & ~calm
+    back = calm & s.armed
+    if bool(back.any()):
+        drop = back.unsqueeze(2) & s.q_handle
+        s.q_time = torch.where(drop, float("inf"), s.q_time)
+        s.q_handle = s.q_handle & ~drop
+        s.armed = s.armed & ~calm
 
 
 def _move(s: RegState, p: RegParams, where: torch.Tensor, taps: torch.Tensor) -> None:
@@ -167,24 +168,29 @@ def do_actions(s: RegState, p: RegParams, now_s: torch.Tensor | float, feeders: 
     """TIME mode: run every queued action due at now_s (one per regulator per pass, until none
     is due, as OpenDSS pops them); (B,) bool, feeders that ran at least one."""
     now = _now(now_s, s)
+    due_now = (s.q_time <= now.unsqueeze(2)) & feeders.view(-1, 1, 1)
     ran = torch.zeros(s.ratio.shape[0], dtype=torch.bool, device=s.ratio.device)
     while True:
-        due = (s.q_time <= now.unsqueeze(2)) & feeders.view(-1, 1, 1)
-        run = due.any(dim=2)                                                        # (B, R)
+        run = due_now.any(dim=2)                                                    # (B, R)
         if not bool(run.any()):
             return ran
         ran = ran | run.any(dim=1)
-        first = torch.zeros_like(due).scatter_(2, torch.argmax(due.to(torch.int8), dim=2, keepdim=True),
-                                               run.unsqueeze(2))
+        first = torch.zeros_like(due_now).scatter_(2, torch.argmax(due_now.to(torch.int8), dim=2, keepdim=True),
+                                                   run.unsqueeze(2))
         s.q_time = torch.where(first, float("inf"), s.q_time)
         s.q_handle = s.q_handle & ~first
+        due_now = due_now & ~first
         has = run & (s.pending != 0)
         step = torch.sign(s.pending)
         _move(s, p, has, step)
         s.pending = torch.where(has, s.pending - step, s.pending)
         more = has & (s.pending != 0)
         s.armed = torch.where(run & ~more, False, s.armed)
-        _push(s, more, now + p.tap_delay_s, handle=False)
+        if bool(more.any()):
+            due = now + p.tap_delay_s
+            _push(s, more, due, handle=False)
+            if bool((due <= now).any()):                     # a zero tap delay: due at once
+                due_now = (s.q_time <= now.unsqueeze(2)) & feeders.view(-1, 1, 1)
 
 
 def do_nearest_actions(s: RegState, p: RegParams, feeders: torch.Tensor) -> torch.Tensor:
