@@ -199,7 +199,7 @@ class Trainer:
         cfg, net = self.cfg, self.net
         obs = self._obs if self._obs is not None else self._reset()
         raw = 0.0
-        with torch.no_grad():
+        with torch.inference_mode():               # the env steps and the actor: no autograd state
             for t in range(cfg.rollout):
                 logit, v = net(self.features(obs, out=self.buf_x[t]))
                 a = torch.rand(self.homes, generator=self.gen) < torch.sigmoid(logit)
