@@ -81,8 +81,10 @@ class ActorCritic(torch.nn.Module):
         """(logit (N,), value (N,)) of features (N, N_FEATURES)."""
         for w, b in self.trunk:
             x = SigmoidTanh.apply(torch.addmm(b, x, w))
-        both = torch.addmm(torch.cat([self.actor_head[1], self.critic_head[1]]), x,
-                           torch.cat([self.actor_head[0], self.critic_head[0]], dim=1))
+        # the two heads' (hidden, 2) weights column-major: BLAS's kernel for a 2-column product
+        # takes about half as long that way here
+        heads = torch.cat([self.actor_head[0].T, self.critic_head[0].T]).T
+        both = torch.addmm(torch.cat([self.actor_head[1], self.critic_head[1]]), x, heads)
         return both[:, 0], both[:, 1]
 
     def logit(self, x: torch.Tensor) -> torch.Tensor:
