@@ -41,7 +41,7 @@ VALIDATION_METRICS: tuple[str, ...] = ("vfi_mean", "tap_changes_total", "comfort
 
 
 class SigmoidTanh(torch.autograd.Function):
-    """``tanh(x)`` as ``2 sigmoid(2x) - 1`` (float32: within 2e-7 of ``torch.tanh``, whose CPU
+    """``tanh(x)`` as ``2 sigmoid(2x) - 1`` (float32: within 3e-7 of ``torch.tanh``, whose CPU
     kernel takes about twice as long here); the backward is tanh's own, ``(1 - y^2) g``."""
 
     @staticmethod
