@@ -40,10 +40,27 @@ VALIDATION_METRICS: tuple[str, ...] = ("vfi_mean", "tap_changes_total", "comfort
 """Episode metrics reported at each validation (mean over the validation days)."""
 
 
+class SigmoidTanh(torch.autograd.Function):
+    """``tanh(x)`` as ``2 sigmoid(2x) - 1`` (float32: within 3e-7 of ``torch.tanh``, whose CPU
+    kernel takes about twice as long here); the backward is tanh's own, ``(1 - y^2) g``."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        y = torch.sigmoid(x * 2.0).mul_(2.0).sub_(1.0)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.tanh_backward(grad, y)
+
+
 class ActorCritic(torch.nn.Module):
     """A tanh MLP trunk over the features with two linear heads: the actor's logit of "on" and
     the critic's value. The actor (trunk + its head) is what the agent runs, by the same
-    :func:`~gridhvac_env.agents.ppo_batched.mlp`; sharing the trunk halves the passes per sample."""
+    :func:`~gridhvac_env.agents.ppo_batched.mlp`; sharing the trunk halves the passes per sample.
+    Training (`forward`) takes the trunk's tanh as `SigmoidTanh`."""
 
     def __init__(self, hidden: list[int]):
         super().__init__()
@@ -63,9 +80,11 @@ class ActorCritic(torch.nn.Module):
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(logit (N,), value (N,)) of features (N, N_FEATURES)."""
         for w, b in self.trunk:
-            x = torch.tanh(torch.addmm(b, x, w))
-        both = torch.addmm(torch.cat([self.actor_head[1], self.critic_head[1]]), x,
-                           torch.cat([self.actor_head[0], self.critic_head[0]], dim=1))
+            x = SigmoidTanh.apply(torch.addmm(b, x, w))
+        # the two heads' (hidden, 2) weights column-major: BLAS's kernel for a 2-column product
+        # takes about half as long that way here
+        heads = torch.cat([self.actor_head[0].T, self.critic_head[0].T]).T
+        both = torch.addmm(torch.cat([self.actor_head[1], self.critic_head[1]]), x, heads)
         return both[:, 0], both[:, 1]
 
     def logit(self, x: torch.Tensor) -> torch.Tensor:
@@ -161,11 +180,14 @@ class Trainer:
         self._reset_seed = None
         return out
 
-    def features(self, obs: list[torch.Tensor]) -> torch.Tensor:
-        """(homes, N_FEATURES) of every window's homes, window by window."""
-        flat = torch.cat([o.reshape(self.b * self.n, -1) for o in obs]) if len(obs) > 1 \
-            else obs[0].reshape(self.homes, -1)
-        return policy_features(flat, self.phase, torch)
+    def features(self, obs: list[torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
+        """(homes, N_FEATURES) of every window's homes, window by window (written into `out` if
+        given; each window's features from its own observations, no copy of those)."""
+        bn = self.b * self.n
+        out = torch.empty(self.homes, N_FEATURES) if out is None else out
+        for k, o in enumerate(obs):
+            out[k * bn:(k + 1) * bn] = policy_features(o.reshape(bn, -1), self.phase[k * bn:(k + 1) * bn], torch)
+        return out
 
     def _step(self, actions: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, bool]:
         """Every window's env one minute: actions (homes,) bool -> (observations, rewards (homes,), done)."""
@@ -179,13 +201,12 @@ class Trainer:
         cfg, net = self.cfg, self.net
         obs = self._obs if self._obs is not None else self._reset()
         raw = 0.0
-        with torch.no_grad():
+        with torch.inference_mode():               # the env steps and the actor: no autograd state
             for t in range(cfg.rollout):
-                x = self.features(obs)
-                logit, v = net(x)
+                logit, v = net(self.features(obs, out=self.buf_x[t]))
                 a = torch.rand(self.homes, generator=self.gen) < torch.sigmoid(logit)
                 af = a.float()
-                self.buf_x[t], self.buf_a[t], self.buf_v[t] = x, af, v
+                self.buf_a[t], self.buf_v[t] = af, v
                 self.buf_logp[t] = _bernoulli_logp(logit, af)
                 obs, r, done = self._step(a)
                 raw += float(r.sum())
@@ -218,13 +239,12 @@ class Trainer:
         steps = 0
         for _ in range(cfg.epochs):
             for idx in torch.randperm(x.shape[0], generator=self.gen).split(cfg.minibatch):
-                xb = x[idx]
-                logit, v = net(xb)
-                logp = _bernoulli_logp(logit, a[idx])
-                ratio = torch.exp(logp - logp_old[idx])
-                ab = adv[idx]
+                logit, v = net(x.index_select(0, idx))      # row gathers: index_select, ~10x x[idx] here
+                logp = _bernoulli_logp(logit, a.index_select(0, idx))
+                ratio = torch.exp(logp - logp_old.index_select(0, idx))
+                ab = adv.index_select(0, idx)
                 pg = -torch.min(ratio * ab, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * ab).mean()
-                vl = 0.5 * (v - ret[idx]).square().mean()
+                vl = 0.5 * (v - ret.index_select(0, idx)).square().mean()
                 ent = _entropy(logit).mean()
                 loss = pg + cfg.vf_coef * vl - cfg.ent_coef * ent
                 self.opt.zero_grad(set_to_none=True)
