@@ -11,6 +11,11 @@ reference (``paired`` of compare.json), plus one target across scenarios
 An agent *meets the challenge* when every target holds in every group and the sync target
 holds in both layouts. The issue asks for one such shipped controller per leaderboard track
 (``autonomous``, ``coordinated``): :func:`verdicts` lists who meets it, by track.
+
+Beside the targets, every agent is set against its track's rule controller (:data:`PEERS`:
+``slotted`` for ``autonomous``, ``coordinator`` for ``coordinated``) on the same cells: it
+*beats* the peer on a metric in a group when the mean paired difference (agent − peer) is
+below 0 with the upper end of its 95 % CI below 0 (:func:`peer_checks`, from ``per_cell``).
 """
 
 from __future__ import annotations
@@ -95,6 +100,11 @@ NOT_APPLICABLE: dict[str, Any] = {"value": None, "ci95": None, "n": 0, "met": No
 """The check of a target against the agent itself (``dithered`` vs ``dithered``): not applicable;
 a reference never meets the challenge."""
 
+PEERS: dict[str, str] = {"autonomous": "slotted", "coordinated": "coordinator"}
+"""The rule controller each track's agents are set against (paired per cell)."""
+PEER_METRICS: tuple[tuple[str, str], ...] = (("vfi", "vfi_mean"), ("taps", "tap_changes_total"))
+"""(name, metric) of the peer comparison."""
+
 PAPER_KEYS: dict[str, str] = {"net_energy_kwh": "net_energy_pct", "vfi_mean": "vfi_pct",
                               "tap_changes_total": "taps_pct"}
 
@@ -112,8 +122,36 @@ def _stats(paired: Mapping[str, Any], ref: str, env_id: str, agent: str, metric:
     return paired.get(ref, {}).get(env_id, {}).get(agent, {}).get(metric)
 
 
+def peer_checks(per_cell: Mapping[str, Any], agent: str, peer: str, groups: Mapping[str, str]) -> dict[str, Any]:
+    """`agent` against `peer` on the cells both ran (compare.json's ``per_cell``): ``{"peer",
+    "groups": {group: {name: {"mean_diff", "ci95_diff", "mean_pct", "ci95_pct", "n", "beats"}}},
+    "beats": {name: every group beaten}}`` over :data:`PEER_METRICS`; a group either did not
+    run is None there and beats nothing."""
+    from gridhvac_env.evaluation import paired_stats
+
+    out: dict[str, Any] = {}
+    for group, env_id in groups.items():
+        runs = per_cell.get(env_id, {})
+        mine, theirs = runs.get(agent), runs.get(peer)
+        if not mine or not theirs or set(mine) != set(theirs):
+            out[group] = None
+            continue
+        labels = sorted(theirs)
+        stats = paired_stats([mine[c] for c in labels], [theirs[c] for c in labels],
+                             [metric for _, metric in PEER_METRICS])
+        out[group] = {}
+        for name, metric in PEER_METRICS:
+            s = {k: _num(v) if k != "n" else int(v) for k, v in stats[metric].items()}
+            d, ci = s["mean_diff"], s["ci95_diff"]
+            out[group][name] = s | {"beats": d is not None and ci is not None and d < 0.0 and d + ci < 0.0}
+    beats = {name: bool(out) and all(g is not None and g[name]["beats"] for g in out.values())
+             for name, _ in PEER_METRICS}
+    return {"peer": peer, "groups": out, "beats": beats}
+
+
 def verdicts(paired: Mapping[str, Any], agents: Sequence[str], tracks: Mapping[str, str],
-             groups: Mapping[str, str] | None = None, scenarios: Sequence[str] = SCENARIOS) -> dict[str, Any]:
+             groups: Mapping[str, str] | None = None, scenarios: Sequence[str] = SCENARIOS,
+             per_cell: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The challenge's verdicts from compare.json's ``paired`` block (``{reference: {env_id:
     {agent: {metric: stats}}}}``) for `agents` (the deadband base case is left out: it is the
     yardstick); `tracks` gives each agent's track. Returns ``{"targets": definitions,
@@ -121,7 +159,9 @@ def verdicts(paired: Mapping[str, Any], agents: Sequence[str], tracks: Mapping[s
     "sync_taps": {layout: {"sync", "nosync", "met"}}, "meets", "moonshot", "missed"}},
     "met_by_track": {track: [agents]}}``; a group that did not run meets nothing. `scenarios`: the
     no-sync and the sync scenario of the groups (another feeder's pair, e.g. IEEE 123's), whose
-    tap changes the sync target compares; `groups` defaults to theirs in both layouts."""
+    tap changes the sync target compares; `groups` defaults to theirs in both layouts. With
+    `per_cell` (compare.json's), each agent other than the references and its track's peer
+    (:data:`PEERS`, when it ran) also gets ``"vs_peer"``: :func:`peer_checks` (else None)."""
     groups = dict(groups or group_env_ids(scenarios))
     layouts = list(dict.fromkeys(g.split("/")[1] for g in groups))
     out: dict[str, Any] = {}
@@ -143,9 +183,12 @@ def verdicts(paired: Mapping[str, Any], agents: Sequence[str], tracks: Mapping[s
                 missed.append((SYNC_TAPS.name, lay))
         applicable = agent not in {t.reference for t in TARGETS}
         moon = applicable and all(per_group[g][t.name]["met"] for g in groups for t in MOONSHOT)
+        peer = PEERS.get(tracks.get(agent, ""))
+        vs_peer = (peer_checks(per_cell, agent, peer, groups) if per_cell is not None and applicable
+                   and peer is not None and peer != agent and peer in agents else None)
         out[agent] = {"track": tracks.get(agent), "groups": per_group, "sync_taps": sync,
                       "meets": applicable and not missed, "moonshot": bool(moon),
-                      "missed": [f"{name} ({where})" for name, where in missed]}
+                      "missed": [f"{name} ({where})" for name, where in missed], "vs_peer": vs_peer}
     met_by_track: dict[str, list[str]] = {}
     for agent, v in out.items():
         if v["meets"]:
@@ -221,9 +264,53 @@ def _misses_text(missed: Sequence[str], n_groups: int) -> str:
     return ", ".join(parts)
 
 
+def _met_text(v: Mapping[str, Any], groups: Sequence[str]) -> str:
+    """``"met: vfi, taps, hot (every group); net (nosync/paper)"``: the targets met, by where."""
+    by: dict[str, list[str]] = {}
+    for t in TARGETS:
+        where = [g for g in groups if v["groups"][g][t.name]["met"]]
+        if where:
+            by.setdefault("every group" if len(where) == len(groups) else ", ".join(where), []).append(t.name)
+    return "met: " + ("; ".join(f"{', '.join(names)} ({where})" for where, names in by.items()) or "none")
+
+
+def _peer_text(vs: Mapping[str, Any]) -> str:
+    """``"vs coordinator (paired per cell): VFI beaten in 4/4 groups, taps in 2/4"``."""
+    parts = []
+    for name, _ in PEER_METRICS:
+        runs = [g for g in vs["groups"].values() if g is not None]
+        n_beat = sum(g[name]["beats"] for g in runs)
+        parts.append(f"{name} beaten in {n_beat}/{len(vs['groups'])} groups")
+    head = "BEATS" if all(vs["beats"].values()) else "does not beat"
+    return f"{head} {vs['peer']} (paired per cell, mean difference < 0 with 95 % CI < 0): " + ", ".join(parts)
+
+
+def peer_lines(result: Mapping[str, Any]) -> list[str]:
+    """Per agent with a peer comparison and group: its paired VFI and tap changes against the
+    peer (percent, ± 95 % CI) and whether each is beaten."""
+    lines = []
+    for agent, v in result["challenge"]["agents"].items():
+        vs = v.get("vs_peer")
+        if not vs:
+            continue
+        for group, g in vs["groups"].items():
+            if g is None:
+                lines.append(f"{agent} vs {vs['peer']} in {group}: not run")
+                continue
+            cells = [f"{name} {_pm(g[name]['mean_pct'], g[name]['ci95_pct'])} % "
+                     f"({'beaten' if g[name]['beats'] else 'not beaten'})" for name, _ in PEER_METRICS]
+            lines.append(f"{agent} vs {vs['peer']} in {group}: " + ", ".join(cells))
+    return lines
+
+
+def _pm(x: float | None, ci: float | None) -> str:
+    return "n/a" if x is None else (f"{x:+.1f}" if ci is None else f"{x:+.1f} ± {ci:.1f}")
+
+
 def verdict_lines(result: Mapping[str, Any]) -> list[str]:
     """One line per agent: whether it meets the challenge, which targets it misses where, its
-    sync vs no-sync tap change; then, per track, who meets it."""
+    sync vs no-sync tap change, which targets it meets, whether it beats its track's peer; then,
+    per track, who meets it."""
     ch = result["challenge"]
     lines = []
     for agent, v in ch["agents"].items():
@@ -238,7 +325,10 @@ def verdict_lines(result: Mapping[str, Any]) -> list[str]:
                     if v["missed"] else "a reference (cannot meet the challenge)")
         else:
             head = "misses " + _misses_text(v["missed"], len(ch["groups"])) + f"; {moon}"
-        lines.append(f"{agent} ({v['track']}): {head} [taps: {sync}]")
+        extra = "" if agent in {t.reference for t in TARGETS} else f"; {_met_text(v, list(ch['groups']))}"
+        if v.get("vs_peer"):
+            extra += f"; {_peer_text(v['vs_peer'])}"
+        lines.append(f"{agent} ({v['track']}): {head} [taps: {sync}]{extra}")
     for track in ("autonomous", "coordinated"):
         met = ch["met_by_track"].get(track, [])
         lines.append(f"track {track}: " + (f"challenge met by {', '.join(met)}" if met else "no agent meets the challenge"))
@@ -267,6 +357,9 @@ def format_challenge(result: Mapping[str, Any]) -> str:
     lines.append("\ntargets per group: " + "; ".join(f"{t.name}: {t.text}" for t in TARGETS))
     lines.append(f"across scenarios: {SYNC_TAPS.name}: {SYNC_TAPS.text}; moonshot: {MOONSHOT[0].text}, hot as above")
     lines += [""] + verdict_lines(result)
+    peers = peer_lines(result)
+    if peers:
+        lines += ["", "against the track's rule controller (VFI, taps: paired % change ± 95 % CI):"] + peers
     return "\n".join(lines)
 
 
@@ -282,4 +375,16 @@ def challenge_markdown(result: Mapping[str, Any]) -> str:
                 c.replace("-", "−") for c in cells) + f" | {verdict} |")
     out.append("")
     out += [f"* {line}" for line in verdict_lines(result)]
+    peers = [(agent, v["vs_peer"]) for agent, v in result["challenge"]["agents"].items() if v.get("vs_peer")]
+    if peers:
+        out += ["", "Against the track's rule controller (paired per cell; beaten = mean difference < 0 with "
+                "95 % CI < 0):", "", "| agent | peer | scenario | layout | VFI % | beaten | taps % | beaten |",
+                "|---|---|---|---|---:|---|---:|---|"]
+        for agent, vs in peers:
+            for group, g in vs["groups"].items():
+                scenario, layout = group.split("/")
+                cells = ["n/a | n/a | n/a | n/a"] if g is None else [" | ".join(
+                    (_pm(g[n]["mean_pct"], g[n]["ci95_pct"]).replace("-", "−"), "yes" if g[n]["beats"] else "no"))
+                    for n, _ in PEER_METRICS]
+                out.append(f"| {agent} | {vs['peer']} | {scenario} | {layout} | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"

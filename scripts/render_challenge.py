@@ -30,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     agents = result["config"]["agents"]
     scenarios = result.get("config", {}).get("scenarios")
     extra = {"scenarios": tuple(scenarios)} if scenarios else {}   # an IEEE 123 run names its pair
-    result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents}, **extra)
+    result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents},
+                                   per_cell=result.get("per_cell"), **extra)
     text = format_challenge(result)
     (run / "compare.json").write_text(json_text(result, indent=1))
     (run / "challenge.txt").write_text(text.lstrip("\n") + "\n")

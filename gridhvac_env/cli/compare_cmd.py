@@ -121,7 +121,8 @@ def _run(args: argparse.Namespace) -> int:
             from gridhvac_env.leaderboard.tracks import track_of
 
             result["challenge"] = verdicts(result["paired"], agents, {a: track_of(a) for a in agents},
-                                           groups=group_env_ids(scenarios, CHALLENGE_LAYOUTS), scenarios=scenarios)
+                                           groups=group_env_ids(scenarios, CHALLENGE_LAYOUTS), scenarios=scenarios,
+                                           per_cell=result["per_cell"])
             shown = format_challenge(result)
         with claim as tmp:
             (tmp / "compare.json").write_text(json_text(result, indent=1))
