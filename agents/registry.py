@@ -37,6 +37,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dpc-stochastic": "gridhvac_env.agents.dpc.variant_agents:DPCStochasticAgent",
     "dpc-grid": "gridhvac_env.agents.dpc.variant_agents:DPCGridAgent",
     "dpc-feeder": "gridhvac_env.agents.dpc.feeder_policy:DPCFeederAgent",
+    "dpc-coord": "gridhvac_env.agents.dpc.coord_policy:DPCCoordAgent",
     "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
     "ppo-batched": "gridhvac_env.agents.ppo_batched:PPOBatchedAgent",
 }
@@ -60,6 +61,7 @@ AGENT_KINDS: dict[str, str] = {
     "dpc-stochastic": LEARNED,
     "dpc-grid": LEARNED,
     "dpc-feeder": LEARNED,
+    "dpc-coord": LEARNED,
     "ppo-grid": LEARNED,
     "ppo-batched": LEARNED,
 }

@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Train a controller with the package's own pipeline.")
     tsub = p.add_subparsers(dest="what", metavar="WHAT", required=True)
     for name, module in (("dpc", "gridhvac_env.agents.dpc.train"), ("ppo", "gridhvac_env.agents.ppo"),
-                         ("ppo-batched", "gridhvac_env.agents.ppo_batched")):
+                         ("ppo-batched", "gridhvac_env.agents.ppo_batched"),
+                         ("dpc-coord", "gridhvac_env.agents.dpc.coord_policy")):
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:
