@@ -47,14 +47,15 @@ def test_peer_checks_beat_only_where_the_paired_difference_and_its_ci_are_below_
     assert vs["peer"] == "coordinator"
     for group, env_id in GROUPS.items():
         runs = per_cell[env_id]
-        want = paired_stats([runs["learned"][c] for c in sorted(CELLS)], [runs["coordinator"][c] for c in sorted(CELLS)],
-                            ["tap_changes_total"])["tap_changes_total"]
+        want = paired_stats([runs["learned"][c] for c in sorted(CELLS)],
+                            [runs["coordinator"][c] for c in sorted(CELLS)], ["tap_changes_total"])["tap_changes_total"]
         got = vs["groups"][group]["taps"]
         assert got["mean_diff"] == pytest.approx(want["mean_diff"]) and got["n"] == 6
         assert vs["groups"][group]["vfi"]["beats"]                      # -0.001 in every cell: CI = 0
     g = vs["groups"]
     assert g["nosync/paper"]["taps"]["beats"] and g["sync/paper"]["taps"]["beats"]
-    assert g["nosync/individual"]["taps"]["mean_diff"] < 0 and not g["nosync/individual"]["taps"]["beats"]  # CI crosses 0
+    crossing = g["nosync/individual"]["taps"]                                   # mean < 0, CI crosses 0
+    assert crossing["mean_diff"] < 0 and crossing["mean_diff"] + crossing["ci95_diff"] > 0 and not crossing["beats"]
     assert not g["sync/individual"]["taps"]["beats"]
     assert vs["beats"] == {"vfi": True, "taps": False}
 
