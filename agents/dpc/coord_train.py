@@ -39,7 +39,7 @@ from torch import nn
 
 from gridhvac_env import observation as ob
 from gridhvac_env.days import check_training_days
-from gridhvac_env.feeder import FeederError
+from gridhvac_env.grid.feeder import FeederError
 from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 
 from gridhvac_env.agents.dpc.coord_policy import (CARD_FILE, DEFAULT_IMITATE_ROUNDS, DEFAULT_IMITATE_STEPS,
@@ -439,7 +439,7 @@ def command_line(args) -> str:
 def train_coord(args) -> int:
     """`gridhvac train dpc-coord`: fit, write policy.npz, card.json, the curve and README.md; print a summary."""
     from gridhvac_env._version import __version__
-    from gridhvac_env.outputs import json_text
+    from gridhvac_env.evaluation.outputs import json_text
 
     from gridhvac_env.agents.dpc.feeder_policy import POLICY_FILE as FEEDER_POLICY_FILE, shipped_feeder_dir
 
