@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from gridhvac_env.agents.base import BatchAgent, HomeInfo, thermostat_view
-from gridhvac_env.agents.dithered import home_stream_seed
+from gridhvac_env.seeding import home_stream_seed
 from gridhvac_env.constants import STEPS_PER_DAY
 from gridhvac_env.observation import LOCKED, PV_FRACTION, TIME_OF_DAY
 

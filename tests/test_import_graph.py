@@ -44,6 +44,7 @@ layer of its longest matching prefix (``envs.batched.core`` is core, ``envs.batc
 EXCEPTIONS: dict[tuple[str, str], str] = {
     ("gridhvac_env.agents.dpc.train", "gridhvac_env.evaluation.outputs"): "json_text: the card's JSON",
     ("gridhvac_env.agents.ppo", "gridhvac_env.evaluation.outputs"): "to_jsonable: the card's JSON",
+    ("gridhvac_env.agents.dpc.coord_train", "gridhvac_env.evaluation.outputs"): "json_text: the card's JSON",
 }
 """Upward imports that are tools' helpers, not dependencies of the layer (each says why)."""
 

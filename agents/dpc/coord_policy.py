@@ -44,7 +44,7 @@ from gridhvac_env import observation as ob
 from gridhvac_env.constants import STEPS_PER_DAY
 
 from gridhvac_env.agents.base import COORDINATED, BatchAgent, HomeInfo
-from gridhvac_env.agents.dithered import home_stream_seed
+from gridhvac_env.seeding import home_stream_seed
 from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, N_INPUTS, clock_one_hot, mlp_numpy,
                                                     policy_input)
 

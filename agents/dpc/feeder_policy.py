@@ -40,7 +40,7 @@ from gridhvac_env import observation as ob
 from gridhvac_env.constants import STEPS_PER_DAY
 
 from gridhvac_env.agents.base import BatchAgent, HomeInfo
-from gridhvac_env.agents.dithered import home_stream_seed
+from gridhvac_env.seeding import home_stream_seed
 
 CLOCK_PERIOD_MIN: int = 6
 """Period of the clock and phase one-hots (minutes): slotted's slot length."""
