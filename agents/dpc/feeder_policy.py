@@ -102,7 +102,8 @@ def mlp_numpy(arrays: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
         if i < n_layers - 1:
             np.maximum(h, 0.0, out=h)
     z = h[:, 0]
-    return (1.0 / (1.0 + np.exp(-z))).astype(np.float32)
+    with np.errstate(over="ignore"):                     # exp(-z) = inf for z << 0: p = 0 exactly
+        return (1.0 / (1.0 + np.exp(-z))).astype(np.float32)
 
 
 def shipped_feeder_dir() -> Path:
