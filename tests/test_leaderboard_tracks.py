@@ -52,7 +52,7 @@ def test_tracks_are_declared_on_the_class():
     with pytest.raises(ValueError, match="OddTrack.track is 'solo'.*autonomous, coordinated"):
         agent_track(OddTrack)
     assert {a: track_of(a) for a in builtin_controllers()} == {
-        a: ("coordinated" if a == "coordinator" else "autonomous") for a in builtin_controllers()}
+        a: ("coordinated" if a in ("coordinator", "dpc-coord") else "autonomous") for a in builtin_controllers()}
     assert track_of("mpc") == "oracle"
 
 
