@@ -18,15 +18,13 @@ from torch import nn
 
 from gridhvac_env import observation as ob
 
-from gridhvac_env.agents.dpc.feeder_policy import CLOCK_PERIOD_MIN, N_INPUTS, clock_one_hot, policy_input
+from gridhvac_env.agents.dpc.feeder_policy import AC_STATE_COL, clock_one_hot, policy_input
 from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, _start
 
 WINDOW_MIN = 240
 """Minutes per imitation window."""
 MINUTES_PER_STEP = 16
 """Minutes (each all homes of all sub-envs of a core) per imitation minibatch."""
-AC_STATE_COL = N_INPUTS - 2 * CLOCK_PERIOD_MIN - 2
-"""Column of the present AC state in the policy input."""
 
 
 def collect(policy, cores: list, cfg: FeederTrainConfig, rng: np.random.Generator, act_with_policy: bool,

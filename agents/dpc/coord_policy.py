@@ -69,7 +69,7 @@ def load_pool(values: np.ndarray, group: np.ndarray, weight: np.ndarray, n_group
 
 def coord_probability(arrays: dict[str, np.ndarray], x: np.ndarray, group: np.ndarray, weight: np.ndarray,
                       n_groups: int) -> np.ndarray:
-    """P(AC on) (rows,) float32 of the coordinated policy from inputs `x` (rows, N_INPUTS)
+    """P(AC on) (rows,) float64 of the coordinated policy from inputs `x` (rows, N_INPUTS)
     and each row's load `group` (rows,) and weight (rows,)."""
     e = np.maximum(x.astype(np.float32) @ arrays[EMBED_W] + arrays[EMBED_B], 0.0)
     m = load_pool(e.astype(np.float64), group, weight, n_groups).astype(np.float32)
@@ -161,7 +161,7 @@ class DPCCoordAgent(BatchAgent):
         return int(round(float(obs[0, ob.TIME_OF_DAY]) * STEPS_PER_DAY)) % STEPS_PER_DAY
 
     def probability(self, observations: np.ndarray) -> np.ndarray:
-        """P(AC on) per home, (n_homes,) float32; a home's value reads only its load's homes."""
+        """P(AC on) per home, (n_homes,) float64; a home's value reads only its load's homes."""
         obs = np.asarray(observations, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[0] != len(self.homes) or obs.shape[1] < ob.LOCKED + 1:
             raise ValueError(f"observations must be ({len(self.homes)}, >= {ob.LOCKED + 1}), got {obs.shape}")

@@ -52,6 +52,8 @@ T_OUT_SCALE_C: float = 10.0
 N_THERMAL = 2 + len(T_OUT_LEADS)
 N_INPUTS: int = N_THERMAL + (ob.PV_FRACTION.stop - ob.PV_FRACTION.start) + 2 + 2 * CLOCK_PERIOD_MIN
 """Width of the policy input (52)."""
+AC_STATE_COL: int = N_INPUTS - 2 * CLOCK_PERIOD_MIN - 2
+"""Column of the present AC state in the policy input (38)."""
 HIDDEN: tuple[int, ...] = (64, 64)
 PHASE_TAG, UNIFORM_TAG = 3, 4
 """Third entropy word of the per-home streams (apart from dithered/slotted/dpc-phase/-stochastic)."""
@@ -94,16 +96,20 @@ def policy_input(obs: Any, clock: Any, cat: Callable[[list[Any]], Any] = lambda 
 
 
 def mlp_numpy(arrays: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
-    """p (n,) float32: ReLU hidden layers, sigmoid output, weights ``w0, b0, w1, b1, ...``."""
+    """p (n,) float64: ReLU hidden layers, sigmoid output, weights ``w0, b0, w1, b1, ...``.
+
+    Computed in float64 from the float32 weights and inputs: a home's p then does not depend on
+    how many rows share the product (BLAS picks float32 kernels by matrix size, which moved
+    outputs near a decision by ~1e-7 between populations)."""
     n_layers = sum(1 for k in arrays if k.startswith("w"))
-    h = x.astype(np.float32)
+    h = np.asarray(x, dtype=np.float32).astype(np.float64)
     for i in range(n_layers):
-        h = h @ arrays[f"w{i}"] + arrays[f"b{i}"]
+        h = h @ arrays[f"w{i}"].astype(np.float64) + arrays[f"b{i}"].astype(np.float64)
         if i < n_layers - 1:
             np.maximum(h, 0.0, out=h)
     z = h[:, 0]
     with np.errstate(over="ignore"):                     # exp(-z) = inf for z << 0: p = 0 exactly
-        return (1.0 / (1.0 + np.exp(-z))).astype(np.float32)
+        return 1.0 / (1.0 + np.exp(-z))
 
 
 def shipped_feeder_dir() -> Path:
@@ -160,7 +166,7 @@ class DPCFeederAgent(BatchAgent):
                                   .random(STEPS_PER_DAY) for a in self.agent_ids]).astype(np.float32)   # (n, T)
 
     def probability(self, observations: np.ndarray) -> np.ndarray:
-        """P(AC on) per home, (n_homes,) float32."""
+        """P(AC on) per home, (n_homes,) float64."""
         obs = np.asarray(observations, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[0] != len(self.homes) or obs.shape[1] < ob.LOCKED + 1:
             raise ValueError(f"observations must be ({len(self.homes)}, >= {ob.LOCKED + 1}), got {obs.shape}")

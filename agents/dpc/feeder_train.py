@@ -107,6 +107,8 @@ class FeederTrainConfig:
     selection: str = "score"       # "score" (selection_score) or "constrained" (feasible snapshots first)
     energy_slack_pct: float = 1.0  # constrained selection / adaptation: allowed net energy over deadband (%)
     adapt: float = 1.0             # > 1: after each validation, w_hot (w_energy) ×adapt if its limit is broken
+    init_expert: str = "deadband"  # the start: "deadband" (noisy thermostat) or a rule agent imitated ("slotted")
+    init_rounds: int = 4           # imitation rounds of a rule-agent start (expert_init)
     train_days: tuple[str, ...] = field(default_factory=lambda: tuple(d for d in TRAINING_DAYS
                                                                         if d not in VALIDATION_DAYS))
 
@@ -349,18 +351,26 @@ def deadband_init(policy: Policy, cores: list, cfg: FeederTrainConfig, rng: np.r
             feats.append(policy_input(obs, clock_one_hot(core.minute, offsets)))
             targets.append(np.where(req, hi, lo))
             core.step(req.reshape(core.batch_size, core.n_homes))
-    x = torch.as_tensor(np.concatenate(feats))
-    y = torch.as_tensor(np.concatenate(targets))
+    fit = fit_rows(policy, np.concatenate(feats), np.concatenate(targets), cfg.init_steps, rng)
+    return {"steps": cfg.init_steps, "samples": fit["rows"], "final_bce": fit["final_bce"]}
+
+
+def fit_rows(policy: Policy, x: np.ndarray, y: np.ndarray, steps: int, rng: np.random.Generator,
+             batch: int = 2048) -> dict:
+    """Binary cross-entropy of the policy's P(on) on targets `y` (rows,) in [0, 1] for inputs
+    `x` (rows, N_INPUTS): `steps` Adam steps (lr 3e-3) on random minibatches of `batch` rows."""
+    x_t = torch.as_tensor(x, dtype=torch.float64)
+    y_t = torch.as_tensor(y, dtype=torch.float64)
     opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
     gen = torch.Generator().manual_seed(int(rng.integers(2**31)))
     loss = torch.zeros(())
-    for _ in range(cfg.init_steps):
-        idx = torch.randint(0, len(x), (2048,), generator=gen)
-        loss = nn.functional.binary_cross_entropy_with_logits(policy.logit(x[idx]), y[idx])
+    for _ in range(steps):
+        idx = torch.randint(0, len(x_t), (batch,), generator=gen)
+        loss = nn.functional.binary_cross_entropy_with_logits(policy.logit(x_t[idx]), y_t[idx])
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-    return {"steps": cfg.init_steps, "samples": int(len(x)), "final_bce": float(loss.detach())}
+    return {"rows": int(len(x_t)), "final_bce": float(loss.detach())}
 
 
 def validate(act, cores: list, cfg: FeederTrainConfig, seed: int) -> dict[str, float]:
@@ -434,15 +444,22 @@ def selection_score(m: dict[str, float], ref: dict[str, float], cfg: FeederTrain
     return base if hot == 0.0 and energy == 0.0 else 100.0 + 10.0 * hot + energy
 
 
+INIT_EXPERTS: tuple[str, ...] = ("deadband", "slotted", "dithered")
+"""Starts of the policy: the noisy deadband thermostat, or a built-in autonomous rule agent
+imitated (:mod:`~gridhvac_env.agents.dpc.expert_init`)."""
+PEER_AGENT = "slotted"
+"""The autonomous track's rule controller, validated beside deadband as a second reference."""
+
+
 def check_config(cfg: FeederTrainConfig) -> None:
     """ValueError on an option outside its range."""
     choices = {"grid_loss": ("feeder", "linear", "off"), "actions": ("stochastic", "deterministic"),
-               "selection": ("score", "constrained")}
+               "selection": ("score", "constrained"), "init_expert": INIT_EXPERTS}
     for key, allowed in choices.items():
         if getattr(cfg, key) not in allowed:
             raise ValueError(f"{key} must be one of {', '.join(allowed)}, got {getattr(cfg, key)!r}")
-    if cfg.feeders_per_batch < 1 or cfg.accumulate < 1:
-        raise ValueError("--feeders and --accumulate must be >= 1")
+    if cfg.feeders_per_batch < 1 or cfg.accumulate < 1 or cfg.init_rounds < 1:
+        raise ValueError("--feeders, --accumulate and --init-rounds must be >= 1")
     if min(cfg.w_vfi, cfg.w_band, cfg.w_hot, cfg.w_energy) < 0:
         raise ValueError("the loss weights must be >= 0")
     if not 0.0 <= cfg.ema < 1.0 or cfg.adapt < 1.0 or (cfg.lr_half_life is not None and not cfg.lr_half_life > 0):
@@ -464,6 +481,7 @@ class FitOutcome:
     arrays: dict[str, np.ndarray]
     best: dict
     deadband: dict[str, float]
+    peer: dict[str, float]
     curve: list[dict] = field(default_factory=list)
     iterations: int = 0
     home_steps: int = 0
@@ -489,14 +507,21 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
     val_seeds = [s for _ in cfg.val_days for s in cfg.val_home_seeds]
     val_cores = [make_core(s, cfg.layout, val_seeds) for s in cfg.scenarios]
     policy = Policy(seed)
-    if init_arrays is None:
+    if init_arrays is None and cfg.init_expert == "deadband":
         init = deadband_init(policy, cores, cfg, rng)
+    elif init_arrays is None:
+        from gridhvac_env.agents.dpc.expert_init import expert_init
+
+        init = expert_init(policy, cores, cfg, rng)
     else:
         load_policy(policy, init_arrays)
         init = {"from_arrays": True}
     sens = ([nominal_sensitivity(c, cfg, rng) for c in cores] if cfg.grid_loss == "linear"
             else [None] * len(cores))
     ref = validate(deadband_act, val_cores, cfg, seed)
+    from gridhvac_env.agents.dpc.coord_train import agent_actor
+
+    peer = validate(agent_actor(PEER_AGENT, seed), val_cores, cfg, seed)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
     sched = (torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 ** (k / cfg.lr_half_life))
              if cfg.lr_half_life is not None else None)
@@ -578,7 +603,7 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
     arrays = copy.deepcopy(best_arrays)
     if cfg.actions == "deterministic":
         arrays[DETERMINISTIC_KEY] = np.ones(1, dtype=np.float32)
-    return FitOutcome(arrays=arrays, best=best, deadband=ref, curve=curve, iterations=it,
+    return FitOutcome(arrays=arrays, best=best, deadband=ref, peer=peer, curve=curve, iterations=it,
                       home_steps=home_steps, init=init, skipped=skipped, cpu_s=time.process_time() - t_cpu,
                       wall_s=time.perf_counter() - t_wall)
 
@@ -595,9 +620,9 @@ DEFAULT_CPU_BUDGET_S = 1200.0
 CURVE_FILE = "learning_curve.png"
 
 
-def plot_curve(path, curve: list[dict], ref: dict[str, float]) -> None:
+def plot_curve(path, curve: list[dict], ref: dict[str, float], peer: dict[str, float] | None = None) -> None:
     """Validation VFI, taps and hot-side comfort against training home-steps (PNG), with the
-    deadband thermostat on the same validation cells."""
+    deadband thermostat (and `peer`, the slotted rule) on the same validation cells."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -611,6 +636,8 @@ def plot_curve(path, curve: list[dict], ref: dict[str, float]) -> None:
     for ax, (key, label) in zip(axes, panels):
         ax.plot(x, [c[key] for c in curve], marker=".", color="tab:blue", label="dpc-feeder")
         ax.axhline(ref[key], color="tab:red", ls="--", label="deadband")
+        if peer is not None:
+            ax.axhline(peer[key], color="tab:green", ls=":", label=PEER_AGENT)
         ax.set_xlabel("training home-steps")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -626,9 +653,15 @@ def write_feeder_readme(folder, card: dict) -> None:
     from pathlib import Path
 
     run, best, ref = card["run"], card["validation"]["best"], card["validation"]["deadband"]
+    peer = card["validation"].get(PEER_AGENT)
     rel = lambda k: 100.0 * (best[k] / ref[k] - 1.0) if ref[k] else float("nan")  # noqa: E731
     init = card["init"]
     start = "deadband imitation"
+    if "expert_imitation" in init:
+        last = init["expert_imitation"]["rounds"][-1]
+        start = (f"imitation of `{init['expert_imitation']['expert']}` ({len(init['expert_imitation']['rounds'])} "
+                 f"rounds; last round's agreement {last['agreement']:.3f}, on the expert's switches "
+                 f"{last['switch_agreement']:.3f})")
     if "policy" in init:
         prev = init["policy"]
         start = (f"the policy in {prev['from']} (policy.npz sha256 {prev['policy_sha256'][:12]}…, written by "
@@ -647,6 +680,9 @@ def write_feeder_readme(folder, card: dict) -> None:
              "|---|---:|---:|---:|---:|",
              f"| deadband | {ref['vfi_pu']:.3e} | {ref['taps']:.1f} | {ref['hot_deg_h']:.3f} "
              f"| {ref['energy_kwh']:.0f} |",
+             *([f"| {PEER_AGENT} | {peer['vfi_pu']:.3e} ({100 * (peer['vfi_pu'] / ref['vfi_pu'] - 1):+.1f} %) "
+                f"| {peer['taps']:.1f} | {peer['hot_deg_h']:.3f} | {peer['energy_kwh']:.0f} |"]
+               if peer else []),
              f"| dpc-feeder | {best['vfi_pu']:.3e} ({rel('vfi_pu'):+.1f} %) | {best['taps']:.1f} "
              f"({rel('taps'):+.1f} %) "
              f"| {best['hot_deg_h']:.3f} | {best['energy_kwh']:.0f} ({rel('energy_kwh'):+.1f} %) |", "",
@@ -660,7 +696,7 @@ FEEDER_CONFIG_OPTIONS: tuple[tuple[str, str, type], ...] = (
     ("actions", "actions", str), ("accumulate", "accumulate", int), ("lr", "lr", float),
     ("lr_half_life", "lr_half_life", float), ("ema", "ema", float), ("selection", "selection", str),
     ("comfort_slack", "comfort_slack_deg_h", float), ("energy_slack_pct", "energy_slack_pct", float),
-    ("adapt", "adapt", float))
+    ("adapt", "adapt", float), ("init_expert", "init_expert", str), ("init_rounds", "init_rounds", int))
 """`train dpc --variant feeder` options (argparse attribute) -> FeederTrainConfig field, type."""
 
 
@@ -713,22 +749,23 @@ def train_feeder_variant(args, command: str, progress: bool) -> dict:
                        "output": "sigmoid: P(AC on); U < p" if cfg.actions == "stochastic"
                        else "sigmoid: P(AC on); on iff p > 0.5, phase offset 0"},
             "config": config_dict(cfg),
-            "init": {"deadband_imitation": fit.init} if init_from is None else {"policy": fit.init},
+            "init": ({"policy": fit.init} if init_from is not None else {"deadband_imitation": fit.init}
+                     if cfg.init_expert == "deadband" else {"expert_imitation": fit.init}),
             "training": {"iterations": fit.iterations, "home_steps": fit.home_steps,
                          "cpu_budget_s": budget, "wall_budget_s": wall, "max_iterations": args.iterations,
                          "skipped_windows": fit.skipped},
-            "validation": {"best": fit.best, "deadband": fit.deadband, "curve": fit.curve},
+            "validation": {"best": fit.best, "deadband": fit.deadband, PEER_AGENT: fit.peer, "curve": fit.curve},
             "run": {"command": command, "seed": args.seed, "started_utc": started.isoformat(timespec="seconds"),
                     "cpu_s": round(fit.cpu_s, 1), "wall_s": round(fit.wall_s, 1), "threads": args.threads,
                     "package_version": __version__, "torch_version": torch.__version__,
                     "numpy_version": np.__version__, "python": platform.python_version(),
                     "machine": platform.machine()}}
     (out / CARD_FILE).write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
-    plot_curve(out / CURVE_FILE, fit.curve, fit.deadband)
+    plot_curve(out / CURVE_FILE, fit.curve, fit.deadband, fit.peer)
     write_feeder_readme(out, card)
     return {"out": str(out), "variant": "feeder", "iterations": fit.iterations, "home_steps": fit.home_steps,
             "cpu_s": round(fit.cpu_s, 1), "wall_s": round(fit.wall_s, 1), "validation_best": fit.best,
-            "validation_deadband": fit.deadband}
+            "validation_deadband": fit.deadband, f"validation_{PEER_AGENT}": fit.peer}
 
 
 def gradient_signal(arrays: dict[str, np.ndarray], cfg: FeederTrainConfig, seed: int, batches: int = 6) -> dict:

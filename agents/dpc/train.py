@@ -98,6 +98,11 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "while its limit is broken (default 1: fixed weights)")
     p.add_argument("--init-from", type=Path, default=None, metavar="DIR",
                    help="--variant feeder: start from the policy in DIR instead of the deadband imitation")
+    p.add_argument("--init-expert", default=None, choices=("deadband", "slotted", "dithered"),
+                   help="--variant feeder: start from an imitation of this rule agent (default deadband: "
+                        "the noisy deadband thermostat; slotted/dithered: DAgger rounds over whole days)")
+    p.add_argument("--init-rounds", type=int, default=None, metavar="K",
+                   help="--variant feeder: imitation rounds of --init-expert slotted/dithered (default 4)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
 
@@ -107,7 +112,8 @@ FEEDER_OPTIONS = (("--cpu-budget-s", "cpu_budget_s"), ("--wall-budget-s", "wall_
                   ("--energy-weight", "energy_weight"), ("--grid-loss", "grid_loss"), ("--actions", "actions"),
                   ("--accumulate", "accumulate"), ("--lr", "lr"), ("--lr-half-life", "lr_half_life"),
                   ("--ema", "ema"), ("--selection", "selection"), ("--comfort-slack", "comfort_slack"),
-                  ("--energy-slack-pct", "energy_slack_pct"), ("--adapt", "adapt"), ("--init-from", "init_from"))
+                  ("--energy-slack-pct", "energy_slack_pct"), ("--adapt", "adapt"), ("--init-from", "init_from"),
+                  ("--init-expert", "init_expert"), ("--init-rounds", "init_rounds"))
 """Options of `train dpc` that only ``--variant feeder`` takes (flag, attribute)."""
 
 
