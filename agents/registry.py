@@ -38,6 +38,7 @@ BUILTIN_AGENTS: dict[str, str] = {
     "dpc-grid": "gridhvac_env.agents.dpc.variant_agents:DPCGridAgent",
     "dpc-feeder": "gridhvac_env.agents.dpc.feeder_policy:DPCFeederAgent",
     "dpc-coord": "gridhvac_env.agents.dpc.coord_policy:DPCCoordAgent",
+    "dpc-slotted": "gridhvac_env.agents.dpc.feeder_policy:DPCSlottedAgent",
     "ppo-grid": "gridhvac_env.agents.ppo:PPOGridAgent",
     "ppo-batched": "gridhvac_env.agents.ppo_batched:PPOBatchedAgent",
 }
@@ -62,6 +63,7 @@ AGENT_KINDS: dict[str, str] = {
     "dpc-grid": LEARNED,
     "dpc-feeder": LEARNED,
     "dpc-coord": LEARNED,
+    "dpc-slotted": LEARNED,
     "ppo-grid": LEARNED,
     "ppo-batched": LEARNED,
 }

@@ -61,6 +61,8 @@ POLICY_FILE, CARD_FILE = "policy.npz", "card.json"
 WEIGHTS_ENV = "GRIDHVAC_DPC_FEEDER_WEIGHTS"
 """Environment variable naming the weights folder ``dpc-feeder`` loads when built without
 `weights_dir` (e.g. by ``gridhvac compare``); unset or empty: the shipped folder."""
+SLOTTED_WEIGHTS_ENV = "GRIDHVAC_DPC_SLOTTED_WEIGHTS"
+"""As :data:`WEIGHTS_ENV`, for ``dpc-slotted``."""
 DETERMINISTIC_KEY = "deterministic"
 """Entry of ``policy.npz`` marking a policy trained with deterministic actions: every home
 requests AC on iff p > 0.5 and reads phase offset 0 (no per-home randomness)."""
@@ -112,9 +114,9 @@ def mlp_numpy(arrays: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
         return 1.0 / (1.0 + np.exp(-z))
 
 
-def shipped_feeder_dir() -> Path:
-    """The shipped weights of the ``feeder`` variant (agents/dpc/weights/feeder)."""
-    return Path(__file__).resolve().parent / "weights" / "feeder"
+def shipped_feeder_dir(folder: str = "feeder") -> Path:
+    """The shipped weights of a closed-loop variant (agents/dpc/weights/`folder`; default ``feeder``)."""
+    return Path(__file__).resolve().parent / "weights" / folder
 
 
 def load_feeder_policy(weights_dir: str | Path | None = None) -> tuple[dict[str, np.ndarray], dict]:
@@ -145,11 +147,15 @@ class DPCFeederAgent(BatchAgent):
         shipped ``agents/dpc/weights/feeder``).
     """
 
+    weights_folder: str = "feeder"
+    weights_env: str = WEIGHTS_ENV
+
     def __init__(self, homes: list[HomeInfo] | tuple[HomeInfo, ...], weights_dir: str | Path | None = None):
         super().__init__(homes)
         if not self.homes:
             raise ValueError("DPCFeederAgent needs at least one home")
-        self.arrays, self.card = load_feeder_policy(weights_dir or os.environ.get(WEIGHTS_ENV) or None)
+        self.arrays, self.card = load_feeder_policy(weights_dir or os.environ.get(self.weights_env)
+                                                    or shipped_feeder_dir(self.weights_folder))
         self.reset(0)
 
     def reset(self, seed: int | None = None) -> None:
@@ -178,3 +184,12 @@ class DPCFeederAgent(BatchAgent):
         """On/off (n_homes,) int64: U[h, minute] < P(AC on)."""
         minute = int(round(float(np.asarray(observations)[0, ob.TIME_OF_DAY]) * STEPS_PER_DAY)) % STEPS_PER_DAY
         return (self._uniform[:, minute] < self.probability(observations)).astype(np.int64)
+
+
+class DPCSlottedAgent(DPCFeederAgent):
+    """``dpc-slotted``: the feeder policy trained from an imitation of ``slotted`` (variant
+    ``feeder-slotted``; weights ``agents/dpc/weights/feeder_slotted``, or
+    ``$GRIDHVAC_DPC_SLOTTED_WEIGHTS`` if set). Same inputs, actions and streams as ``dpc-feeder``."""
+
+    weights_folder = "feeder_slotted"
+    weights_env = SLOTTED_WEIGHTS_ENV

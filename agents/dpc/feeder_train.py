@@ -620,7 +620,8 @@ DEFAULT_CPU_BUDGET_S = 1200.0
 CURVE_FILE = "learning_curve.png"
 
 
-def plot_curve(path, curve: list[dict], ref: dict[str, float], peer: dict[str, float] | None = None) -> None:
+def plot_curve(path, curve: list[dict], ref: dict[str, float], peer: dict[str, float] | None = None,
+               agent: str = "dpc-feeder") -> None:
     """Validation VFI, taps and hot-side comfort against training home-steps (PNG), with the
     deadband thermostat (and `peer`, the slotted rule) on the same validation cells."""
     import matplotlib
@@ -634,7 +635,7 @@ def plot_curve(path, curve: list[dict], ref: dict[str, float], peer: dict[str, f
               ("energy_kwh", "net energy (kWh per feeder-window)"))
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
     for ax, (key, label) in zip(axes, panels):
-        ax.plot(x, [c[key] for c in curve], marker=".", color="tab:blue", label="dpc-feeder")
+        ax.plot(x, [c[key] for c in curve], marker=".", color="tab:blue", label=agent)
         ax.axhline(ref[key], color="tab:red", ls="--", label="deadband")
         if peer is not None:
             ax.axhline(peer[key], color="tab:green", ls=":", label=PEER_AGENT)
@@ -642,7 +643,7 @@ def plot_curve(path, curve: list[dict], ref: dict[str, float], peer: dict[str, f
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend()
-    fig.suptitle("dpc-feeder: validation (training-list days 07-13, 08-23; torch feeder) while training")
+    fig.suptitle(f"{agent}: validation (training-list days {', '.join(VALIDATION_DAYS)}; torch feeder) while training")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -666,8 +667,8 @@ def write_feeder_readme(folder, card: dict) -> None:
         prev = init["policy"]
         start = (f"the policy in {prev['from']} (policy.npz sha256 {prev['policy_sha256'][:12]}…, written by "
                  f"`{prev['run'].get('command', '?')}`, seed {prev['run'].get('seed', '?')})")
-    lines = ["# DPC variant `feeder` (agent `dpc-feeder`)", "", card["summary"], "",
-             "Generated from `card.json` by `gridhvac train dpc --variant feeder`.", "",
+    lines = [f"# DPC variant `{card['variant']}` (agent `{card['agent']}`)", "", card["summary"], "",
+             f"Generated from `card.json` by `gridhvac train dpc --variant {card['variant']}`.", "",
              f"* command: `{run['command']}`", f"* seed: {run['seed']}", f"* started (UTC): {run['started_utc']}",
              f"* CPU time: {run['cpu_s']:.0f} s, wall time {run['wall_s']:.0f} s, {run['threads']} torch thread(s)",
              f"* training: {card['training']['iterations']} iterations, {card['training']['home_steps']:,} home-steps",
@@ -683,7 +684,7 @@ def write_feeder_readme(folder, card: dict) -> None:
              *([f"| {PEER_AGENT} | {peer['vfi_pu']:.3e} ({100 * (peer['vfi_pu'] / ref['vfi_pu'] - 1):+.1f} %) "
                 f"| {peer['taps']:.1f} | {peer['hot_deg_h']:.3f} | {peer['energy_kwh']:.0f} |"]
                if peer else []),
-             f"| dpc-feeder | {best['vfi_pu']:.3e} ({rel('vfi_pu'):+.1f} %) | {best['taps']:.1f} "
+             f"| {card['agent']} | {best['vfi_pu']:.3e} ({rel('vfi_pu'):+.1f} %) | {best['taps']:.1f} "
              f"({rel('taps'):+.1f} %) "
              f"| {best['hot_deg_h']:.3f} | {best['energy_kwh']:.0f} ({rel('energy_kwh'):+.1f} %) |", "",
              f"Learning curve: `{CURVE_FILE}`."]
@@ -711,9 +712,10 @@ def config_from_args(args) -> FeederTrainConfig:
     return cfg
 
 
-def train_feeder_variant(args, command: str, progress: bool) -> dict:
-    """Run `gridhvac train dpc --variant feeder`: fit, then write policy.npz, card.json,
-    the learning-curve PNG and README.md into ``--out`` (default: the shipped folder)."""
+def train_feeder_variant(args, command: str, progress: bool, variant=None) -> dict:
+    """Run `gridhvac train dpc --variant feeder` (or ``feeder-slotted``, `variant`): fit, then write
+    policy.npz, card.json, the learning-curve PNG and README.md into ``--out`` (default: the
+    variant's shipped folder). The start is ``--init-expert`` if given, else the variant's."""
     import datetime as dt
     import hashlib
     import json
@@ -725,7 +727,10 @@ def train_feeder_variant(args, command: str, progress: bool) -> dict:
     from gridhvac_env.agents.dpc.feeder_policy import CARD_FILE, POLICY_FILE, load_feeder_policy, shipped_feeder_dir
     from gridhvac_env.agents.dpc.variants import get_variant
 
+    variant = get_variant("feeder") if variant is None else variant
     cfg = config_from_args(args)
+    if getattr(args, "init_expert", None) is None:
+        cfg.init_expert = variant.closed_loop_start
     budget = DEFAULT_CPU_BUDGET_S if args.cpu_budget_s is None else float(args.cpu_budget_s)
     if not budget > 0 or (args.iterations is not None and args.iterations < 0):
         raise ValueError("--cpu-budget-s must be > 0 and --iterations >= 0")
@@ -740,11 +745,10 @@ def train_feeder_variant(args, command: str, progress: bool) -> dict:
     if init_from is not None:
         fit.init = {"from": str(init_from), "policy_sha256": digest, "run": init_card.get("run", {}),
                     "config": init_card.get("config", {})}
-    out = Path(args.out) if args.out is not None else shipped_feeder_dir()
+    out = Path(args.out) if args.out is not None else shipped_feeder_dir(variant.weights_folder)
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / POLICY_FILE, **fit.arrays)
-    variant = get_variant("feeder")
-    card = {"variant": "feeder", "agent": variant.agent, "summary": variant.summary,
+    card = {"variant": variant.name, "agent": variant.agent, "summary": variant.summary,
             "policy": {"inputs": N_INPUTS, "hidden": list(HIDDEN),
                        "output": "sigmoid: P(AC on); U < p" if cfg.actions == "stochastic"
                        else "sigmoid: P(AC on); on iff p > 0.5, phase offset 0"},
@@ -761,9 +765,9 @@ def train_feeder_variant(args, command: str, progress: bool) -> dict:
                     "numpy_version": np.__version__, "python": platform.python_version(),
                     "machine": platform.machine()}}
     (out / CARD_FILE).write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
-    plot_curve(out / CURVE_FILE, fit.curve, fit.deadband, fit.peer)
+    plot_curve(out / CURVE_FILE, fit.curve, fit.deadband, fit.peer, variant.agent)
     write_feeder_readme(out, card)
-    return {"out": str(out), "variant": "feeder", "iterations": fit.iterations, "home_steps": fit.home_steps,
+    return {"out": str(out), "variant": variant.name, "iterations": fit.iterations, "home_steps": fit.home_steps,
             "cpu_s": round(fit.cpu_s, 1), "wall_s": round(fit.wall_s, 1), "validation_best": fit.best,
             "validation_deadband": fit.deadband, f"validation_{PEER_AGENT}": fit.peer}
 

@@ -50,7 +50,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "(policy on the PV fraction) or grid (policies of a load trained jointly with a loss "
                         "on its aggregate step); prop and grid reuse the base NODE and classifier and train "
                         "only the policy, into agents/dpc/weights/NAME unless --out; feeder (one policy trained "
-                        "in closed loop through the batched torch feeder, agent dpc-feeder)")
+                        "in closed loop through the batched torch feeder, agent dpc-feeder) or feeder-slotted (the same, "
+                        "started from an imitation of the slotted rule, agent dpc-slotted); the --variant "
+                        "feeder options below apply to both")
     p.add_argument("--base", type=Path, default=None, metavar="DIR",
                    help="variants: folder of the `dpc` weights whose NODE and classifier are reused "
                         "(default: the shipped ones)")
@@ -99,8 +101,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init-from", type=Path, default=None, metavar="DIR",
                    help="--variant feeder: start from the policy in DIR instead of the deadband imitation")
     p.add_argument("--init-expert", default=None, choices=("deadband", "slotted", "dithered"),
-                   help="--variant feeder: start from an imitation of this rule agent (default deadband: "
-                        "the noisy deadband thermostat; slotted/dithered: DAgger rounds over whole days)")
+                   help="--variant feeder: start from an imitation of this rule agent (default: deadband, the "
+                        "noisy thermostat, for feeder; slotted for feeder-slotted; slotted/dithered: DAgger "
+                        "rounds over whole days)")
     p.add_argument("--init-rounds", type=int, default=None, metavar="K",
                    help="--variant feeder: imitation rounds of --init-expert slotted/dithered (default 4)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
@@ -167,7 +170,7 @@ def train_from_args(args: argparse.Namespace) -> int:
     arch = check_archetypes(ALL_ARCHETYPES if args.archetypes is None else args.archetypes)
     progress = not args.no_progress
     feeder_only = [f for f, a in FEEDER_OPTIONS if getattr(args, a, None) is not None]
-    if variant.name == "feeder":
+    if variant.closed_loop_start:
         from gridhvac_env.agents.dpc.feeder_train import train_feeder_variant
 
         bad = [f for f, v in (("--archetypes", args.archetypes), ("--data", args.data), ("--node-epochs", args.node_epochs),
@@ -176,13 +179,13 @@ def train_from_args(args: argparse.Namespace) -> int:
                               ("--peak-weight", getattr(args, "peak_weight", None))) if v is not None]
         bad += ["--ghi/--no-ghi"] * (args.use_ghi != USE_GHI_DEFAULT) + ["--straight-through"] * args.straight_through
         if bad:
-            raise ValueError(f"{', '.join(bad)} do not apply to --variant feeder (it trains one policy on the "
-                             "env's ETP homes through the torch feeder)")
+            raise ValueError(f"{', '.join(bad)} do not apply to --variant {variant.name} (it trains one policy on "
+                             "the env's ETP homes through the torch feeder)")
         torch.set_num_threads(args.threads)
-        print(json_text(train_feeder_variant(args, command_line(args), progress)), end="")
+        print(json_text(train_feeder_variant(args, command_line(args), progress, variant)), end="")
         return 0
     if feeder_only:
-        raise ValueError(f"{', '.join(feeder_only)} apply only to --variant feeder")
+        raise ValueError(f"{', '.join(feeder_only)} apply only to --variant feeder / feeder-slotted")
     if variant.name != "default":
         from gridhvac_env.agents.dpc.variant_train import check_variant_args, train_variant
 

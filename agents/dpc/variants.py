@@ -21,6 +21,10 @@ A variant is the shipped DPC with one of these changes:
   actions (U < p, per-home uniforms) and clock / per-home phase inputs
   (:mod:`gridhvac_env.agents.dpc.feeder_policy`). It runs on the env's ETP homes, not on the
   NODE, so it reuses nothing of the default weights.
+* ``feeder-slotted`` — the ``feeder`` policy and training, started from an imitation of the
+  ``slotted`` rule (DAgger over whole training days,
+  :mod:`gridhvac_env.agents.dpc.expert_init`) instead of the noisy deadband thermostat
+  (agent ``dpc-slotted``, weights ``agents/dpc/weights/feeder_slotted``).
 
 Trained variants reuse the shipped NODE and classifier of every archetype (their sha256 is
 in the variant's cards and checked when the policy is loaded); only the policy is trained.
@@ -51,6 +55,7 @@ class Variant:
     rounding: str = "threshold"   # classifier output > 0.5, or u ~ Bernoulli(classifier output)
     phase_max_min: int = 0        # per-home PV-signal delay 0..phase_max_min (0: none)
     aggregate_loss: bool = False  # loss on the load's aggregate step (grid)
+    closed_loop_start: str = ""   # trained through the torch feeder from this start ("": not closed-loop)
 
     def __post_init__(self) -> None:
         if self.pv_input not in PV_INPUTS:
@@ -62,6 +67,11 @@ class Variant:
     def policy_inputs(self) -> int:
         """Width of the policy's input: T_in, bounds (2H), PV (H), T_out (H)[, AC state]."""
         return 1 + 4 * HORIZON_STEPS + int(self.ac_state_input)
+
+    @property
+    def weights_folder(self) -> str:
+        """Folder of the variant's weights under agents/dpc/weights (``-`` written ``_``)."""
+        return self.name.replace("-", "_")
 
     @property
     def policy_variant(self) -> str:
@@ -82,7 +92,12 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             trains_policy=True, pv_input="fraction", ac_state_input=True, aggregate_loss=True),
     Variant("feeder", "dpc-feeder", "one policy for all homes trained in closed loop through the batched "
             "torch feeder (per-home DPC objective + VFI + regulator band excursion); stochastic actions, "
-            "clock and per-home phase inputs", trains_policy=True, pv_input="fraction", ac_state_input=True),
+            "clock and per-home phase inputs", trains_policy=True, pv_input="fraction", ac_state_input=True,
+            closed_loop_start="deadband"),
+    Variant("feeder-slotted", "dpc-slotted", "the feeder variant started from an imitation of the slotted rule "
+            "(DAgger over whole training days) instead of the deadband thermostat, then trained in closed loop "
+            "through the batched torch feeder", trains_policy=True, pv_input="fraction", ac_state_input=True,
+            closed_loop_start="slotted"),
 )}
 """Every variant by name (``default`` is today's shipped DPC)."""
 
