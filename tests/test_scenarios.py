@@ -110,7 +110,7 @@ def test_make_agent_builds_deadband_and_module_class_specs():
     assert isinstance(same, DeadbandAgent)
     assert set(BUILTIN_AGENTS) == {"deadband", "dpc", "ppo", "ppo-grid", "mpc", "dithered", "coordinator",
                                    "slotted", "dpc-phase", "dpc-prop", "dpc-stochastic", "dpc-grid",
-                                   "ppo-batched", "dpc-feeder", "dpc-coord"}
+                                   "ppo-batched", "dpc-feeder", "dpc-coord", "dpc-slotted"}
 
 
 class _OracleAgent(BatchAgent):

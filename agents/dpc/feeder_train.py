@@ -682,7 +682,8 @@ def write_feeder_readme(folder, card: dict) -> None:
              f"| deadband | {ref['vfi_pu']:.3e} | {ref['taps']:.1f} | {ref['hot_deg_h']:.3f} "
              f"| {ref['energy_kwh']:.0f} |",
              *([f"| {PEER_AGENT} | {peer['vfi_pu']:.3e} ({100 * (peer['vfi_pu'] / ref['vfi_pu'] - 1):+.1f} %) "
-                f"| {peer['taps']:.1f} | {peer['hot_deg_h']:.3f} | {peer['energy_kwh']:.0f} |"]
+                f"| {peer['taps']:.1f} ({100 * (peer['taps'] / ref['taps'] - 1):+.1f} %) | {peer['hot_deg_h']:.3f} "
+                f"| {peer['energy_kwh']:.0f} ({100 * (peer['energy_kwh'] / ref['energy_kwh'] - 1):+.1f} %) |"]
                if peer else []),
              f"| {card['agent']} | {best['vfi_pu']:.3e} ({rel('vfi_pu'):+.1f} %) | {best['taps']:.1f} "
              f"({rel('taps'):+.1f} %) "

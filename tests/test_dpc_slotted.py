@@ -1,0 +1,116 @@
+"""The ``feeder-slotted`` DPC variant (agent ``dpc-slotted``): its start imitates the ``slotted``
+rule on the env's own data, its shipped weights come from the train command, and the agent acts
+in both env forms and in the batched env and passes the autonomy probe."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gridhvac_env.agents.dpc.feeder_policy import (CARD_FILE, POLICY_FILE, DPCFeederAgent, DPCSlottedAgent,
+                                                    shipped_feeder_dir)
+
+torch = pytest.importorskip("torch")
+
+
+def test_expert_start_labels_are_slotted_and_the_fit_follows_them(monkeypatch):
+    """Round 0 steps the env on slotted's requests; after the fit the policy agrees with them on
+    most rows (a stay-on / stay-off policy could not agree on the switch rows)."""
+    from gridhvac_env.agents.dpc import expert_init
+    from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, Policy, make_core
+
+    torch.set_num_threads(1)
+    monkeypatch.setattr(expert_init, "WINDOW_MIN", 60)
+    monkeypatch.setattr(expert_init, "STEPS_PER_ROUND", 400)
+    cfg = FeederTrainConfig(feeders_per_batch=2, init_expert="slotted", init_rounds=2)
+    cores = [make_core("nosync", "paper", [1000, 1001])]
+    policy = Policy(0)
+    record = expert_init.expert_init(policy, cores, cfg, np.random.default_rng(0))
+    assert record["expert"] == "slotted" and [r["round"] for r in record["rounds"]] == [0, 1]
+    last = record["rounds"][-1]
+    assert last["rows"] == 60 * 2 * cores[0].n_homes
+    assert last["agreement"] > 0.97, last
+    assert last["switch_rows"] > 0 and last["switch_agreement"] > 0.3, last
+
+
+def test_expert_start_rejects_an_unknown_expert():
+    from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, check_config
+
+    with pytest.raises(ValueError, match="init_expert"):
+        check_config(FeederTrainConfig(init_expert="coordinator"))
+
+
+def test_shipped_card_records_the_train_command_and_validation_beside_slotted():
+    folder = shipped_feeder_dir("feeder_slotted")
+    card = json.loads((folder / CARD_FILE).read_text())
+    assert card["variant"] == "feeder-slotted" and card["agent"] == "dpc-slotted"
+    assert card["run"]["command"].startswith("gridhvac train dpc --variant feeder-slotted")
+    assert card["config"]["init_expert"] == "slotted" and card["init"]["expert_imitation"]["expert"] == "slotted"
+    assert card["run"]["seed"] == 0 and card["run"]["wall_s"] > 0 and card["training"]["home_steps"] > 0
+    for ref in ("best", "deadband", "slotted"):
+        assert all(np.isfinite(card["validation"][ref][k]) for k in ("vfi_pu", "taps", "hot_deg_h", "energy_kwh"))
+    from gridhvac_env.days import EVALUATION_DAYS, TRAINING_DAYS
+
+    assert set(card["config"]["val_days"]) <= set(TRAINING_DAYS)
+    assert not set(card["config"]["train_days"] + card["config"]["val_days"]) & set(EVALUATION_DAYS)
+    assert (folder / POLICY_FILE).is_file() and (folder / "learning_curve.png").is_file()
+
+
+def test_dpc_slotted_loads_its_own_weights():
+    import os
+
+    from gridhvac_env.agents.base import HomeInfo
+
+    homes = [HomeInfo(agent=f"h{i}", load="S890", bus="890", archetype=3, weight=1.0) for i in range(3)]
+    if os.environ.get("GRIDHVAC_DPC_SLOTTED_WEIGHTS"):
+        pytest.skip("GRIDHVAC_DPC_SLOTTED_WEIGHTS names other weights")
+    a, b = DPCSlottedAgent(homes), DPCFeederAgent(homes)
+    assert a.card["agent"] == "dpc-slotted"
+    assert not np.array_equal(a.arrays["w0"], b.arrays["w0"])
+
+
+def test_dpc_slotted_acts_in_both_env_forms_and_the_batched_env():
+    import gymnasium as gym
+
+    import gridhvac_env  # noqa: F401
+    from gridhvac_env.agents.registry import agent_kind, make_agent
+    from gridhvac_env.envs.parallel import GridHVACParallelEnv
+    from gridhvac_env.scenarios import batched_env_id, env_id
+
+    assert agent_kind("dpc-slotted") == "learned"
+    env = gym.make(env_id("nosync", "paper"), day="07-15", start_minute=700, episode_minutes=6)
+    agent = make_agent("dpc-slotted", env)
+    agent.reset(seed=0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(6):
+        a = np.asarray(agent.act_array(obs))
+        assert a.shape == (obs.shape[0],) and set(np.unique(a)) <= {0, 1}
+        obs, *_ = env.step(a)
+    env.close()
+
+    penv = GridHVACParallelEnv(day="07-15", start_minute=700, episode_minutes=3)
+    agent = make_agent("dpc-slotted", penv)
+    obs, _ = penv.reset(seed=0)
+    while penv.agents:
+        actions = agent.act(obs)
+        assert set(actions) == set(obs) and set(actions.values()) <= {0, 1}
+        obs, *_ = penv.step(actions)
+    penv.close()
+
+    venv = gym.make_vec(batched_env_id("sync"), num_envs=2, days=["07-15", "07-20"], start_minute=700,
+                        episode_minutes=3)
+    agent = DPCSlottedAgent(venv.agent_metadata())
+    obs, _ = venv.reset(seed=0)
+    for _ in range(3):
+        a = np.stack([agent.act_array(o) for o in obs])
+        obs, rewards, _, truncated, _ = venv.step(a)
+    assert truncated.all() and np.isfinite(rewards).all()
+    venv.close()
+
+
+def test_dpc_slotted_passes_the_autonomy_probe():
+    from gridhvac_env.leaderboard.tracks import autonomy_probe
+
+    assert autonomy_probe("dpc-slotted") == []
