@@ -35,11 +35,20 @@ def test_expert_start_labels_are_slotted_and_the_fit_follows_them(monkeypatch):
     assert last["switch_rows"] > 0 and last["switch_agreement"] > 0.3, last
 
 
-def test_expert_start_rejects_an_unknown_expert():
-    from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, check_config
+def test_expert_start_and_layouts_reject_bad_values(capsys):
+    from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, check_config, layouts_of
+    from gridhvac_env.cli import main
 
     with pytest.raises(ValueError, match="init_expert"):
         check_config(FeederTrainConfig(init_expert="coordinator"))
+    assert layouts_of(FeederTrainConfig(layout="paper+individual")) == ["paper", "individual"]
+    for bad in ("paper+paper", "paper+flat", ""):
+        with pytest.raises(ValueError, match="layout"):
+            check_config(FeederTrainConfig(layout=bad))
+    rc = main(["train", "dpc", "--variant", "feeder-slotted", "--train-layout", "flat", "--no-progress",
+               "--out", "/nonexistent/never"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "layout" in err and err.startswith("gridhvac: error:") and "Traceback" not in err
 
 
 def test_shipped_card_records_the_train_command_and_validation_beside_slotted():

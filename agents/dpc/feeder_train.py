@@ -81,7 +81,7 @@ class FeederTrainConfig:
     """What one training run does (the defaults are the shipped run)."""
 
     scenarios: tuple[str, ...] = ("nosync", "sync")
-    layout: str = "paper"
+    layout: str = "paper"          # home layout(s) of the training/validation feeders, e.g. "paper+individual"
     feeders_per_batch: int = 8
     burn_in_min: int = 40
     window_min: int = 45
@@ -451,6 +451,11 @@ PEER_AGENT = "slotted"
 """The autonomous track's rule controller, validated beside deadband as a second reference."""
 
 
+def layouts_of(cfg: FeederTrainConfig) -> list[str]:
+    """The home layouts of ``cfg.layout`` ("paper", "individual" or both joined by ``+``)."""
+    return cfg.layout.split("+")
+
+
 def check_config(cfg: FeederTrainConfig) -> None:
     """ValueError on an option outside its range."""
     choices = {"grid_loss": ("feeder", "linear", "off"), "actions": ("stochastic", "deterministic"),
@@ -458,6 +463,11 @@ def check_config(cfg: FeederTrainConfig) -> None:
     for key, allowed in choices.items():
         if getattr(cfg, key) not in allowed:
             raise ValueError(f"{key} must be one of {', '.join(allowed)}, got {getattr(cfg, key)!r}")
+    from gridhvac_env.constants import LAYOUTS
+
+    layouts = layouts_of(cfg)
+    if not layouts or len(set(layouts)) != len(layouts) or not set(layouts) <= set(LAYOUTS):
+        raise ValueError(f"layout must be one or more of {', '.join(LAYOUTS)} joined by '+', got {cfg.layout!r}")
     if cfg.feeders_per_batch < 1 or cfg.accumulate < 1 or cfg.init_rounds < 1:
         raise ValueError("--feeders, --accumulate and --init-rounds must be >= 1")
     if min(cfg.w_vfi, cfg.w_band, cfg.w_hot, cfg.w_energy) < 0:
@@ -502,10 +512,10 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
     b = cfg.feeders_per_batch
-    cores = [make_core(s, cfg.layout, [TRAIN_HOME_SEED0 + 100 * k + i for i in range(b)])
-             for k, s in enumerate(cfg.scenarios)]
+    pairs = [(s, lay) for lay in layouts_of(cfg) for s in cfg.scenarios]
+    cores = [make_core(s, lay, [TRAIN_HOME_SEED0 + 100 * k + i for i in range(b)]) for k, (s, lay) in enumerate(pairs)]
     val_seeds = [s for _ in cfg.val_days for s in cfg.val_home_seeds]
-    val_cores = [make_core(s, cfg.layout, val_seeds) for s in cfg.scenarios]
+    val_cores = [make_core(s, lay, val_seeds) for s, lay in pairs]
     policy = Policy(seed)
     if init_arrays is None and cfg.init_expert == "deadband":
         init = deadband_init(policy, cores, cfg, rng)
@@ -698,7 +708,8 @@ FEEDER_CONFIG_OPTIONS: tuple[tuple[str, str, type], ...] = (
     ("actions", "actions", str), ("accumulate", "accumulate", int), ("lr", "lr", float),
     ("lr_half_life", "lr_half_life", float), ("ema", "ema", float), ("selection", "selection", str),
     ("comfort_slack", "comfort_slack_deg_h", float), ("energy_slack_pct", "energy_slack_pct", float),
-    ("adapt", "adapt", float), ("init_expert", "init_expert", str), ("init_rounds", "init_rounds", int))
+    ("adapt", "adapt", float), ("init_expert", "init_expert", str), ("init_rounds", "init_rounds", int),
+    ("train_layout", "layout", str))
 """`train dpc --variant feeder` options (argparse attribute) -> FeederTrainConfig field, type."""
 
 
@@ -778,7 +789,7 @@ def gradient_signal(arrays: dict[str, np.ndarray], cfg: FeederTrainConfig, seed:
     pairwise cosine similarity of the gradients of `batches` independent training windows, for
     the whole loss and for its grid part alone (VFI + band terms), and the norms of both parts."""
     rng = np.random.default_rng(seed)
-    core = make_core(cfg.scenarios[0], cfg.layout, [TRAIN_HOME_SEED0 + i for i in range(cfg.feeders_per_batch)])
+    core = make_core(cfg.scenarios[0], layouts_of(cfg)[0], [TRAIN_HOME_SEED0 + i for i in range(cfg.feeders_per_batch)])
     policy = Policy(seed)
     load_policy(policy, arrays)
     noise = torch.Generator().manual_seed(seed)

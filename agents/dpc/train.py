@@ -106,6 +106,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                         "rounds over whole days)")
     p.add_argument("--init-rounds", type=int, default=None, metavar="K",
                    help="--variant feeder: imitation rounds of --init-expert slotted/dithered (default 4)")
+    p.add_argument("--train-layout", default=None, metavar="LAYOUTS",
+                   help="--variant feeder: home layout(s) of the training and validation feeders: paper "
+                        "(default), individual, or paper+individual (both, alternating)")
     p.add_argument("--no-progress", action="store_true", help="hide the tqdm progress bars")
     p.set_defaults(use_ghi=USE_GHI_DEFAULT)
 
@@ -116,7 +119,8 @@ FEEDER_OPTIONS = (("--cpu-budget-s", "cpu_budget_s"), ("--wall-budget-s", "wall_
                   ("--accumulate", "accumulate"), ("--lr", "lr"), ("--lr-half-life", "lr_half_life"),
                   ("--ema", "ema"), ("--selection", "selection"), ("--comfort-slack", "comfort_slack"),
                   ("--energy-slack-pct", "energy_slack_pct"), ("--adapt", "adapt"), ("--init-from", "init_from"),
-                  ("--init-expert", "init_expert"), ("--init-rounds", "init_rounds"))
+                  ("--init-expert", "init_expert"), ("--init-rounds", "init_rounds"),
+                  ("--train-layout", "train_layout"))
 """Options of `train dpc` that only ``--variant feeder`` takes (flag, attribute)."""
 
 
