@@ -133,7 +133,7 @@ class Trainer:
     """One PPO run on one batched env (see the module docstring); :meth:`train` runs it."""
 
     def __init__(self, cfg: PPOConfig):
-        from gridhvac_env.envs.batched import BatchedGridHVACVectorEnv
+        from gridhvac_env.envs.batched import BatchedGridHVACVectorEnv, share_feeders
 
         cfg.check()
         self.cfg = cfg
@@ -145,6 +145,8 @@ class Trainer:
             cfg.num_envs // cfg.windows, scenario=cfg.scenario, layout=cfg.layout, day=list(train_days),
             reward=cfg.reward, start_minute=cfg.start_minute + k * w, episode_minutes=w, record=False, copy=False,
             autoreset_mode="Disabled") for k in range(cfg.windows)]
+        if len(self.envs) > 1 and self.envs[0].core.feeder.inverters is None:
+            share_feeders(self.envs)          # one feeder call per minute for every window
         self.b, self.n = self.envs[0].num_envs, self.envs[0].n_agents
         self.homes = cfg.windows * self.b * self.n
         self.phase = torch.from_numpy(np.tile(home_phase(self.envs[0].possible_agents),
@@ -191,8 +193,9 @@ class Trainer:
 
     def _step(self, actions: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, bool]:
         """Every window's env one minute: actions (homes,) bool -> (observations, rewards (homes,), done)."""
-        outs = [env.step_tensors(a.view(self.b, self.n))
-                for env, a in zip(self.envs, actions.split(self.b * self.n))]
+        from gridhvac_env.envs.batched import step_tensors_together
+
+        outs = step_tensors_together(self.envs, [a.view(self.b, self.n) for a in actions.split(self.b * self.n)])
         reward = torch.cat([r.reshape(-1) for _, r, _ in outs]) if len(outs) > 1 else outs[0][1].reshape(-1)
         return [o for o, _, _ in outs], reward, outs[0][2]
 

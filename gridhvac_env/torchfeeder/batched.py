@@ -167,6 +167,7 @@ class BatchedFeeder:
         self.cdtype = torch.complex128 if dtype == torch.float64 else torch.complex64
         self.tol_pu, self.max_iterations, self.max_control_iter = float(tol_pu), int(max_iterations), int(max_control_iter)
         self.solver = solver
+        self.compiled = bool(compile)
         self._chord: torch.Tensor | None = None     # the chord preconditioner in use (solver "chord")
         self._chord_age = 0
         self._last_iterations = 0
@@ -328,6 +329,7 @@ class BatchedFeeder:
         self._inv = inv
         self._y_nom = y_nom if inv is None else inv.y_nom()
         self.step_count = int(start_minute) // STEP_MINUTES
+        self._offset: torch.Tensor | None = None      # (B,) minutes each row is ahead of `minute` (rows_from)
         self._pv_set = pv
         self._read = _Readings()
 
@@ -339,6 +341,8 @@ class BatchedFeeder:
         pv = self._kw(pv_kw, self.network.n_pv, "pv_kw")
         minute = torch.full((self.batch_size,), self.step_count * STEP_MINUTES, dtype=torch.long,
                             device=self.device)
+        if self._offset is not None:
+            minute = minute + self._offset
         s = self._reg.clone()                        # the rest is replaced, never written in place
         chord_before = (self._chord, self._chord_age, self._last_iterations)
         with torch.no_grad():
@@ -359,6 +363,43 @@ class BatchedFeeder:
         self._inv, self._y_nom = inv, (y_nom if inv is None else inv.y_nom())
         self.step_count += 1
         self._pv_set = pv
+        self._read = _Readings()
+
+    def resized(self, batch_size: int) -> BatchedFeeder:
+        """A new BatchedFeeder of `batch_size` feeders with this one's network and settings (reset)."""
+        return BatchedFeeder(batch_size=batch_size, dtype=self.dtype, device=self.device, tol_pu=self.tol_pu,
+                             max_iterations=self.max_iterations, max_control_iter=self.max_control_iter,
+                             network=self.network, compile=self.compiled, solver=self.solver,
+                             inverter_control=self.inverter_control)
+
+    def rows_from(self, rows: slice, src: BatchedFeeder) -> None:
+        """Feeders `rows` take the whole state of `src` (a BatchedFeeder of as many feeders, this
+        one's network and settings: e.g. just reset), its minute included: each row then steps at
+        its own minute of the day. Unity power factor only (ValueError under an inverter control).
+        The chord preconditioner is rebuilt at the next step."""
+        b = len(range(*rows.indices(self.batch_size)))
+        if src.batch_size != b or src.network is not self.network or src.dtype != self.dtype:
+            raise ValueError(f"rows {rows} need a BatchedFeeder of {b} feeders on this network and dtype, "
+                             f"got {src.batch_size} feeders")
+        if self.inverters is not None:
+            raise ValueError("rows_from needs inverter_control 'none' (the inverters' state is not copied)")
+
+        def put(mine: torch.Tensor, theirs: torch.Tensor) -> torch.Tensor:
+            out = mine.clone()
+            out[rows] = theirs
+            return out
+
+        self._reg = rc.RegState(**{f.name: put(getattr(self._reg, f.name), getattr(src._reg, f.name))
+                                   for f in dataclasses.fields(rc.RegState)})
+        self._v, self._j, self._m, self._taps = (put(a, b) for a, b in ((self._v, src._v), (self._j, src._j),
+                                                                        (self._m, src._m), (self._taps, src._taps)))
+        self._y_nom, self._pv_set = put(self._y_nom, src._y_nom), put(self._pv_set, src._pv_set)
+        offset = torch.zeros(self.batch_size, dtype=torch.long, device=self.device) if self._offset is None \
+            else self._offset.clone()
+        offset[rows] = (src.step_count - self.step_count) * STEP_MINUTES + \
+            (0 if src._offset is None else src._offset)
+        self._offset = offset
+        self._chord = None
         self._read = _Readings()
 
     def voltages_pu(self) -> torch.Tensor:
@@ -459,3 +500,40 @@ class BatchedFeeder:
             if inv is None or not bool(inv.settle_step(pf.node_voltages_real(self.ops, c, m)).any()):
                 return pf.node_voltages(self.ops, c, m)
         raise TorchFeederError(f"the inverters did not settle in {self.max_control_iter} iterations")
+
+
+class FeederRows:
+    """Feeders `rows` of a shared BatchedFeeder, read and reset as a BatchedFeeder of their own
+    (``BatchedCoSimulation``'s feeder): `reset` resets `own` (a BatchedFeeder of as many feeders
+    with the shared one's network and settings, stepped never) and copies it into the rows
+    (``BatchedFeeder.rows_from``); the readings are the rows' of the shared feeder. The shared
+    feeder steps all its rows at once (``envs.batched.core.step_together``), never a view alone."""
+
+    def __init__(self, shared: BatchedFeeder, rows: slice, own: BatchedFeeder):
+        self.shared, self.rows, self.own = shared, rows, own
+        shared.rows_from(rows, own)
+        self.batch_size, self.dtype, self.device = own.batch_size, own.dtype, own.device
+        self.network, self.tables, self.name = own.network, own.tables, own.name
+        self.inverters, self.inverter_control = None, own.inverter_control
+        self.node_names, self.regulator_names, self.capacitor_names = own.node_names, own.regulator_names, \
+            own.capacitor_names
+
+    def reset(self, residential_kw=None, pv_kw=None, *, start_minute: int = 0) -> None:
+        """``BatchedFeeder.reset`` of these rows (the others keep their state)."""
+        self.own.reset(residential_kw, pv_kw, start_minute=start_minute)
+        self.shared.rows_from(self.rows, self.own)
+
+    def step(self, residential_kw, pv_kw) -> None:
+        raise RuntimeError("feeder rows step with the whole shared feeder (envs.batched.core.step_together)")
+
+    def voltages_pu(self) -> torch.Tensor:
+        return self.shared.voltages_pu()[self.rows]
+
+    def load_voltages_pu(self) -> torch.Tensor:
+        return self.voltages_pu() @ self.shared._load_w.T
+
+    def tap_positions(self) -> torch.Tensor:
+        return self.shared._taps[self.rows].clone()
+
+    def capacitor_states(self) -> torch.Tensor:
+        return self.own.capacitor_states()

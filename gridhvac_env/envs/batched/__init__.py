@@ -9,6 +9,7 @@ from gridhvac_env.extras import require
 
 require("torch", "the batched env (the torch feeder)")
 
-from gridhvac_env.envs.batched.env import BatchedGridHVACEnv, BatchedGridHVACVectorEnv  # noqa: E402
+from gridhvac_env.envs.batched.env import (BatchedGridHVACEnv, BatchedGridHVACVectorEnv,  # noqa: E402
+                                           share_feeders, step_tensors_together)
 
-__all__ = ["BatchedGridHVACEnv", "BatchedGridHVACVectorEnv"]
+__all__ = ["BatchedGridHVACEnv", "BatchedGridHVACVectorEnv", "share_feeders", "step_tensors_together"]

@@ -51,6 +51,7 @@ from gridhvac_env.scenarios import DataOptions, EnvConfig, Scenario, data_option
 from gridhvac_env.sim import minute as mn
 from gridhvac_env.sim.core import EpisodeRecord
 from gridhvac_env.torchfeeder import BatchedFeeder, TorchFeederError
+from gridhvac_env.torchfeeder.batched import FeederRows
 from gridhvac_env.types import DayData, DaySource
 
 _EXO_WIDTH = OBS_EXOGENOUS.stop - OBS_EXOGENOUS.start
@@ -113,6 +114,20 @@ class BatchedRecord:
                    tap_positions=np.zeros((steps + 1, batch, n_regs), np.int8),
                    ac_on=np.zeros((steps, batch, n_homes), bool), overridden=np.zeros((steps, batch, n_homes), bool),
                    reward_mean=np.zeros((steps, batch)))
+
+
+@dataclass(frozen=True)
+class _Minute:
+    """One core's minute before the feeders' step: the lockout's outcome ((B, n) bool each), the
+    homes' next state and HVAC kW (B * n,), the loads' kW (B, n_loads) and the PV kW (B, n_pv)."""
+
+    applied: np.ndarray
+    overridden: np.ndarray
+    switched: np.ndarray
+    state: tuple[np.ndarray, ...]
+    hvac_kw: np.ndarray
+    residential_kw: np.ndarray
+    pv_kw: np.ndarray
 
 
 class BatchedCoSimulation:
@@ -335,26 +350,34 @@ class BatchedCoSimulation:
     def step(self, requested_on: np.ndarray) -> None:
         """One minute of every sub-env with the requested AC states (B, n) bool. On a feeder
         failure (:class:`FeederError`) nothing changed: the step can be retried or the env reset."""
+        step_together([self], [requested_on])
+
+    def _homes_minute(self, requested_on: np.ndarray) -> _Minute:
+        """The homes' minute (the lockout, the thermal step, the loads' kW), nothing committed."""
         if not self.ready:
             raise ResetNeeded("no episode: call reset() (successfully) before step()")
         b, n = self.batch_size, self.n_homes
-        m, k = self.minute, self.steps_done
-        ac_prev = self.ac_on
         requested = np.asarray(requested_on, dtype=bool).reshape(b, n)
-        applied, overridden, switched = mn.apply_lockout(self._lock, requested, ac_prev)
-        state, hvac_kw, feeder_kw = self.homes.step(self._day_view, self.home_state, applied.reshape(-1), m)
-        residential_kw = self._residential_kw(feeder_kw)
-        try:
-            self.feeder.step(residential_kw, self._pv_kw(m))
-        except TorchFeederError as exc:
-            raise FeederError(f"{exc.cause} (day {self.days_now[0] if len(set(self.days_now)) == 1 else 'per sub-env'}, "
-                              f"episode step {k}; the homes were not advanced)", step=m) from exc
-        # commit
+        applied, overridden, switched = mn.apply_lockout(self._lock, requested, self.ac_on)
+        state, hvac_kw, feeder_kw = self.homes.step(self._day_view, self.home_state, applied.reshape(-1), self.minute)
+        return _Minute(applied, overridden, switched, state, hvac_kw, self._residential_kw(feeder_kw),
+                       self._pv_kw(self.minute))
+
+    def _feeder_error(self, exc: TorchFeederError) -> FeederError:
+        day = self.days_now[0] if len(set(self.days_now)) == 1 else "per sub-env"
+        return FeederError(f"{exc.cause} (day {day}, episode step {self.steps_done}; the homes were not advanced)",
+                           step=self.minute)
+
+    def _commit_minute(self, mi: _Minute) -> None:
+        """The minute `mi` committed after the feeders' step: homes, lockout, rewards, record."""
+        b, n = self.batch_size, self.n_homes
+        m, k = self.minute, self.steps_done
+        applied, state = mi.applied, mi.state
         self.home_state = state
         t_air = state[0].reshape(b, n)
-        mn.advance_lockout(self._lock, applied, switched)
+        mn.advance_lockout(self._lock, applied, mi.switched)
         mn.refresh_locked(self._lock)
-        self.ac_on, self.overridden = applied, overridden
+        self.ac_on, self.overridden = applied, mi.overridden
         self.comfort_violation_c = viol = comfort_distance_c(t_air, self.comfort_low_c, self.comfort_high_c)
         self._v_load_pu = self.feeder.load_voltages_pu().double().cpu().numpy()    # (B, n_loads)
         ri = self.reward_inputs
@@ -363,7 +386,7 @@ class BatchedCoSimulation:
                              self._per_day(self._pvs, m), self._per_day(self._pvs, prev), viol,
                              self._v_load_pu.take(self.load_index, axis=1))
         ri.load_net_step_kw, ri.home_ac_step_kw, self._net_kw_prev, self._ac_kw_prev = load_step_inputs(
-            residential_kw, self._pv_load_kw(m), self._net_kw_prev, hvac_kw.reshape(b, n), self.weight,
+            mi.residential_kw, self._pv_load_kw(m), self._net_kw_prev, mi.hvac_kw.reshape(b, n), self.weight,
             self.load_index, self._ac_kw_prev)
         rewards = mn.rewards_of(self.reward_fn, ri, (b, n))
         self.rewards = rewards
@@ -374,7 +397,7 @@ class BatchedCoSimulation:
             rec.node_v_pu[k] = self.feeder.voltages_pu().cpu().numpy()
             rec.tap_positions[k + 1] = self.feeder.tap_positions().cpu().numpy()
             rec.ac_on[k] = applied
-            rec.overridden[k] = overridden
+            rec.overridden[k] = mi.overridden
             rec.reward_mean[k] = self.reward_mean
             if rec.inverters is not None:
                 rec.inverters.write(k, self.feeder)
@@ -430,6 +453,57 @@ class SubEnvView:
             out.t_air_c[j], out.hvac_kw[j] = state[0], hvac_kw
             out.residential_kw[j] = np.bincount(core.load_index, weights=feeder_kw, minlength=core.n_loads)
         self.record = out
+
+
+def share_feeder(cores: Sequence[BatchedCoSimulation]) -> BatchedFeeder:
+    """Make the cores' feeders row blocks of one new BatchedFeeder (core i's sub-envs its rows,
+    in order; each core's feeder becomes a :class:`~gridhvac_env.torchfeeder.batched.FeederRows`
+    that keeps its state and minute), so that :func:`step_together` steps them all in one call.
+    The cores may run different minutes of the day; they need the same feeder settings (network,
+    dtype, solver) and unity power factor (ValueError otherwise). Returns the shared feeder."""
+    own = [c.feeder.own if isinstance(c.feeder, FeederRows) else c.feeder for c in cores]
+    f0 = own[0]
+    key = lambda f: (f.network, f.dtype, f.device, f.solver, f.tol_pu, f.max_iterations,  # noqa: E731
+                     f.max_control_iter, f.compiled, f.inverter_control)
+    if any(key(f) != key(f0) for f in own):
+        raise ValueError("feeders shared by cores need one network and the same settings (dtype, solver, ...)")
+    if f0.inverters is not None:
+        raise ValueError(f"a shared feeder needs inverter_control 'none', got {f0.inverter_control!r}")
+    shared = f0.resized(sum(f.batch_size for f in own))
+    start = 0
+    for core, f in zip(cores, own):
+        core.feeder = FeederRows(shared, slice(start, start + f.batch_size), f)
+        start += f.batch_size
+    return shared
+
+
+def step_together(cores: Sequence[BatchedCoSimulation], requested_on: Sequence[np.ndarray]) -> None:
+    """One minute of each core (its requested AC states (B, n) bool): cores with their own
+    feeders one after the other, as ``core.step``; the cores of one :func:`share_feeder` (all
+    of them, in its row order) with that feeder stepped once for all (on a feeder failure,
+    FeederError, no core changed)."""
+    views = [c.feeder for c in cores]
+    if not any(isinstance(v, FeederRows) for v in views):
+        for core, r in zip(cores, requested_on, strict=True):
+            _step_feeder(core.feeder, [core], [core._homes_minute(r)])
+        return
+    feeder = views[0].shared if isinstance(views[0], FeederRows) else None
+    stops = [v.rows.stop if isinstance(v, FeederRows) else -1 for v in views]
+    if any(not isinstance(v, FeederRows) or v.shared is not feeder for v in views) \
+            or [v.rows.start for v in views] != [0, *stops[:-1]] or stops[-1] != feeder.batch_size:
+        raise ValueError("cores that share a feeder step together: all of them, in the feeder's row order")
+    _step_feeder(feeder, cores, [c._homes_minute(r) for c, r in zip(cores, requested_on, strict=True)])
+
+
+def _step_feeder(feeder: BatchedFeeder, cores: Sequence[BatchedCoSimulation], minutes: Sequence[_Minute]) -> None:
+    """`feeder` one minute with the cores' loads and PV (their rows in order), then each core's commit."""
+    cat = (lambda a: a[0]) if len(minutes) == 1 else np.concatenate
+    try:
+        feeder.step(cat([mi.residential_kw for mi in minutes]), cat([mi.pv_kw for mi in minutes]))
+    except TorchFeederError as exc:
+        raise cores[0]._feeder_error(exc) from exc
+    for core, mi in zip(cores, minutes):
+        core._commit_minute(mi)
 
 
 def compose_batched(configs: Sequence[EnvConfig], **kwargs: Any) -> BatchedCoSimulation:

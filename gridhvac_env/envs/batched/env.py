@@ -31,7 +31,7 @@ from gymnasium.vector.utils import batch_space
 from gridhvac_env.days import parse_day
 from gridhvac_env.envs import episode
 from gridhvac_env.envs._base import EpisodeOverError, check_binary_values
-from gridhvac_env.envs.batched.core import BatchedCoSimulation
+from gridhvac_env.envs.batched.core import BatchedCoSimulation, share_feeder, step_together
 from gridhvac_env.observation import OBS_DIM
 from gridhvac_env.scenarios import TORCH_FEEDERS, EnvConfig, check_reset_options, per_env_kwargs
 from gridhvac_env.sim.compose import compose_batched
@@ -342,6 +342,9 @@ class BatchedGridHVACVectorEnv(VectorEnv):
         (num_envs, n_homes) float64, truncated). The tensors share memory with the env's own
         buffers (no copy, no conversion; the observations are overwritten by the next step); no
         infos, no autoreset (reset() once truncated). The sub-envs advance exactly as by step()."""
+        return step_tensors_together([self], [actions])[0]
+
+    def _check_step_tensors(self, actions: torch.Tensor) -> None:
         core = self.core
         if not core.ready:
             raise gymnasium.error.ResetNeeded("call reset() (successfully) before step_tensors()")
@@ -352,8 +355,6 @@ class BatchedGridHVACVectorEnv(VectorEnv):
             raise ValueError(f"actions must be a ({self.num_envs}, {self.n_agents}) bool CPU tensor, got "
                              f"{type(actions).__name__} {getattr(actions, 'dtype', '')} "
                              f"{tuple(getattr(actions, 'shape', ()))}")
-        core.step(actions.numpy())
-        return torch.from_numpy(core.write_observation()), torch.from_numpy(core.rewards), core.done
 
     def _obs(self) -> np.ndarray:
         if not self.copy:
@@ -444,6 +445,26 @@ class BatchedGridHVACVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self.core.reference.close()
+
+
+def share_feeders(envs: Sequence[BatchedGridHVACVectorEnv]) -> None:
+    """The envs' torch feeders become row blocks of one BatchedFeeder (env i's sub-envs, in
+    order; each keeps its state and minute of the day), stepped as one batch by
+    :func:`step_tensors_together` (``core.share_feeder``: same scenario row and unity power
+    factor). Each env then steps only with the others, by that function."""
+    share_feeder([env.core for env in envs])
+
+
+def step_tensors_together(envs: Sequence[BatchedGridHVACVectorEnv], actions: Sequence[torch.Tensor]
+                          ) -> list[tuple[torch.Tensor, torch.Tensor, bool]]:
+    """``step_tensors`` of each env (its (num_envs, n_homes) bool actions), the feeders stepped
+    in one call: one env with its own feeders, or every env of one :func:`share_feeders`
+    (``core.step_together``). Each env advances exactly as by ``step_tensors``."""
+    for env, a in zip(envs, actions, strict=True):
+        env._check_step_tensors(a)
+    step_together([env.core for env in envs], [a.numpy() for a in actions])
+    return [(torch.from_numpy(env.core.write_observation()), torch.from_numpy(env.core.rewards), env.core.done)
+            for env in envs]
 
 
 class BatchedGridHVACEnv(gymnasium.Env):
