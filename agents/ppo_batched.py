@@ -68,25 +68,41 @@ def home_phase(agent_ids: Sequence[str]) -> np.ndarray:
     return np.array([zlib.crc32(str(a).encode("utf-8")) / 2.0**32 for a in agent_ids], dtype=np.float64)
 
 
+FEATURE_COLUMNS: tuple[int, ...] = (
+    T_IN, COMFORT_LOW.start, COMFORT_HIGH.start, COMFORT_LOW.start + H_LAST, COMFORT_HIGH.start + H_LAST,
+    T_OUT.start, T_OUT.start + H_LAST, PV_FRACTION.start, PV_FRACTION.start + 5, PV_FRACTION.start + H_LAST,
+    PV_SIGNAL.start, TIME_OF_DAY, AC_ON, LOCKED, V_BUS)
+"""The observation columns that the features read (`observation_columns`), in its order."""
+
+
 def policy_features(obs: Any, phase: Any, lib: Any = np) -> Any:
     """(N, N_FEATURES) float32 policy input from observations (N, 155) and phases (N,); `lib` is
     ``numpy`` or ``torch`` (the array library of both)."""
+    return features_of_columns(observation_columns(obs, lib), phase, lib)
+
+
+def observation_columns(obs: Any, lib: Any = np) -> Any:
+    """(N, len(FEATURE_COLUMNS)) the observation columns (N, 155) that the features read, contiguous."""
+    if lib is np:
+        return obs[:, list(FEATURE_COLUMNS)]
+    return obs.index_select(1, lib.tensor(FEATURE_COLUMNS, device=obs.device))
+
+
+def features_of_columns(o: Any, phase: Any, lib: Any = np) -> Any:
+    """`policy_features` from the :func:`observation_columns` `o` of the observations."""
     t_scale = _T_SPAN_C / 2.0                         # normalized temperature -> units of 2 °C
-    t_in = obs[:, T_IN]
-    low0, high0 = obs[:, COMFORT_LOW.start], obs[:, COMFORT_HIGH.start]
-    lowh, highh = obs[:, COMFORT_LOW.start + H_LAST], obs[:, COMFORT_HIGH.start + H_LAST]
-    t_out0, t_outh = obs[:, T_OUT.start], obs[:, T_OUT.start + H_LAST]
-    pv0, pv5, pvh = obs[:, PV_FRACTION.start], obs[:, PV_FRACTION.start + 5], obs[:, PV_FRACTION.start + H_LAST]
-    minute = obs[:, TIME_OF_DAY] * STEPS_PER_DAY
+    t_in, low0, high0, lowh, highh, t_out0, t_outh, pv0, pv5, pvh, pv_signal, tod, ac_on, locked, v_bus = \
+        (o[:, k] for k in range(len(FEATURE_COLUMNS)))
+    minute = tod * STEPS_PER_DAY
     two_pi = 2.0 * math.pi
-    day, clock = two_pi * obs[:, TIME_OF_DAY], two_pi * minute / CLOCK_PERIOD_MIN
+    day, clock = two_pi * tod, two_pi * minute / CLOCK_PERIOD_MIN
     ph = two_pi * phase
     cols = [
         (low0 - t_in) * t_scale, (high0 - t_in) * t_scale, (lowh - low0) * t_scale, (highh - high0) * t_scale,
         (t_out0 - t_in) * (_T_SPAN_C / 10.0), (t_outh - t_out0) * t_scale, pv0, pv5 - pv0, pvh - pv0,
-        obs[:, PV_SIGNAL.start], lib.sin(day), lib.cos(day), lib.sin(clock), lib.cos(clock),
-        lib.sin(ph), lib.cos(ph), obs[:, AC_ON], obs[:, LOCKED],
-        (obs[:, V_BUS] * _V_SPAN_PU + (V_MIN_PU - 1.0)) / 0.02,
+        pv_signal, lib.sin(day), lib.cos(day), lib.sin(clock), lib.cos(clock),
+        lib.sin(ph), lib.cos(ph), ac_on, locked,
+        (v_bus * _V_SPAN_PU + (V_MIN_PU - 1.0)) / 0.02,
     ]
     if lib is np:
         return np.stack([np.asarray(c, dtype=np.float32) for c in cols], axis=1)

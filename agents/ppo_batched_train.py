@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from gridhvac_env.agents.ppo_batched import (CARD_FILE, CURVE_FILE, FEATURES, N_FEATURES, WEIGHTS_FILE, PPOConfig,
-                                             home_phase, mlp, policy_features)
+from gridhvac_env.agents.ppo_batched import (CARD_FILE, CURVE_FILE, FEATURE_COLUMNS, FEATURES, N_FEATURES,
+                                             WEIGHTS_FILE, PPOConfig, features_of_columns, home_phase, mlp)
 
 VALIDATION_METRICS: tuple[str, ...] = ("vfi_mean", "tap_changes_total", "comfort_hot_deg_h", "net_energy_kwh")
 """Episode metrics reported at each validation (mean over the validation days)."""
@@ -156,6 +156,8 @@ class Trainer:
         self.scaler = ReturnScaler(self.homes, cfg.gamma)
         t, n = cfg.rollout, self.homes
         self.buf_x = torch.zeros(t, n, N_FEATURES)
+        self._columns = torch.tensor(FEATURE_COLUMNS)
+        self.buf_cols = torch.zeros(n, len(FEATURE_COLUMNS))        # one minute's observation columns
         self.buf_a = torch.zeros(t, n)
         self.buf_logp = torch.zeros(t, n)
         self.buf_v = torch.zeros(t + 1, n)
@@ -184,12 +186,13 @@ class Trainer:
 
     def features(self, obs: list[torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
         """(homes, N_FEATURES) of every window's homes, window by window (written into `out` if
-        given; each window's features from its own observations, no copy of those)."""
+        given): each window's observation columns gathered into one buffer, the features of all
+        homes computed at once (``features_of_columns``: as ``policy_features`` row by row)."""
         bn = self.b * self.n
-        out = torch.empty(self.homes, N_FEATURES) if out is None else out
         for k, o in enumerate(obs):
-            out[k * bn:(k + 1) * bn] = policy_features(o.reshape(bn, -1), self.phase[k * bn:(k + 1) * bn], torch)
-        return out
+            torch.index_select(o.reshape(bn, -1), 1, self._columns, out=self.buf_cols[k * bn:(k + 1) * bn])
+        f = features_of_columns(self.buf_cols, self.phase, torch)
+        return f if out is None else out.copy_(f)
 
     def _step(self, actions: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, bool]:
         """Every window's env one minute: actions (homes,) bool -> (observations, rewards (homes,), done)."""
