@@ -155,11 +155,12 @@ class Trainer:
         self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.learning_rate, eps=1e-5)
         self.scaler = ReturnScaler(self.homes, cfg.gamma)
         t, n = cfg.rollout, self.homes
-        self.buf_x = torch.zeros(t, n, N_FEATURES)
+        # one row per home-step: features, action, log-prob, advantage, return (a minibatch is one row gather)
+        self.buf = torch.zeros(t, n, N_FEATURES + 4)
+        self.buf_x = self.buf[..., :N_FEATURES]
         self._columns = torch.tensor(FEATURE_COLUMNS)
         self.buf_cols = torch.zeros(n, len(FEATURE_COLUMNS))        # one minute's observation columns
-        self.buf_a = torch.zeros(t, n)
-        self.buf_logp = torch.zeros(t, n)
+        self.buf_a, self.buf_logp = self.buf[..., N_FEATURES], self.buf[..., N_FEATURES + 1]
         self.buf_v = torch.zeros(t + 1, n)
         self.buf_r = torch.zeros(t, n)
         self.buf_done = torch.zeros(t, dtype=torch.bool)
@@ -238,19 +239,21 @@ class Trainer:
                 last = delta + cfg.gamma * cfg.gae_lambda * last
                 adv[t] = last
             ret = adv + self.buf_v[:t_len]
-        x, a, logp_old = self.buf_x.reshape(-1, N_FEATURES), self.buf_a.reshape(-1), self.buf_logp.reshape(-1)
-        adv, ret = adv.reshape(-1), ret.reshape(-1)
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        rows = self.buf.view(-1, N_FEATURES + 4)
+        adv = adv.reshape(-1)
+        rows[:, N_FEATURES + 2] = (adv - adv.mean()) / (adv.std() + 1e-8)
+        rows[:, N_FEATURES + 3] = ret.reshape(-1)
         stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "clip_fraction": 0.0}
         steps = 0
         for _ in range(cfg.epochs):
-            for idx in torch.randperm(x.shape[0], generator=self.gen).split(cfg.minibatch):
-                logit, v = net(x.index_select(0, idx))      # row gathers: index_select, ~10x x[idx] here
-                logp = _bernoulli_logp(logit, a.index_select(0, idx))
-                ratio = torch.exp(logp - logp_old.index_select(0, idx))
-                ab = adv.index_select(0, idx)
+            for idx in torch.randperm(rows.shape[0], generator=self.gen).split(cfg.minibatch):
+                mb = rows.index_select(0, idx)          # row gathers: index_select, ~10x x[idx] here
+                a, logp_old, ab, ret_b = mb[:, N_FEATURES:].unbind(1)
+                logit, v = net(mb[:, :N_FEATURES])
+                logp = _bernoulli_logp(logit, a)
+                ratio = torch.exp(logp - logp_old)
                 pg = -torch.min(ratio * ab, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * ab).mean()
-                vl = 0.5 * (v - ret.index_select(0, idx)).square().mean()
+                vl = 0.5 * (v - ret_b).square().mean()
                 ent = _entropy(logit).mean()
                 loss = pg + cfg.vf_coef * vl - cfg.ent_coef * ent
                 self.opt.zero_grad(set_to_none=True)
