@@ -37,8 +37,10 @@ CHORD_REFRESH_STEPS = 15
 """`step` rebuilds the chord preconditioner at least this often (minutes) ..."""
 CHORD_REFRESH_ITERATIONS = 6
 """... and after a step whose first solve needed more iterations than this."""
-WOODBURY_CACHE_SIZE = 4096
-"""Tap vectors whose Woodbury matrix `BatchedFeeder` keeps (emptied when full)."""
+WOODBURY_CACHE_SIZE = 32768
+"""Tap vectors whose Woodbury matrix `BatchedFeeder` keeps (emptied when full): an untrained
+policy's 258 feeders visit thousands of new ones per 48 minutes. The store's pages are
+committed as it fills (IEEE 34: (24, 24) matrices, at most 75 MB in float32)."""
 
 
 class WoodburyCache:
@@ -78,10 +80,15 @@ class WoodburyCache:
                 return pf.woodbury(self.ops, taps)
         first = torch.zeros_like(uniq).scatter_(0, inverse, miss)                      # a row of each key
         self._values[n:n + len(uniq)] = pf.woodbury(self.ops, taps[first])
-        keys_all = torch.cat([self._keys[:n], uniq])
-        order = torch.argsort(keys_all)
-        slots = torch.cat([self._slots[:n], torch.arange(n, n + len(uniq), device=keys.device)])
-        self._keys, self._slots = keys_all[order], slots[order]
+        # merge the new keys (sorted) into the sorted ones: each goes to its place among the old
+        # keys plus the count of new keys before it
+        at = torch.searchsorted(self._keys[:n], uniq) + torch.arange(len(uniq), device=keys.device)
+        old = torch.ones(n + len(uniq), dtype=torch.bool, device=keys.device)
+        old[at] = False
+        keys_all, slots = torch.empty_like(old, dtype=torch.int64), torch.empty_like(old, dtype=torch.int64)
+        keys_all[at], keys_all[old] = uniq, self._keys[:n]
+        slots[at], slots[old] = torch.arange(n, n + len(uniq), device=keys.device), self._slots[:n]
+        self._keys, self._slots = keys_all, slots
         return self._values[self._slots[torch.searchsorted(self._keys, keys)]]
 
 
