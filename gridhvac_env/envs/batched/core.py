@@ -285,8 +285,12 @@ class BatchedCoSimulation:
         if record is not None:
             record.tap_positions[0] = self.feeder.tap_positions().cpu().numpy()
         self._combo_envs = [np.flatnonzero(combo == k) for k in range(len(uniq))]   # sub-envs of each day
-        self._pvf = [d.pv_fraction_home_major for d in datas]
-        self._pvs = [d.pv_signal_home_major for d in datas]
+        # minutes m0 - 1 .. m0 + episode of each day's home-major (n, T + H) PV tables, time-major
+        # (rows, K, n): a minute's (B, n) is one row and one take (K > 1 days)
+        self._minute0 = first = mn.previous_minute(m0)
+        rows = slice(first, m0 + self.episode_minutes)
+        self._pvf = np.stack([d.pv_fraction_home_major[:, rows].T for d in datas], axis=1)
+        self._pvs = np.stack([d.pv_signal_home_major[:, rows].T for d in datas], axis=1)
         self.episode += 1
         self._combos = uniq
 
@@ -341,11 +345,12 @@ class BatchedCoSimulation:
                                self.ac_on, self._lock.locked)
         return out
 
-    def _per_day(self, home_major: list[np.ndarray], m: int) -> np.ndarray:
-        """(B, n) column m of each sub-env's day's (n, T + H) home-major table."""
-        if len(home_major) == 1:
-            return np.broadcast_to(home_major[0][:, m], (self.batch_size, self.n_homes))
-        return np.stack([t[:, m] for t in home_major]).take(self._combo, axis=0)
+    def _per_day(self, table: np.ndarray, m: int) -> np.ndarray:
+        """(B, n) minute m of each sub-env's day's PV table (`self._pvf` / `self._pvs`)."""
+        row = table[m - self._minute0]                                              # (K, n)
+        if len(row) == 1:
+            return np.broadcast_to(row[0], (self.batch_size, self.n_homes))
+        return row.take(self._combo, axis=0)
 
     def step(self, requested_on: np.ndarray) -> None:
         """One minute of every sub-env with the requested AC states (B, n) bool. On a feeder
