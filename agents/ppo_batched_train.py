@@ -152,7 +152,7 @@ class Trainer:
         self.phase = torch.from_numpy(np.tile(home_phase(self.envs[0].possible_agents),
                                               cfg.windows * self.b)).float()       # (windows * B * n,)
         self.net = ActorCritic(cfg.hidden)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.learning_rate, eps=1e-5)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.learning_rate, eps=1e-5, foreach=True)
         self.scaler = ReturnScaler(self.homes, cfg.gamma)
         t, n = cfg.rollout, self.homes
         # one row per home-step: features, action, log-prob, advantage, return (a minibatch is one row gather)
