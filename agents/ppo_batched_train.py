@@ -9,6 +9,10 @@ per home-step: synchronization can be unlearned), and updates with the clipped P
 GAE, a value loss and an entropy bonus. Rewards are scaled for learning only by a running std of
 the discounted return (as SB3's ``VecNormalize(norm_reward=True)``); the card reports raw ones.
 
+The day's minutes are split into ``windows`` consecutive windows, one batched env each, whose
+torch feeders are row blocks of one shared feeder (``envs.batched.share_feeders``): every minute
+steps all windows' feeders in one call (``step_tensors_together``).
+
 Episodes are whole days (by default) of training days less the held-out validation days (the
 last ones of :data:`gridhvac_env.days.TRAINING_DAYS`: validation stays inside the training list,
 never an evaluation day); the rollout length divides the episode, so an episode ends at a rollout
