@@ -37,10 +37,8 @@ CHORD_REFRESH_STEPS = 15
 """`step` rebuilds the chord preconditioner at least this often (minutes) ..."""
 CHORD_REFRESH_ITERATIONS = 6
 """... and after a step whose first solve needed more iterations than this."""
-WOODBURY_CACHE_SIZE = 32768
-"""Tap vectors whose Woodbury matrix `BatchedFeeder` keeps (emptied when full): an untrained
-policy's 258 feeders visit thousands of new ones per 48 minutes. The store's pages are
-committed as it fills (IEEE 34: (24, 24) matrices, at most 75 MB in float32)."""
+WOODBURY_CACHE_SIZE = 4096
+"""Tap vectors whose Woodbury matrix `BatchedFeeder` keeps (emptied when full)."""
 
 
 class WoodburyCache:
