@@ -21,7 +21,9 @@ and RegControl logic (docs/torch_feeder.md). Sub-env ``i`` is therefore the Open
 kwargs reset with the same generator, but for the feeder's 1e-5 p.u.-level differences.
 
 All sub-envs start at ``start_minute`` and run ``episode_minutes`` steps, so they are always at the
-same minute and end together (a reset resets all of them).
+same minute and end together (a reset resets all of them). Cores at different minutes can share
+one BatchedFeeder, each its block of rows (:func:`share_feeder`), and then step together with
+one feeder call (:func:`step_together`).
 
 The record keeps per minute what cannot be recomputed (node voltages, taps, the applied AC
 states, overrides, mean rewards); the homes' temperatures, HVAC kW and the residential kW of a
