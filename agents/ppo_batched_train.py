@@ -9,6 +9,10 @@ per home-step: synchronization can be unlearned), and updates with the clipped P
 GAE, a value loss and an entropy bonus. Rewards are scaled for learning only by a running std of
 the discounted return (as SB3's ``VecNormalize(norm_reward=True)``); the card reports raw ones.
 
+The day's minutes are split into ``windows`` consecutive windows, one batched env each, whose
+torch feeders are row blocks of one shared feeder (``envs.batched.share_feeders``): every minute
+steps all windows' feeders in one call (``step_tensors_together``).
+
 Episodes are whole days (by default) of training days less the held-out validation days (the
 last ones of :data:`gridhvac_env.days.TRAINING_DAYS`: validation stays inside the training list,
 never an evaluation day); the rollout length divides the episode, so an episode ends at a rollout
@@ -33,8 +37,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from gridhvac_env.agents.ppo_batched import (CARD_FILE, CURVE_FILE, FEATURES, N_FEATURES, WEIGHTS_FILE, PPOConfig,
-                                             home_phase, mlp, policy_features)
+from gridhvac_env.agents.ppo_batched import (CARD_FILE, CURVE_FILE, FEATURE_COLUMNS, FEATURES, N_FEATURES,
+                                             WEIGHTS_FILE, PPOConfig, features_of_columns, home_phase, mlp)
 
 VALIDATION_METRICS: tuple[str, ...] = ("vfi_mean", "tap_changes_total", "comfort_hot_deg_h", "net_energy_kwh")
 """Episode metrics reported at each validation (mean over the validation days)."""
@@ -133,7 +137,7 @@ class Trainer:
     """One PPO run on one batched env (see the module docstring); :meth:`train` runs it."""
 
     def __init__(self, cfg: PPOConfig):
-        from gridhvac_env.envs.batched import BatchedGridHVACVectorEnv
+        from gridhvac_env.envs.batched import BatchedGridHVACVectorEnv, share_feeders
 
         cfg.check()
         self.cfg = cfg
@@ -145,17 +149,22 @@ class Trainer:
             cfg.num_envs // cfg.windows, scenario=cfg.scenario, layout=cfg.layout, day=list(train_days),
             reward=cfg.reward, start_minute=cfg.start_minute + k * w, episode_minutes=w, record=False, copy=False,
             autoreset_mode="Disabled") for k in range(cfg.windows)]
+        if len(self.envs) > 1 and self.envs[0].core.feeder.inverters is None:
+            share_feeders(self.envs)          # one feeder call per minute for every window
         self.b, self.n = self.envs[0].num_envs, self.envs[0].n_agents
         self.homes = cfg.windows * self.b * self.n
         self.phase = torch.from_numpy(np.tile(home_phase(self.envs[0].possible_agents),
                                               cfg.windows * self.b)).float()       # (windows * B * n,)
         self.net = ActorCritic(cfg.hidden)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.learning_rate, eps=1e-5)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.learning_rate, eps=1e-5, foreach=True)
         self.scaler = ReturnScaler(self.homes, cfg.gamma)
         t, n = cfg.rollout, self.homes
-        self.buf_x = torch.zeros(t, n, N_FEATURES)
-        self.buf_a = torch.zeros(t, n)
-        self.buf_logp = torch.zeros(t, n)
+        # one row per home-step: features, action, log-prob, advantage, return (a minibatch is one row gather)
+        self.buf = torch.zeros(t, n, N_FEATURES + 4)
+        self.buf_x = self.buf[..., :N_FEATURES]
+        self._columns = torch.tensor(FEATURE_COLUMNS)
+        self.buf_cols = torch.zeros(n, len(FEATURE_COLUMNS))        # one minute's observation columns
+        self.buf_a, self.buf_logp = self.buf[..., N_FEATURES], self.buf[..., N_FEATURES + 1]
         self.buf_v = torch.zeros(t + 1, n)
         self.buf_r = torch.zeros(t, n)
         self.buf_done = torch.zeros(t, dtype=torch.bool)
@@ -182,17 +191,19 @@ class Trainer:
 
     def features(self, obs: list[torch.Tensor], out: torch.Tensor | None = None) -> torch.Tensor:
         """(homes, N_FEATURES) of every window's homes, window by window (written into `out` if
-        given; each window's features from its own observations, no copy of those)."""
+        given): each window's observation columns gathered into one buffer, the features of all
+        homes computed at once (``features_of_columns``: as ``policy_features`` row by row)."""
         bn = self.b * self.n
-        out = torch.empty(self.homes, N_FEATURES) if out is None else out
         for k, o in enumerate(obs):
-            out[k * bn:(k + 1) * bn] = policy_features(o.reshape(bn, -1), self.phase[k * bn:(k + 1) * bn], torch)
-        return out
+            torch.index_select(o.reshape(bn, -1), 1, self._columns, out=self.buf_cols[k * bn:(k + 1) * bn])
+        f = features_of_columns(self.buf_cols, self.phase, torch)
+        return f if out is None else out.copy_(f)
 
     def _step(self, actions: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor, bool]:
         """Every window's env one minute: actions (homes,) bool -> (observations, rewards (homes,), done)."""
-        outs = [env.step_tensors(a.view(self.b, self.n))
-                for env, a in zip(self.envs, actions.split(self.b * self.n))]
+        from gridhvac_env.envs.batched import step_tensors_together
+
+        outs = step_tensors_together(self.envs, [a.view(self.b, self.n) for a in actions.split(self.b * self.n)])
         reward = torch.cat([r.reshape(-1) for _, r, _ in outs]) if len(outs) > 1 else outs[0][1].reshape(-1)
         return [o for o, _, _ in outs], reward, outs[0][2]
 
@@ -232,19 +243,21 @@ class Trainer:
                 last = delta + cfg.gamma * cfg.gae_lambda * last
                 adv[t] = last
             ret = adv + self.buf_v[:t_len]
-        x, a, logp_old = self.buf_x.reshape(-1, N_FEATURES), self.buf_a.reshape(-1), self.buf_logp.reshape(-1)
-        adv, ret = adv.reshape(-1), ret.reshape(-1)
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        rows = self.buf.view(-1, N_FEATURES + 4)
+        adv = adv.reshape(-1)
+        rows[:, N_FEATURES + 2] = (adv - adv.mean()) / (adv.std() + 1e-8)
+        rows[:, N_FEATURES + 3] = ret.reshape(-1)
         stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "clip_fraction": 0.0}
         steps = 0
         for _ in range(cfg.epochs):
-            for idx in torch.randperm(x.shape[0], generator=self.gen).split(cfg.minibatch):
-                logit, v = net(x.index_select(0, idx))      # row gathers: index_select, ~10x x[idx] here
-                logp = _bernoulli_logp(logit, a.index_select(0, idx))
-                ratio = torch.exp(logp - logp_old.index_select(0, idx))
-                ab = adv.index_select(0, idx)
+            for idx in torch.randperm(rows.shape[0], generator=self.gen).split(cfg.minibatch):
+                mb = rows.index_select(0, idx)          # row gathers: index_select, ~10x x[idx] here
+                a, logp_old, ab, ret_b = mb[:, N_FEATURES:].unbind(1)
+                logit, v = net(mb[:, :N_FEATURES])
+                logp = _bernoulli_logp(logit, a)
+                ratio = torch.exp(logp - logp_old)
                 pg = -torch.min(ratio * ab, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * ab).mean()
-                vl = 0.5 * (v - ret.index_select(0, idx)).square().mean()
+                vl = 0.5 * (v - ret_b).square().mean()
                 ent = _entropy(logit).mean()
                 loss = pg + cfg.vf_coef * vl - cfg.ent_coef * ent
                 self.opt.zero_grad(set_to_none=True)
