@@ -10,6 +10,8 @@ import json
 import numpy as np
 import pytest
 
+from _weights_checks import check_shipped_card, run_gymnasium_episode, run_pettingzoo_episode
+
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS
 
@@ -147,48 +149,15 @@ def test_the_training_loss_reaches_every_parameter_through_the_torch_feeder():
 
 # -- shipped weights ------------------------------------------------------------------------------
 def test_shipped_card_records_the_train_command_and_validation():
-    from gridhvac_env.days import EVALUATION_DAYS, TRAINING_DAYS
-
-    folder = shipped_coord_dir()
-    card = json.loads((folder / CARD_FILE).read_text())
-    assert card["run"]["command"].startswith("gridhvac train dpc-coord")
-    assert card["run"]["seed"] == 0 and card["training"]["home_steps"] > 0 and card["track"] == COORDINATED
-    for key in ("vfi_pu", "taps", "hot_deg_h"):
-        assert np.isfinite(card["validation"]["best"][key]) and np.isfinite(card["validation"]["deadband"][key])
-    days = card["config"]["train_days"] + card["config"]["val_days"]
-    assert set(days) <= set(TRAINING_DAYS) and not set(days) & set(EVALUATION_DAYS)
-    assert not set(card["config"]["val_days"]) & set(card["config"]["train_days"])
-    assert (folder / POLICY_FILE).is_file() and (folder / "learning_curve.png").is_file()
+    card = check_shipped_card(shipped_coord_dir(), "gridhvac train dpc-coord")
+    assert card["track"] == COORDINATED
 
 
 def test_dpc_coord_acts_in_both_env_forms():
-    import gymnasium as gym
-
-    import gridhvac_env  # noqa: F401
-    from gridhvac_env.agents.registry import make_agent
-    from gridhvac_env.envs.parallel import GridHVACParallelEnv
     from gridhvac_env.scenarios import env_id
 
-    env = gym.make(env_id("sync", "individual"), day="07-15", start_minute=700, episode_minutes=5)
-    agent = make_agent("dpc-coord", env)
-    agent.reset(seed=0)
-    obs, _ = env.reset(seed=0)
-    truncated, n = False, 0
-    while not truncated:
-        a = np.asarray(agent.act_array(obs))
-        assert a.shape == (obs.shape[0],) and set(np.unique(a)) <= {0, 1}
-        obs, _, _, truncated, _ = env.step(a)
-        n += 1
-    env.close()
-    assert n == 5
-    penv = GridHVACParallelEnv(day="07-15", start_minute=700, episode_minutes=3)
-    agent = make_agent("dpc-coord", penv)
-    obs, _ = penv.reset(seed=0)
-    while penv.agents:
-        actions = agent.act(obs)
-        assert set(actions) == set(obs) and set(actions.values()) <= {0, 1}
-        obs, *_ = penv.step(actions)
-    penv.close()
+    run_gymnasium_episode("dpc-coord", env_id("sync", "individual"), 5)
+    run_pettingzoo_episode("dpc-coord", 3)
 
 
 def test_agents_lists_dpc_coord_as_a_learned_coordinated_agent(capsys):

@@ -4,17 +4,17 @@ load and act in both env forms and in the batched env."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
+
+from _weights_checks import check_shipped_card, run_gymnasium_episode, run_pettingzoo_episode
 
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS
 
 from gridhvac_env.agents.base import HomeInfo
-from gridhvac_env.agents.dpc.feeder_policy import (CARD_FILE, POLICY_FILE, DPCFeederAgent, N_INPUTS,
-                                                    clock_one_hot, policy_input, shipped_feeder_dir)
+from gridhvac_env.agents.dpc.feeder_policy import (DPCFeederAgent, N_INPUTS, clock_one_hot, policy_input,
+                                                    shipped_feeder_dir)
 
 torch = pytest.importorskip("torch")
 
@@ -116,54 +116,18 @@ def test_identical_homes_act_differently_and_a_seed_repeats_its_actions():
 
 # -- shipped weights -----------------------------------------------------------------------------
 def test_shipped_card_records_the_train_command_and_validation():
-    folder = shipped_feeder_dir()
-    card = json.loads((folder / CARD_FILE).read_text())
-    assert card["run"]["command"].startswith("gridhvac train dpc --variant feeder")
-    assert card["run"]["seed"] == 0 and card["run"]["cpu_s"] > 0 and card["training"]["home_steps"] > 0
-    for key in ("vfi_pu", "taps", "hot_deg_h"):
-        assert np.isfinite(card["validation"]["best"][key]) and np.isfinite(card["validation"]["deadband"][key])
-    assert not set(card["config"]["val_days"]) & set(card["config"]["train_days"])
-    from gridhvac_env.days import EVALUATION_DAYS, TRAINING_DAYS
-
-    assert set(card["config"]["val_days"]) <= set(TRAINING_DAYS)
-    assert not set(card["config"]["train_days"] + card["config"]["val_days"]) & set(EVALUATION_DAYS)
-    assert (folder / POLICY_FILE).is_file() and (folder / "learning_curve.png").is_file()
+    card = check_shipped_card(shipped_feeder_dir(), "gridhvac train dpc --variant feeder")
+    assert card["run"]["cpu_s"] > 0
 
 
 def test_dpc_feeder_acts_in_the_gymnasium_form():
-    import gymnasium as gym
-
-    import gridhvac_env  # noqa: F401
-    from gridhvac_env.agents.registry import make_agent
     from gridhvac_env.scenarios import env_id
 
-    env = gym.make(env_id("nosync", "paper"), day="07-15", start_minute=700, episode_minutes=6)
-    agent = make_agent("dpc-feeder", env)
-    agent.reset(seed=0)
-    obs, _ = env.reset(seed=0)
-    truncated, n = False, 0
-    while not truncated:
-        a = np.asarray(agent.act_array(obs))
-        assert a.shape == (obs.shape[0],) and set(np.unique(a)) <= {0, 1}
-        obs, _, _, truncated, _ = env.step(a)
-        n += 1
-    env.close()
-    assert n == 6
+    run_gymnasium_episode("dpc-feeder", env_id("nosync", "paper"), 6)
 
 
 def test_dpc_feeder_acts_in_the_pettingzoo_form():
-    from gridhvac_env.agents.registry import make_agent
-    from gridhvac_env.envs.parallel import GridHVACParallelEnv
-
-    env = GridHVACParallelEnv(day="07-15", start_minute=700, episode_minutes=4)
-    agent = make_agent("dpc-feeder", env)
-    agent.reset(seed=0)
-    obs, _ = env.reset(seed=0)
-    while env.agents:
-        actions = agent.act(obs)
-        assert set(actions) == set(obs) and set(actions.values()) <= {0, 1}
-        obs, *_ = env.step(actions)
-    env.close()
+    run_pettingzoo_episode("dpc-feeder", 4)
 
 
 def test_dpc_feeder_acts_in_the_batched_env():

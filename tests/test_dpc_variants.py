@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import torch
 
+from _weights_checks import run_gymnasium_episode, run_pettingzoo_episode
+
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS, STEPS_PER_DAY
 
@@ -51,39 +53,12 @@ def _observations(n, seed=0, minute=600, pv_signal=None):
 # -- shipped weights in both env forms ------------------------------------------------------
 @pytest.mark.parametrize("name", VARIANT_AGENTS)
 def test_variant_weights_load_and_act_in_the_gymnasium_form(name):
-    import gymnasium as gym
-
-    import gridhvac_env  # noqa: F401
-    from gridhvac_env.agents.registry import make_agent
-
-    env = gym.make(_env_id(), day="07-15", start_minute=700, episode_minutes=8)
-    agent = make_agent(name, env)
-    agent.reset(seed=0)
-    obs, _ = env.reset(seed=0)
-    truncated, n = False, 0
-    while not truncated:
-        a = np.asarray(agent.act_array(obs))
-        assert a.shape == (obs.shape[0],) and set(np.unique(a)) <= {0, 1}
-        obs, _, _, truncated, _ = env.step(a)
-        n += 1
-    env.close()
-    assert n == 8
+    run_gymnasium_episode(name, _env_id(), 8)
 
 
 @pytest.mark.parametrize("name", VARIANT_AGENTS)
 def test_variant_weights_load_and_act_in_the_pettingzoo_form(name):
-    from gridhvac_env.agents.registry import make_agent
-    from gridhvac_env.envs.parallel import GridHVACParallelEnv
-
-    env = GridHVACParallelEnv(day="07-15", start_minute=700, episode_minutes=5)
-    agent = make_agent(name, env)
-    agent.reset(seed=0)
-    obs, _ = env.reset(seed=0)
-    while env.agents:
-        actions = agent.act(obs)
-        assert set(actions) == set(obs) and set(actions.values()) <= {0, 1}
-        obs, *_ = env.step(actions)
-    env.close()
+    run_pettingzoo_episode(name, 5)
 
 
 def test_every_variant_folder_records_its_run_and_policy():

@@ -19,7 +19,7 @@ from torch import nn
 from gridhvac_env import observation as ob
 
 from gridhvac_env.agents.dpc.feeder_policy import AC_STATE_COL, clock_one_hot, policy_input
-from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, _start
+from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, _offsets, _start
 
 WINDOW_MIN = 240
 """Minutes per imitation window."""
@@ -31,14 +31,14 @@ def collect(policy, cores: list, cfg: FeederTrainConfig, rng: np.random.Generato
             sampling: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]]:
     """One window per core: per minute (x (rows, N_INPUTS) float32, request (rows,) bool, group
     (rows,), weight (rows,), n_groups), the env stepped on the coordinator's or the policy's requests."""
-    from gridhvac_env.agents.dpc.coord_train import PEER_AGENT, agent_actor, coord_act, core_groups, offsets_of
+    from gridhvac_env.agents.dpc.coord_train import PEER_AGENT, agent_actor, coord_act, core_groups
 
     out = []
     for core in cores:
         days = list(rng.choice(cfg.train_days, size=core.batch_size))
         lo, hi = cfg.window_start_min
         _start(core, rng, days, int(rng.integers(lo - cfg.burn_in_min, hi - WINDOW_MIN // 2)), WINDOW_MIN)
-        offsets = offsets_of(core, rng)
+        offsets = _offsets(core, rng, cfg)
         expert = agent_actor(PEER_AGENT, int(rng.integers(2**31)))
         arrays = policy.arrays()
         group, weight, n_groups = core_groups(core)

@@ -1,8 +1,9 @@
 """Training of ``dpc-coord``: the per-load policy in closed loop through the batched torch feeder.
 
 The recipe is dpc-feeder's (:mod:`gridhvac_env.agents.dpc.feeder_train`: its config, cores,
-window starts, grid solve, validation and selection score are reused), with the coordinated
-policy (:mod:`gridhvac_env.agents.dpc.coord_policy`) in place of the per-home one:
+window starts, window loss ``closed_loop_loss``, validation and selection score are reused),
+with the coordinated policy (:mod:`gridhvac_env.agents.dpc.coord_policy`) in place of the
+per-home one:
 
 * the policy starts from a trained dpc-feeder policy: its layers are copied, the columns of the
   first layer that read the load's pooled embedding are zero, so the start acts as dpc-feeder;
@@ -40,15 +41,14 @@ from torch import nn
 from gridhvac_env import observation as ob
 from gridhvac_env.days import check_training_days
 from gridhvac_env.grid.feeder import FeederError
-from gridhvac_env.rewards import comfort_penalty, pv_tracking_error, weighted_sum
 
 from gridhvac_env.agents.dpc.coord_policy import (CARD_FILE, DEFAULT_IMITATE_ROUNDS, DEFAULT_IMITATE_STEPS,
                                                    DEFAULT_SAMPLING, EMBED_B, EMBED_W, N_EMBED, POLICY_FILE,
                                                    coord_probability, shipped_coord_dir, systematic_w)
-from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, N_INPUTS, clock_one_hot, load_feeder_policy,
-                                                    policy_input)
-from gridhvac_env.agents.dpc.feeder_train import (TRAIN_HOME_SEED0, FeederTrainConfig, _start, band_excursion,
-                                                   config_dict, deadband_act, make_core, solve_window, validate)
+from gridhvac_env.agents.dpc.feeder_policy import N_INPUTS, clock_one_hot, load_feeder_policy, policy_input
+from gridhvac_env.agents.dpc.feeder_train import (TRAIN_HOME_SEED0, FeederTrainConfig, WindowActor, WindowLoss,
+                                                   closed_loop_loss, config_dict, deadband_act, make_core,
+                                                   selection_score, validate)
 
 DEFAULT_CPU_BUDGET_S = 1200.0
 """The shipped run's CPU budget (seconds of this process, 1 torch thread)."""
@@ -101,18 +101,6 @@ class CoordPolicy(nn.Module):
             out[f"w{i}"] = layer.weight.detach().T.numpy().astype(np.float32).copy()
             out[f"b{i}"] = layer.bias.detach().numpy().astype(np.float32).copy()
         return out
-
-
-def offsets_of(core, rng: np.random.Generator) -> np.ndarray:
-    """(B n,) per-home phase offsets (minutes) of a training or imitation window."""
-    return rng.integers(0, CLOCK_PERIOD_MIN, size=core.batch_size * core.n_homes)
-
-
-def selection_score(m: dict[str, float], ref: dict[str, float], slack_deg_h: float) -> float:
-    """Lower is better: VFI and taps relative to deadband, plus 10 per °C·h of hot-side comfort
-    beyond deadband + `slack_deg_h` (dpc-feeder's score)."""
-    return (m["vfi_pu"] / ref["vfi_pu"] + m["taps"] / max(ref["taps"], 1e-9)
-            + 10.0 * max(0.0, m["hot_deg_h"] - ref["hot_deg_h"] - slack_deg_h))
 
 
 def core_groups(core) -> tuple[np.ndarray, np.ndarray, int]:
@@ -175,86 +163,20 @@ def agent_actor(name: str, seed: int = 0):
     return act
 
 
-@dataclass
-class CoordWindowLoss:
-    """The loss of one training sample and its parts (scalars)."""
-
-    total: torch.Tensor
-    homes: torch.Tensor     # mean per-home objective over the window
-    vfi: torch.Tensor       # Σ_t mean_i |ΔV| per feeder (p.u.)
-    band: torch.Tensor      # Σ_t Σ_r excursion per feeder
-
-
 def coord_window_loss(policy: CoordPolicy, core, cfg: FeederTrainConfig, rng: np.random.Generator,
                       days: list[str], start: int, noise: torch.Generator, sampling: str = "independent"
-                      ) -> CoordWindowLoss:
-    """Burn-in, then one differentiable window on `core` (module docstring); the uniforms W of
-    the hard requests drawn by `sampling` (the agent's rule)."""
-    b, n = core.batch_size, core.n_homes
-    _start(core, rng, days, start - cfg.burn_in_min, cfg.burn_in_min + cfg.window_min)
-    offsets = offsets_of(core, rng)
-    arrays = policy.arrays()
-    for _ in range(cfg.burn_in_min):
-        core.step(coord_act(arrays, core, offsets, rng.random(b * n), sampling, rng))
+                      ) -> WindowLoss:
+    """dpc-feeder's :func:`~gridhvac_env.agents.dpc.feeder_train.closed_loop_loss` of the
+    coordinated policy on `core`: the pooling runs over the rows of each feeder load of each
+    sub-env, the uniforms W of the hard requests drawn by `sampling` (the agent's rule)."""
     group_np, weight_np, n_groups = core_groups(core)
-    feeder, f64 = core.feeder, torch.float64
-    group, weight = torch.as_tensor(group_np), torch.as_tensor(weight_np, dtype=f64)
-    a = core.homes.thermal.a                                            # (B n, 2, 2)
-    a00, a01, a10, a11 = (torch.as_tensor(a[:, i, j]) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
-    t_air = torch.as_tensor(core.home_state[0], dtype=f64)
-    t_mass = torch.as_tensor(core.home_state[1], dtype=f64)
-    u_prev = torch.as_tensor(core.ac_on.reshape(-1), dtype=f64)
-    pvs_prev = torch.as_tensor(core._per_day(core._pvs, core.minute - 1).reshape(-1), dtype=f64)
-    low = torch.as_tensor(core.comfort_low_c.reshape(-1), dtype=f64)
-    high = torch.as_tensor(core.comfort_high_c.reshape(-1), dtype=f64)
-    flat_load = torch.as_tensor(core._flat_load)
-    v_before = feeder.voltages_pu().to(f64).clone()                     # (B, n_nodes)
-    res_all, pv_all, taps_all, x_all, minutes = [], [], [], [], []
-    j_sum = torch.zeros((), dtype=f64)
-    for _ in range(cfg.window_min):
-        m = core.minute
-        obs = torch.as_tensor(core.write_observation().reshape(-1, ob.OBS_DIM), dtype=f64)
-        locked = obs[:, ob.LOCKED] > 0.5
-        obs_in = torch.cat([obs[:, :ob.AC_ON], u_prev[:, None], obs[:, ob.AC_ON + 1:]], dim=1)
-        x = policy_input(obs_in, torch.as_tensor(clock_one_hot(m, offsets), dtype=f64),
-                         lambda xs: torch.cat(xs, 1), t_in_c=t_air)
-        logit_p = policy.logit(x, group, weight, n_groups)
-        unif = torch.rand(b * n, dtype=f64, generator=noise)
-        if sampling != "independent":
-            unif = torch.as_tensor(draw_w(torch.sigmoid(logit_p).detach().numpy(), obs.numpy(), group_np, n_groups,
-                                          unif.numpy(), sampling, rng))
-        unif = unif.clamp(1e-6, 1 - 1e-6)
-        relaxed = torch.sigmoid((logit_p - torch.logit(unif)) / cfg.relax_temperature)
-        hard = (unif < torch.sigmoid(logit_p)).to(f64).detach()
-        u = torch.where(locked, u_prev, hard + relaxed - relaxed.detach())
-        core.step(hard.numpy().reshape(b, n) > 0.5)
-        on_rows = torch.as_tensor(core._day_view.sel_on[m])                # (4, B n)
-        off_rows = torch.as_tensor(core._day_view.sel_off[m])
-        d = on_rows - off_rows
-        t_air, t_mass = (a00 * t_air + a01 * t_mass + off_rows[0] + u * d[0],
-                         a10 * t_air + a11 * t_mass + off_rows[1] + u * d[1])
-        kw = off_rows[2] + u * d[2]
-        res_all.append(torch.zeros(b * core.n_loads, dtype=f64).index_add(0, flat_load, kw).view(b, -1))
-        pv_all.append(torch.as_tensor(core._pv_kw(m)))
-        taps_all.append(feeder.tap_positions())
-        x_all.append(feeder._v.detach().clone())
-        minutes.append(m)
-        pvs = torch.as_tensor(core._per_day(core._pvs, m).reshape(-1), dtype=f64)
-        viol = torch.relu(t_air - high) + torch.relu(low - t_air)
-        e = pv_tracking_error(u, u_prev, pvs, pvs_prev)
-        j = weighted_sum(u, e * e, comfort_penalty(viol, "squared")) + cfg.w_hot * torch.relu(t_air - high)
-        j_sum = j_sum + (weight * j).sum()
-        u_prev, pvs_prev = u, pvs
-    homes = j_sum / weight.sum()
-    tw = cfg.window_min
-    v, v_ctrl = solve_window(feeder, torch.stack(res_all).reshape(tw * b, -1), torch.stack(pv_all).reshape(tw * b, -1),
-                             torch.as_tensor(np.repeat(minutes, b)), torch.stack(taps_all).reshape(tw * b, -1),
-                             torch.stack(x_all).reshape(tw * b, -1))
-    mask = torch.as_tensor(feeder.customer_node_mask)
-    v = torch.cat([v_before[None], v.to(f64).view(tw, b, -1)])[:, :, mask]       # (T + 1, B, n_cust)
-    vfi = (v[1:] - v[:-1]).abs().mean(dim=2).sum(dim=0).mean()
-    band = band_excursion(feeder, v_ctrl).view(tw, b, -1).sum(dim=(0, 2)).mean().to(f64)
-    return CoordWindowLoss(total=homes + cfg.w_vfi * vfi + cfg.w_band * band, homes=homes, vfi=vfi, band=band)
+    group, weight = torch.as_tensor(group_np), torch.as_tensor(weight_np, dtype=torch.float64)
+    arrays = policy.arrays()
+    draw = None if sampling == "independent" else (
+        lambda p, obs, uniform: draw_w(p, obs, group_np, n_groups, uniform, sampling, rng))
+    actor = WindowActor(act=lambda core, offsets, uniform: coord_act(arrays, core, offsets, uniform, sampling, rng),
+                        logit=lambda x: policy.logit(x, group, weight, n_groups), draw=draw)
+    return closed_loop_loss(actor, core, cfg, rng, days, start, noise=noise)
 
 
 @dataclass
@@ -310,7 +232,7 @@ def fit_coord_policy(cfg: FeederTrainConfig, feeder_arrays: dict[str, np.ndarray
     def evaluate_now() -> dict:
         m = validate(policy_actor(policy.arrays(), sampling, seed), val_cores, cfg, seed)
         m.update(iteration=it, home_steps=home_steps, cpu_s=round(time.process_time() - t_cpu, 1),
-                 score=selection_score(m, ref, cfg.comfort_slack_deg_h))
+                 score=selection_score(m, ref, cfg))
         if progress:
             print(f"  val {m}", file=sys.stderr, flush=True)
         return m

@@ -54,6 +54,7 @@ from __future__ import annotations
 import copy
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -239,11 +240,34 @@ def nominal_sensitivity(core, cfg: "FeederTrainConfig", rng: np.random.Generator
     return linear_sensitivity(core)
 
 
+@dataclass
+class WindowActor:
+    """A policy as :func:`closed_loop_loss` drives it on one core.
+
+    ``act(core, offsets, uniform) -> (B, n)`` bool: the hard requests of its numpy arithmetic
+    (the burn-in; a validation actor); ``logit(x) -> (B n,)``: the differentiable logit of
+    P(on) from the policy input x (B n, N_INPUTS) float64 of the core's homes; ``draw(p, obs,
+    uniform) -> (B n,)``: the uniforms W of the requests W < p from P(on) `p`, the observations
+    and the plain uniforms (None: the plain uniforms)."""
+
+    act: Callable[..., np.ndarray]
+    logit: Callable[[torch.Tensor], torch.Tensor]
+    draw: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+
+
 def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Generator, days: list[str],
                 start: int, soft: bool = False, noise: torch.Generator | None = None,
                 sensitivity: tuple[torch.Tensor, torch.Tensor] | None = None) -> WindowLoss:
-    """Burn-in, then one differentiable window on `core` (module docstring). `soft`: the
-    relaxed action drives the shadow homes and the feeder's kW (forward smooth in the
+    """:func:`closed_loop_loss` of the per-home policy."""
+    return closed_loop_loss(WindowActor(act=policy_act(policy.arrays()), logit=policy.logit), core, cfg, rng, days,
+                            start, soft, noise, sensitivity)
+
+
+def closed_loop_loss(actor: WindowActor, core, cfg: FeederTrainConfig, rng: np.random.Generator, days: list[str],
+                     start: int, soft: bool = False, noise: torch.Generator | None = None,
+                     sensitivity: tuple[torch.Tensor, torch.Tensor] | None = None) -> WindowLoss:
+    """Burn-in, then one differentiable window on `core` (module docstring) of `actor`. `soft`:
+    the relaxed action drives the shadow homes and the feeder's kW (forward smooth in the
     policy's parameters, for the finite-difference check); the env still steps on the hard
     requests, whose taps the solve uses. ``cfg.grid_loss``: "feeder" differentiates the power
     flow; "linear" keeps its voltages but takes the gradient from `sensitivity` (the fixed
@@ -251,9 +275,8 @@ def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Gen
     b, n = core.batch_size, core.n_homes
     _start(core, rng, days, start - cfg.burn_in_min, cfg.burn_in_min + cfg.window_min)
     offsets = _offsets(core, rng, cfg)
-    arrays = policy.arrays()
     for _ in range(cfg.burn_in_min):
-        core.step(_act_numpy(arrays, core, offsets, _uniform(cfg, rng.random(b * n))))
+        core.step(actor.act(core, offsets, _uniform(cfg, rng.random(b * n))))
     feeder = core.feeder
     dt = torch.float64
     homes_a = core.homes.thermal.a                                      # (B n, 2, 2)
@@ -276,10 +299,13 @@ def window_loss(policy: Policy, core, cfg: FeederTrainConfig, rng: np.random.Gen
         locked = obs[:, ob.LOCKED] > 0.5
         obs_in = torch.cat([obs[:, :ob.AC_ON], u_prev[:, None], obs[:, ob.AC_ON + 1:]], dim=1)
         x = policy_input(obs_in, torch.as_tensor(clock_one_hot(m, offsets), dtype=dt), _cat, t_in_c=t_air)
-        logit_p = policy.logit(x)
-        unif = torch.rand(b * n, dtype=dt, generator=noise).clamp(1e-6, 1 - 1e-6)
+        logit_p = actor.logit(x)
+        unif = torch.rand(b * n, dtype=dt, generator=noise)
         if cfg.actions != "stochastic":
             unif = torch.full_like(unif, 0.5)
+        if actor.draw is not None:
+            unif = torch.as_tensor(actor.draw(torch.sigmoid(logit_p).detach().numpy(), obs.numpy(), unif.numpy()))
+        unif = unif.clamp(1e-6, 1 - 1e-6)
         relaxed = torch.sigmoid((logit_p - torch.logit(unif)) / cfg.relax_temperature)
         hard = (unif < torch.sigmoid(logit_p)).to(dt).detach()
         req = relaxed if soft else hard + relaxed - relaxed.detach()
