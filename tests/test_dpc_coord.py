@@ -16,9 +16,9 @@ from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS
 
 from gridhvac_env.agents.base import COORDINATED, HomeInfo
-from gridhvac_env.agents.dpc.coord_policy import (CARD_FILE, EMBED_W, N_EMBED, POLICY_FILE, DPCCoordAgent,
-                                                   coord_probability, shipped_coord_dir, systematic_w)
-from gridhvac_env.agents.dpc.feeder_policy import N_INPUTS, load_feeder_policy, mlp_numpy
+from gridhvac_env.agents.dpc.coord_policy import (EMBED_W, N_EMBED, DPCCoordAgent, coord_probability,
+                                                   shipped_coord_dir, systematic_w)
+from gridhvac_env.agents.dpc.feeder_policy import CARD_FILE, N_INPUTS, POLICY_FILE, load_feeder_policy, mlp_numpy
 
 torch = pytest.importorskip("torch")
 
@@ -97,6 +97,22 @@ def test_a_homes_decision_reads_only_its_own_load_and_is_equivariant_within_it(t
     swapped = DPCCoordAgent([agent.homes[i] for i in perm], weights_dir=tmp_path)
     swapped.offsets_min[:] = 0
     np.testing.assert_allclose(swapped.probability(obs[perm]), base[perm], atol=1e-6)
+
+
+def test_the_loaders_refuse_a_policy_of_the_other_agent(tmp_path):
+    from gridhvac_env.agents.dpc.coord_policy import load_coord_policy
+
+    np.savez(tmp_path / POLICY_FILE, **load_feeder_policy()[0])
+    with pytest.raises(ValueError, match="not a dpc-coord policy"):
+        load_coord_policy(tmp_path)
+    arrays = _policy().arrays()
+    np.savez(tmp_path / POLICY_FILE, **arrays)
+    assert load_coord_policy(tmp_path)[0].keys() == arrays.keys()
+    with pytest.raises(ValueError, match=f"reads {N_INPUTS + N_EMBED} inputs, this agent builds {N_INPUTS}"):
+        load_feeder_policy(tmp_path)
+    np.savez(tmp_path / POLICY_FILE, **{**arrays, "w0": arrays["w0"][:N_INPUTS]})
+    with pytest.raises(ValueError, match=f"first layer reads {N_INPUTS} inputs, expected {N_INPUTS + N_EMBED}"):
+        load_coord_policy(tmp_path)
 
 
 def test_systematic_sampling_switches_each_strata_count_of_homes_with_each_homes_probability():

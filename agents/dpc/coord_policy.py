@@ -35,7 +35,6 @@ This module also holds the arguments of ``gridhvac train dpc-coord`` (read witho
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +44,7 @@ from gridhvac_env.constants import STEPS_PER_DAY
 
 from gridhvac_env.agents.base import COORDINATED, BatchAgent, HomeInfo
 from gridhvac_env.seeding import home_stream_seed
-from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, N_INPUTS, clock_one_hot, mlp_numpy,
+from gridhvac_env.agents.dpc.feeder_policy import (CLOCK_PERIOD_MIN, N_INPUTS, clock_one_hot, load_weights, mlp_numpy,
                                                     policy_input)
 
 N_EMBED: int = 16
@@ -54,7 +53,6 @@ PHASE_TAG, UNIFORM_TAG, LOAD_TAG = 5, 6, 7
 """Third entropy word of the per-home and per-load streams (apart from the other agents' tags)."""
 SAMPLINGS: tuple[str, ...] = ("independent", "systematic")
 """How a load's uniforms W are drawn (module docstring)."""
-POLICY_FILE, CARD_FILE = "policy.npz", "card.json"
 EMBED_W, EMBED_B = "embed_w", "embed_b"
 
 
@@ -100,23 +98,20 @@ def shipped_coord_dir() -> Path:
     return Path(__file__).resolve().parent / "weights" / "feeder_coord"
 
 
+def _coord_problem(arrays: dict[str, np.ndarray]) -> str | None:
+    if EMBED_W not in arrays or arrays[EMBED_W].shape[0] != N_INPUTS:
+        return f"not a dpc-coord policy over {N_INPUTS} inputs"
+    width = N_INPUTS + arrays[EMBED_W].shape[1]
+    if arrays["w0"].shape[0] != width:
+        return f"first layer reads {arrays['w0'].shape[0]} inputs, expected {width}"
+    return None
+
+
 def load_coord_policy(weights_dir: str | Path | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """(arrays, card) of the coordinated policy in `weights_dir` (default: shipped);
     FileNotFoundError naming the training command if absent, ValueError on another input width."""
     folder = shipped_coord_dir() if weights_dir is None else Path(weights_dir)
-    path = folder / POLICY_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: train it with `gridhvac train dpc-coord`")
-    with np.load(path) as z:
-        arrays = {k: np.asarray(z[k], dtype=np.float32) for k in z.files}
-    if EMBED_W not in arrays or arrays[EMBED_W].shape[0] != N_INPUTS:
-        raise ValueError(f"{path}: not a dpc-coord policy over {N_INPUTS} inputs")
-    if arrays["w0"].shape[0] != N_INPUTS + arrays[EMBED_W].shape[1]:
-        raise ValueError(f"{path}: first layer reads {arrays['w0'].shape[0]} inputs, expected "
-                         f"{N_INPUTS + arrays[EMBED_W].shape[1]}")
-    card_path = folder / CARD_FILE
-    card = json.loads(card_path.read_text()) if card_path.is_file() else {}
-    return arrays, card
+    return load_weights(folder, "gridhvac train dpc-coord", _coord_problem)
 
 
 class DPCCoordAgent(BatchAgent):

@@ -42,10 +42,11 @@ from gridhvac_env import observation as ob
 from gridhvac_env.days import check_training_days
 from gridhvac_env.grid.feeder import FeederError
 
-from gridhvac_env.agents.dpc.coord_policy import (CARD_FILE, DEFAULT_IMITATE_ROUNDS, DEFAULT_IMITATE_STEPS,
-                                                   DEFAULT_SAMPLING, EMBED_B, EMBED_W, N_EMBED, POLICY_FILE,
-                                                   coord_probability, shipped_coord_dir, systematic_w)
-from gridhvac_env.agents.dpc.feeder_policy import N_INPUTS, clock_one_hot, load_feeder_policy, policy_input
+from gridhvac_env.agents.dpc.coord_policy import (DEFAULT_IMITATE_ROUNDS, DEFAULT_IMITATE_STEPS, DEFAULT_SAMPLING,
+                                                   EMBED_B, EMBED_W, N_EMBED, coord_probability, shipped_coord_dir,
+                                                   systematic_w)
+from gridhvac_env.agents.dpc.feeder_policy import (CARD_FILE, N_INPUTS, POLICY_FILE, clock_one_hot,
+                                                    load_feeder_policy, policy_input, shipped_feeder_dir)
 from gridhvac_env.agents.dpc.feeder_train import (TRAIN_HOME_SEED0, FeederTrainConfig, WindowActor, WindowLoss,
                                                    closed_loop_loss, config_dict, deadband_act, make_core,
                                                    selection_score, validate)
@@ -363,8 +364,6 @@ def train_coord(args) -> int:
     from gridhvac_env._version import __version__
     from gridhvac_env.evaluation.outputs import json_text
 
-    from gridhvac_env.agents.dpc.feeder_policy import POLICY_FILE as FEEDER_POLICY_FILE, shipped_feeder_dir
-
     budget = DEFAULT_CPU_BUDGET_S if args.cpu_budget_s is None else float(args.cpu_budget_s)
     wall = args.wall_budget_s
     for flag, value, ok in (("--cpu-budget-s", budget, budget > 0),
@@ -392,7 +391,7 @@ def train_coord(args) -> int:
     out = Path(args.out) if args.out is not None else shipped_coord_dir()
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / POLICY_FILE, **fit.arrays)
-    init_file = init_dir / FEEDER_POLICY_FILE
+    init_file = init_dir / POLICY_FILE
     card = {"agent": "dpc-coord", "track": "coordinated",
             "policy": {"inputs": N_INPUTS, "embed": N_EMBED, "pool": "weighted mean over the load's homes",
                        "sampling": args.sampling,

@@ -119,20 +119,34 @@ def shipped_feeder_dir(folder: str = "feeder") -> Path:
     return Path(__file__).resolve().parent / "weights" / folder
 
 
+def load_weights(folder: Path, train_command: str, problem: Callable[[dict[str, np.ndarray]], str | None]
+                 ) -> tuple[dict[str, np.ndarray], dict]:
+    """(arrays float32, card) of ``policy.npz`` and ``card.json`` (``{}`` if absent) in `folder`;
+    FileNotFoundError naming `train_command` without the policy, ValueError ``"<path>: <problem>"``
+    when ``problem(arrays)`` names one (None: the arrays fit the agent)."""
+    path = folder / POLICY_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found: train it with `{train_command}`")
+    with np.load(path) as z:
+        arrays = {k: np.asarray(z[k], dtype=np.float32) for k in z.files}
+    issue = problem(arrays)
+    if issue:
+        raise ValueError(f"{path}: {issue}")
+    card_path = folder / CARD_FILE
+    card = json.loads(card_path.read_text()) if card_path.is_file() else {}
+    return arrays, card
+
+
+def _input_width_problem(arrays: dict[str, np.ndarray]) -> str | None:
+    width = arrays["w0"].shape[0]
+    return None if width == N_INPUTS else f"policy reads {width} inputs, this agent builds {N_INPUTS}"
+
+
 def load_feeder_policy(weights_dir: str | Path | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """(arrays, card) of the feeder policy in `weights_dir` (default: shipped); FileNotFoundError
     naming the training command if absent, ValueError on a policy of another input width."""
     folder = shipped_feeder_dir() if weights_dir is None else Path(weights_dir)
-    path = folder / POLICY_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: train it with `gridhvac train dpc --variant feeder`")
-    with np.load(path) as z:
-        arrays = {k: np.asarray(z[k], dtype=np.float32) for k in z.files}
-    if arrays["w0"].shape[0] != N_INPUTS:
-        raise ValueError(f"{path}: policy reads {arrays['w0'].shape[0]} inputs, this agent builds {N_INPUTS}")
-    card_path = folder / CARD_FILE
-    card = json.loads(card_path.read_text()) if card_path.is_file() else {}
-    return arrays, card
+    return load_weights(folder, "gridhvac train dpc --variant feeder", _input_width_problem)
 
 
 class DPCFeederAgent(BatchAgent):
