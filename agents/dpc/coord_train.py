@@ -47,8 +47,9 @@ from gridhvac_env.agents.dpc.coord_policy import (DEFAULT_IMITATE_ROUNDS, DEFAUL
                                                    systematic_w)
 from gridhvac_env.agents.dpc.feeder_policy import (CARD_FILE, N_INPUTS, POLICY_FILE, clock_one_hot,
                                                     load_feeder_policy, policy_input, shipped_feeder_dir)
-from gridhvac_env.agents.dpc.feeder_train import (TRAIN_HOME_SEED0, FeederTrainConfig, WindowActor, WindowLoss,
-                                                   closed_loop_loss, config_dict, deadband_act, make_core,
+from gridhvac_env.agents.dpc.feeder_train import (DEADBAND_STYLE, TRAIN_HOME_SEED0, FeederTrainConfig, WindowActor,
+                                                   WindowLoss, closed_loop_loss, config_dict, deadband_act,
+                                                   layer_arrays, make_core, mlp_logit, plot_validation,
                                                    selection_score, validate)
 
 DEFAULT_CPU_BUDGET_S = 1200.0
@@ -87,21 +88,12 @@ class CoordPolicy(nn.Module):
         e = torch.relu(self.embed(x))
         total = torch.zeros((n_groups, e.shape[1]), dtype=e.dtype).index_add(0, group, e * weight[:, None])
         norm = torch.zeros(n_groups, dtype=e.dtype).index_add(0, group, weight).clamp_min(1e-12)
-        h = torch.cat([x, (total / norm[:, None])[group]], dim=1)
-        for i, layer in enumerate(self.layers):
-            h = layer(h)
-            if i < len(self.layers) - 1:
-                h = torch.relu(h)
-        return h[:, 0]
+        return mlp_logit(self.layers, torch.cat([x, (total / norm[:, None])[group]], dim=1))
 
     def arrays(self) -> dict[str, np.ndarray]:
         """``embed_w, embed_b, w0, b0, ...`` float32 as :func:`coord_probability` reads them."""
-        out = {EMBED_W: self.embed.weight.detach().T.numpy().astype(np.float32).copy(),
-               EMBED_B: self.embed.bias.detach().numpy().astype(np.float32).copy()}
-        for i, layer in enumerate(self.layers):
-            out[f"w{i}"] = layer.weight.detach().T.numpy().astype(np.float32).copy()
-            out[f"b{i}"] = layer.bias.detach().numpy().astype(np.float32).copy()
-        return out
+        return {EMBED_W: self.embed.weight.detach().T.numpy().astype(np.float32).copy(),
+                EMBED_B: self.embed.bias.detach().numpy().astype(np.float32).copy(), **layer_arrays(self.layers)}
 
 
 def core_groups(core) -> tuple[np.ndarray, np.ndarray, int]:
@@ -279,29 +271,11 @@ def plot_curve(path: Path, curve: list[dict], ref: dict[str, float], peer: dict[
                start: dict[str, float] | None = None) -> None:
     """Validation VFI, taps and hot-side comfort against training home-steps (PNG), deadband and
     the coordinator dashed; `start`: the dpc-feeder start before imitation, at 0 home-steps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    x = [c["home_steps"] for c in curve]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
-    for ax, key, label in zip(axes, ("vfi_pu", "taps", "hot_deg_h"),
-                              ("VFI (p.u./min, customer nodes)", "tap changes per feeder-window",
-                               "hot-side comfort (°C·h per home-day)")):
-        ax.plot(x, [c[key] for c in curve], marker=".", color="tab:green", label="dpc-coord")
-        if start is not None:
-            ax.plot([0], [start[key]], marker="o", color="tab:blue", ls="", label="dpc-feeder (start)")
-        ax.axhline(ref[key], color="tab:red", ls="--", label="deadband")
-        ax.axhline(peer[key], color="tab:purple", ls=":", label=PEER_AGENT)
-        ax.set_xlabel("training home-steps (imitation, then closed loop)")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    axes[0].legend()
-    fig.suptitle("dpc-coord: validation (training-list days, torch feeder) while training")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_validation(path, curve, "dpc-coord", "tab:green", ("vfi_pu", "taps", "hot_deg_h"),
+                    "training home-steps (imitation, then closed loop)",
+                    "dpc-coord: validation (training-list days, torch feeder) while training",
+                    (("deadband", ref, DEADBAND_STYLE), (PEER_AGENT, peer, {"color": "tab:purple", "ls": ":"})),
+                    None if start is None else ("dpc-feeder (start)", start))
 
 
 def write_readme(folder: Path, card: dict) -> None:

@@ -126,19 +126,29 @@ class Policy(nn.Module):
         torch.random.set_rng_state(gen_state)
 
     def logit(self, x: torch.Tensor) -> torch.Tensor:
-        for i, layer in enumerate(self.layers):
-            x = layer(x)
-            if i < len(self.layers) - 1:
-                x = torch.relu(x)
-        return x[:, 0]
+        return mlp_logit(self.layers, x)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """``w0, b0, ...`` float32, w (fan_in, fan_out), as :func:`mlp_numpy` reads them."""
-        out = {}
-        for i, layer in enumerate(self.layers):
-            out[f"w{i}"] = layer.weight.detach().T.numpy().astype(np.float32).copy()
-            out[f"b{i}"] = layer.bias.detach().numpy().astype(np.float32).copy()
-        return out
+        return layer_arrays(self.layers)
+
+
+def mlp_logit(layers: nn.ModuleList, h: torch.Tensor) -> torch.Tensor:
+    """(rows,) the first output of `layers` on `h` (rows, fan_in), ReLU between the layers."""
+    for i, layer in enumerate(layers):
+        h = layer(h)
+        if i < len(layers) - 1:
+            h = torch.relu(h)
+    return h[:, 0]
+
+
+def layer_arrays(layers: nn.ModuleList) -> dict[str, np.ndarray]:
+    """``w0, b0, ...`` float32 of `layers`, w (fan_in, fan_out), as :func:`mlp_numpy` reads them."""
+    out = {}
+    for i, layer in enumerate(layers):
+        out[f"w{i}"] = layer.weight.detach().T.numpy().astype(np.float32).copy()
+        out[f"b{i}"] = layer.bias.detach().numpy().astype(np.float32).copy()
+    return out
 
 
 def _cat(xs: list[torch.Tensor]) -> torch.Tensor:
@@ -646,33 +656,51 @@ DEFAULT_CPU_BUDGET_S = 1200.0
 CURVE_FILE = "learning_curve.png"
 
 
-def plot_curve(path, curve: list[dict], ref: dict[str, float], peer: dict[str, float] | None = None,
-               agent: str = "dpc-feeder") -> None:
-    """Validation VFI, taps and hot-side comfort against training home-steps (PNG), with the
-    deadband thermostat (and `peer`, the slotted rule) on the same validation cells."""
+PANELS: dict[str, str] = {"vfi_pu": "VFI (p.u./min, customer nodes)", "taps": "tap changes per feeder-window",
+                          "hot_deg_h": "hot-side comfort (°C·h per home-day)",
+                          "energy_kwh": "net energy (kWh per feeder-window)"}
+"""Validation metrics of a learning-curve panel: their axis labels."""
+DEADBAND_STYLE = {"color": "tab:red", "ls": "--"}
+
+
+def plot_validation(path, curve: list[dict], label: str, color: str, keys: tuple[str, ...], xlabel: str,
+                    title: str, levels: tuple[tuple[str, dict[str, float], dict], ...],
+                    start: tuple[str, dict[str, float]] | None = None) -> None:
+    """One panel per validation metric of `keys` (:data:`PANELS`) against training home-steps
+    (PNG): the curve (`label`, `color`), the point ``start`` (label, metrics) at 0 home-steps if
+    given, and a horizontal line per entry (label, metrics, line style) of `levels`."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     x = [c["home_steps"] for c in curve]
-    panels = (("vfi_pu", "VFI (p.u./min, customer nodes)"), ("taps", "tap changes per feeder-window"),
-              ("hot_deg_h", "hot-side comfort (°C·h per home-day)"),
-              ("energy_kwh", "net energy (kWh per feeder-window)"))
-    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
-    for ax, (key, label) in zip(axes, panels):
-        ax.plot(x, [c[key] for c in curve], marker=".", color="tab:blue", label=agent)
-        ax.axhline(ref[key], color="tab:red", ls="--", label="deadband")
-        if peer is not None:
-            ax.axhline(peer[key], color="tab:green", ls=":", label=PEER_AGENT)
-        ax.set_xlabel("training home-steps")
-        ax.set_ylabel(label)
+    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.4))
+    for ax, key in zip(axes, keys):
+        ax.plot(x, [c[key] for c in curve], marker=".", color=color, label=label)
+        if start is not None:
+            ax.plot([0], [start[1][key]], marker="o", color="tab:blue", ls="", label=start[0])
+        for name, metrics, style in levels:
+            ax.axhline(metrics[key], label=name, **style)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(PANELS[key])
         ax.grid(alpha=0.3)
     axes[0].legend()
-    fig.suptitle(f"{agent}: validation (training-list days {', '.join(VALIDATION_DAYS)}; torch feeder) while training")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_curve(path, curve: list[dict], ref: dict[str, float], peer: dict[str, float] | None = None,
+               agent: str = "dpc-feeder") -> None:
+    """Validation VFI, taps, hot-side comfort and net energy against training home-steps (PNG),
+    with the deadband thermostat (and `peer`, the slotted rule) on the same validation cells."""
+    peers = () if peer is None else ((PEER_AGENT, peer, {"color": "tab:green", "ls": ":"}),)
+    plot_validation(path, curve, agent, "tab:blue", tuple(PANELS), "training home-steps",
+                    f"{agent}: validation (training-list days {', '.join(VALIDATION_DAYS)}; torch feeder) "
+                    "while training",
+                    (("deadband", ref, DEADBAND_STYLE), *peers))
 
 
 def write_feeder_readme(folder, card: dict) -> None:
