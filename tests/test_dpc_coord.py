@@ -10,13 +10,15 @@ import json
 import numpy as np
 import pytest
 
+from _weights_checks import check_shipped_card, run_gymnasium_episode, run_pettingzoo_episode
+
 from gridhvac_env import observation as ob
 from gridhvac_env.constants import HORIZON_STEPS
 
 from gridhvac_env.agents.base import COORDINATED, HomeInfo
-from gridhvac_env.agents.dpc.coord_policy import (CARD_FILE, EMBED_W, N_EMBED, POLICY_FILE, DPCCoordAgent,
-                                                   coord_probability, shipped_coord_dir, systematic_w)
-from gridhvac_env.agents.dpc.feeder_policy import N_INPUTS, load_feeder_policy, mlp_numpy
+from gridhvac_env.agents.dpc.coord_policy import (EMBED_W, N_EMBED, DPCCoordAgent, coord_probability,
+                                                   shipped_coord_dir, systematic_w)
+from gridhvac_env.agents.dpc.feeder_policy import CARD_FILE, N_INPUTS, POLICY_FILE, load_feeder_policy, mlp_numpy
 
 torch = pytest.importorskip("torch")
 
@@ -97,6 +99,22 @@ def test_a_homes_decision_reads_only_its_own_load_and_is_equivariant_within_it(t
     np.testing.assert_allclose(swapped.probability(obs[perm]), base[perm], atol=1e-6)
 
 
+def test_the_loaders_refuse_a_policy_of_the_other_agent(tmp_path):
+    from gridhvac_env.agents.dpc.coord_policy import load_coord_policy
+
+    np.savez(tmp_path / POLICY_FILE, **load_feeder_policy()[0])
+    with pytest.raises(ValueError, match="not a dpc-coord policy"):
+        load_coord_policy(tmp_path)
+    arrays = _policy().arrays()
+    np.savez(tmp_path / POLICY_FILE, **arrays)
+    assert load_coord_policy(tmp_path)[0].keys() == arrays.keys()
+    with pytest.raises(ValueError, match=f"reads {N_INPUTS + N_EMBED} inputs, this agent builds {N_INPUTS}"):
+        load_feeder_policy(tmp_path)
+    np.savez(tmp_path / POLICY_FILE, **{**arrays, "w0": arrays["w0"][:N_INPUTS]})
+    with pytest.raises(ValueError, match=f"first layer reads {N_INPUTS} inputs, expected {N_INPUTS + N_EMBED}"):
+        load_coord_policy(tmp_path)
+
+
 def test_systematic_sampling_switches_each_strata_count_of_homes_with_each_homes_probability():
     rng = np.random.default_rng(0)
     n = 30
@@ -147,48 +165,15 @@ def test_the_training_loss_reaches_every_parameter_through_the_torch_feeder():
 
 # -- shipped weights ------------------------------------------------------------------------------
 def test_shipped_card_records_the_train_command_and_validation():
-    from gridhvac_env.days import EVALUATION_DAYS, TRAINING_DAYS
-
-    folder = shipped_coord_dir()
-    card = json.loads((folder / CARD_FILE).read_text())
-    assert card["run"]["command"].startswith("gridhvac train dpc-coord")
-    assert card["run"]["seed"] == 0 and card["training"]["home_steps"] > 0 and card["track"] == COORDINATED
-    for key in ("vfi_pu", "taps", "hot_deg_h"):
-        assert np.isfinite(card["validation"]["best"][key]) and np.isfinite(card["validation"]["deadband"][key])
-    days = card["config"]["train_days"] + card["config"]["val_days"]
-    assert set(days) <= set(TRAINING_DAYS) and not set(days) & set(EVALUATION_DAYS)
-    assert not set(card["config"]["val_days"]) & set(card["config"]["train_days"])
-    assert (folder / POLICY_FILE).is_file() and (folder / "learning_curve.png").is_file()
+    card = check_shipped_card(shipped_coord_dir(), "gridhvac train dpc-coord")
+    assert card["track"] == COORDINATED
 
 
 def test_dpc_coord_acts_in_both_env_forms():
-    import gymnasium as gym
-
-    import gridhvac_env  # noqa: F401
-    from gridhvac_env.agents.registry import make_agent
-    from gridhvac_env.envs.parallel import GridHVACParallelEnv
     from gridhvac_env.scenarios import env_id
 
-    env = gym.make(env_id("sync", "individual"), day="07-15", start_minute=700, episode_minutes=5)
-    agent = make_agent("dpc-coord", env)
-    agent.reset(seed=0)
-    obs, _ = env.reset(seed=0)
-    truncated, n = False, 0
-    while not truncated:
-        a = np.asarray(agent.act_array(obs))
-        assert a.shape == (obs.shape[0],) and set(np.unique(a)) <= {0, 1}
-        obs, _, _, truncated, _ = env.step(a)
-        n += 1
-    env.close()
-    assert n == 5
-    penv = GridHVACParallelEnv(day="07-15", start_minute=700, episode_minutes=3)
-    agent = make_agent("dpc-coord", penv)
-    obs, _ = penv.reset(seed=0)
-    while penv.agents:
-        actions = agent.act(obs)
-        assert set(actions) == set(obs) and set(actions.values()) <= {0, 1}
-        obs, *_ = penv.step(actions)
-    penv.close()
+    run_gymnasium_episode("dpc-coord", env_id("sync", "individual"), 5)
+    run_pettingzoo_episode("dpc-coord", 3)
 
 
 def test_agents_lists_dpc_coord_as_a_learned_coordinated_agent(capsys):
