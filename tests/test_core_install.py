@@ -34,6 +34,7 @@ LEARN_MODULES: tuple[str, ...] = (
     "gridhvac_env.agents.dpc.grid", "gridhvac_env.agents.dpc.models", "gridhvac_env.agents.dpc.objective",
     "gridhvac_env.agents.dpc.ochre_data", "gridhvac_env.agents.dpc.pipeline", "gridhvac_env.agents.dpc.report",
     "gridhvac_env.agents.dpc.feeder_train", "gridhvac_env.agents.dpc.coord_train", "gridhvac_env.agents.dpc.coord_imitate",
+    "gridhvac_env.agents.dpc.expert_init",
     "gridhvac_env.agents.ppo_batched_train",
 )
 """Modules (and their submodules) that may need the ``learn`` extra: training, the torch

@@ -4,13 +4,11 @@ in both env forms and in the batched env and passes the autonomy probe."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
+from _weights_checks import check_shipped_card, run_gymnasium_episode, run_pettingzoo_episode
 
-from gridhvac_env.agents.dpc.feeder_policy import (CARD_FILE, POLICY_FILE, DPCFeederAgent, DPCSlottedAgent,
-                                                    shipped_feeder_dir)
+from gridhvac_env.agents.dpc.feeder_policy import DPCFeederAgent, DPCSlottedAgent, shipped_feeder_dir
 
 torch = pytest.importorskip("torch")
 
@@ -52,31 +50,21 @@ def test_expert_start_and_layouts_reject_bad_values(capsys):
 
 
 def test_shipped_card_records_the_train_command_and_validation_beside_slotted():
-    folder = shipped_feeder_dir("feeder_slotted")
-    card = json.loads((folder / CARD_FILE).read_text())
+    card = check_shipped_card(shipped_feeder_dir("feeder_slotted"), "gridhvac train dpc --variant feeder-slotted")
     assert card["variant"] == "feeder-slotted" and card["agent"] == "dpc-slotted"
-    assert card["run"]["command"].startswith("gridhvac train dpc --variant feeder-slotted")
     assert card["config"]["init_expert"] == "slotted" and card["init"]["expert_imitation"]["expert"] == "slotted"
-    assert card["run"]["seed"] == 0 and card["run"]["wall_s"] > 0 and card["training"]["home_steps"] > 0
     for ref in ("best", "deadband", "slotted"):
         assert all(np.isfinite(card["validation"][ref][k]) for k in ("vfi_pu", "taps", "hot_deg_h", "energy_kwh"))
-    from gridhvac_env.days import EVALUATION_DAYS, TRAINING_DAYS
-
-    assert set(card["config"]["val_days"]) <= set(TRAINING_DAYS)
-    assert not set(card["config"]["train_days"] + card["config"]["val_days"]) & set(EVALUATION_DAYS)
-    assert (folder / POLICY_FILE).is_file() and (folder / "learning_curve.png").is_file()
 
 
-def test_dpc_slotted_loads_its_own_weights():
-    import os
-
+def test_dpc_slotted_loads_its_own_weights(monkeypatch):
     from gridhvac_env.agents.base import HomeInfo
 
+    monkeypatch.delenv("GRIDHVAC_DPC_SLOTTED_WEIGHTS", raising=False)
+    monkeypatch.delenv("GRIDHVAC_DPC_FEEDER_WEIGHTS", raising=False)
     homes = [HomeInfo(agent=f"h{i}", load="S890", bus="890", archetype=3, weight=1.0) for i in range(3)]
-    if os.environ.get("GRIDHVAC_DPC_SLOTTED_WEIGHTS"):
-        pytest.skip("GRIDHVAC_DPC_SLOTTED_WEIGHTS names other weights")
     a, b = DPCSlottedAgent(homes), DPCFeederAgent(homes)
-    assert a.card["agent"] == "dpc-slotted"
+    assert a.card["agent"] == "dpc-slotted" and b.card["agent"] == "dpc-feeder"
     assert not np.array_equal(a.arrays["w0"], b.arrays["w0"])
 
 
@@ -84,36 +72,19 @@ def test_dpc_slotted_acts_in_both_env_forms_and_the_batched_env():
     import gymnasium as gym
 
     import gridhvac_env  # noqa: F401
-    from gridhvac_env.agents.registry import agent_kind, make_agent
-    from gridhvac_env.envs.parallel import GridHVACParallelEnv
+    from gridhvac_env.agents.registry import agent_kind
     from gridhvac_env.scenarios import batched_env_id, env_id
 
     assert agent_kind("dpc-slotted") == "learned"
-    env = gym.make(env_id("nosync", "paper"), day="07-15", start_minute=700, episode_minutes=6)
-    agent = make_agent("dpc-slotted", env)
-    agent.reset(seed=0)
-    obs, _ = env.reset(seed=0)
-    for _ in range(6):
-        a = np.asarray(agent.act_array(obs))
-        assert a.shape == (obs.shape[0],) and set(np.unique(a)) <= {0, 1}
-        obs, *_ = env.step(a)
-    env.close()
-
-    penv = GridHVACParallelEnv(day="07-15", start_minute=700, episode_minutes=3)
-    agent = make_agent("dpc-slotted", penv)
-    obs, _ = penv.reset(seed=0)
-    while penv.agents:
-        actions = agent.act(obs)
-        assert set(actions) == set(obs) and set(actions.values()) <= {0, 1}
-        obs, *_ = penv.step(actions)
-    penv.close()
-
+    run_gymnasium_episode("dpc-slotted", env_id("nosync", "individual"), 4)
+    run_pettingzoo_episode("dpc-slotted", 3)
     venv = gym.make_vec(batched_env_id("sync"), num_envs=2, days=["07-15", "07-20"], start_minute=700,
                         episode_minutes=3)
     agent = DPCSlottedAgent(venv.agent_metadata())
     obs, _ = venv.reset(seed=0)
     for _ in range(3):
         a = np.stack([agent.act_array(o) for o in obs])
+        assert a.shape == obs.shape[:-1] and set(np.unique(a)) <= {0, 1}
         obs, rewards, _, truncated, _ = venv.step(a)
     assert truncated.all() and np.isfinite(rewards).all()
     venv.close()

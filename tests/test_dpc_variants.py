@@ -64,7 +64,7 @@ def test_variant_weights_load_and_act_in_the_pettingzoo_form(name):
 def test_every_variant_folder_records_its_run_and_policy():
     default_hashes = {a: base_sha256(load_archetype(a)) for a in range(18)}
     for name, v in VARIANTS.items():
-        if name in ("default", "feeder"):       # feeder: its own card (tests/test_dpc_feeder.py)
+        if name == "default" or v.closed_loop_start:   # closed-loop variants: their own card (test_dpc_feeder/slotted)
             continue
         folder = variant_weights_dir(name)
         meta = json.loads((folder / VARIANT_CARD).read_text())
