@@ -48,9 +48,10 @@ def _run_pair(batched, reference, seed: int):
     return np.array(obs_diff), np.array(rewards), info_b["metrics"], info_r["metrics"]
 
 
-def assert_metrics_match(m_b: dict, m_r: dict, v_tol: float = V_TOL_PU, tap_pct: float = 0.0) -> None:
+def assert_metrics_match(m_b: dict, m_r: dict, v_tol: float = V_TOL_PU, tap_pct: float = 0.0,
+                         count_pct: float = 0.0) -> None:
     """Everything not derived from voltages equal; voltage-derived values within `v_tol`; tap
-    totals within `tap_pct` %."""
+    totals within `tap_pct` %; limit-violation counts and minutes within `count_pct` %."""
     fb, fr = _flat(m_b), _flat(m_r)
     assert fb.keys() == fr.keys()
     for key, ref in fr.items():
@@ -62,8 +63,8 @@ def assert_metrics_match(m_b: dict, m_r: dict, v_tol: float = V_TOL_PU, tap_pct:
         elif key.startswith(("vfi", "violations.max_pu", "violations.min_pu", "violations.over.max_pu",
                              "violations.under.min_pu")):
             assert got == pytest.approx(ref, abs=v_tol), key
-        elif key.startswith("violations"):
-            assert got == ref, key                # counts and minutes: no voltage sits within 1e-4 of a limit here
+        elif key.startswith("violations"):                  # counts and minutes
+            assert abs(got - ref) <= count_pct / 100.0 * max(ref, 1), key
         else:
             assert got == ref, key
 
@@ -253,13 +254,15 @@ def test_bad_actions_raise_and_simulate_nothing_and_record_false_has_no_metrics(
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
 def test_a_whole_deadband_day_matches_the_opendss_env(dtype):
     """The base-case day (seed 0): voltage-derived metrics within 1e-4 p.u., tap totals within 2 %,
-    every other metric equal."""
+    every other metric equal; in float32 the violation counts within 0.1 % (a node-minute
+    within the float32 feeder's ~2e-5 p.u. of a limit counts on either side: measured on an
+    AMD EPYC, 2018 against 2017 node events), in float64 equal."""
     batched = gym.make(batched_env_id("nosync"), dtype=dtype)
     reference = gym.make(env_id("nosync"))
     diff, rewards, m_b, m_r = _run_pair(batched, reference, seed=0)
     assert diff[..., ob.V_BUS].max() <= V_TOL_PU / (ob.V_MAX_PU - ob.V_MIN_PU)
     assert np.abs(np.delete(diff, ob.V_BUS, axis=-1)).max() == 0.0
     assert np.array_equal(rewards[:, 0], rewards[:, 1])
-    assert_metrics_match(m_b, m_r, tap_pct=2.0)
+    assert_metrics_match(m_b, m_r, tap_pct=2.0, count_pct=0.1 if dtype == "float32" else 0.0)
     batched.close()
     reference.close()
