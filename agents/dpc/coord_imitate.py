@@ -19,7 +19,7 @@ from torch import nn
 from gridhvac_env import observation as ob
 
 from gridhvac_env.agents.dpc.feeder_policy import AC_STATE_COL, clock_one_hot, policy_input
-from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, _offsets, _start
+from gridhvac_env.agents.dpc.feeder_train import FeederTrainConfig, _offsets, _start, agent_actor
 
 WINDOW_MIN = 240
 """Minutes per imitation window."""
@@ -31,7 +31,7 @@ def collect(policy, cores: list, cfg: FeederTrainConfig, rng: np.random.Generato
             sampling: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]]:
     """One window per core: per minute (x (rows, N_INPUTS) float32, request (rows,) bool, group
     (rows,), weight (rows,), n_groups), the env stepped on the coordinator's or the policy's requests."""
-    from gridhvac_env.agents.dpc.coord_train import PEER_AGENT, agent_actor, coord_act, core_groups
+    from gridhvac_env.agents.dpc.coord_train import PEER_AGENT, coord_act, core_groups
 
     out = []
     for core in cores:

@@ -48,7 +48,7 @@ from gridhvac_env.agents.dpc.coord_policy import (DEFAULT_IMITATE_ROUNDS, DEFAUL
 from gridhvac_env.agents.dpc.feeder_policy import (CARD_FILE, N_INPUTS, POLICY_FILE, clock_one_hot,
                                                     load_feeder_policy, policy_input, shipped_feeder_dir)
 from gridhvac_env.agents.dpc.feeder_train import (DEADBAND_STYLE, TRAIN_HOME_SEED0, FeederTrainConfig, WindowActor,
-                                                   WindowLoss, closed_loop_loss, config_dict, deadband_act,
+                                                   WindowLoss, agent_actor, closed_loop_loss, config_dict, deadband_act,
                                                    layer_arrays, make_core, mlp_logit, plot_validation,
                                                    selection_score, validate)
 
@@ -129,31 +129,6 @@ def policy_actor(arrays: dict[str, np.ndarray], sampling: str, seed: int):
     uniforms from a generator of `seed`, fresh for every actor."""
     v_rng = np.random.default_rng([seed, 7])
     return lambda core, offsets, uniform: coord_act(arrays, core, offsets, uniform, sampling, v_rng)
-
-
-def agent_actor(name: str, seed: int = 0):
-    """A registry agent (e.g. ``coordinator``) as a validation actor: one agent per sub-env of
-    the core, built from its homes' public nameplates and reset with `seed` when a core starts."""
-    from gridhvac_env.agents.registry import resolve_agent_class
-    from gridhvac_env.types import HomeInfo
-
-    cls, held = resolve_agent_class(name), {}
-
-    def act(core, offsets: np.ndarray, uniform: np.ndarray) -> np.ndarray:
-        if held.get("core") is not core or held.get("minute", -1) >= core.minute:
-            t = core.tables
-            held["agents"] = [cls([HomeInfo(agent=a, load=t.load_names[li], bus=t.load_bus[li], archetype=int(k),
-                                            weight=float(w))
-                                   for a, li, k, w in zip(pop.names, pop.load_index, pop.archetype, pop.weight)])
-                              for pop in core.populations]
-            for agent in held["agents"]:
-                agent.reset(seed)
-            held["core"] = core
-        held["minute"] = core.minute
-        obs = core.write_observation().reshape(core.batch_size, core.n_homes, ob.OBS_DIM)
-        return np.stack([agent.act_array(o) for agent, o in zip(held["agents"], obs)]) > 0
-
-    return act
 
 
 def coord_window_loss(policy: CoordPolicy, core, cfg: FeederTrainConfig, rng: np.random.Generator,

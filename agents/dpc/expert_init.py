@@ -23,7 +23,7 @@ from gridhvac_env.constants import STEPS_PER_DAY
 
 from gridhvac_env.agents.dpc.feeder_policy import AC_STATE_COL, clock_one_hot, policy_input
 from gridhvac_env.agents.dpc.feeder_train import (FeederTrainConfig, Policy, _act_numpy, _offsets, _start,
-                                                   fit_rows)
+                                                   agent_actor, fit_rows)
 
 WINDOW_MIN = 180
 """Minutes per imitation window."""
@@ -35,8 +35,6 @@ def collect(policy: Policy, cores: list, cfg: FeederTrainConfig, rng: np.random.
             act_with_policy: bool) -> tuple[np.ndarray, np.ndarray]:
     """One window per core: (policy inputs (rows, N_INPUTS) float32, expert requests (rows,) bool),
     the env stepped on the expert's or on the policy's requests."""
-    from gridhvac_env.agents.dpc.coord_train import agent_actor
-
     xs, ys = [], []
     for core in cores:
         days = list(rng.choice(cfg.train_days, size=core.batch_size))

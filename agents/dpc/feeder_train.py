@@ -62,6 +62,7 @@ import torch
 from torch import nn
 
 from gridhvac_env import observation as ob
+from gridhvac_env.constants import LAYOUTS
 from gridhvac_env.days import TRAINING_DAYS, check_training_days
 from gridhvac_env.grid.feeder import FeederError
 from gridhvac_env.homes.thermostat import deadband_request
@@ -460,6 +461,31 @@ def policy_act(arrays: dict[str, np.ndarray]):
     return act
 
 
+def agent_actor(name: str, seed: int = 0):
+    """A registry agent (e.g. ``coordinator``) as a validation actor: one agent per sub-env of
+    the core, built from its homes' public nameplates and reset with `seed` when a core starts."""
+    from gridhvac_env.agents.registry import resolve_agent_class
+    from gridhvac_env.types import HomeInfo
+
+    cls, held = resolve_agent_class(name), {}
+
+    def act(core, offsets: np.ndarray, uniform: np.ndarray) -> np.ndarray:
+        if held.get("core") is not core or held.get("minute", -1) >= core.minute:
+            t = core.tables
+            held["agents"] = [cls([HomeInfo(agent=a, load=t.load_names[li], bus=t.load_bus[li], archetype=int(k),
+                                            weight=float(w))
+                                   for a, li, k, w in zip(pop.names, pop.load_index, pop.archetype, pop.weight)])
+                              for pop in core.populations]
+            for agent in held["agents"]:
+                agent.reset(seed)
+            held["core"] = core
+        held["minute"] = core.minute
+        obs = core.write_observation().reshape(core.batch_size, core.n_homes, ob.OBS_DIM)
+        return np.stack([agent.act_array(o) for agent, o in zip(held["agents"], obs)]) > 0
+
+    return act
+
+
 def limit_excess(m: dict[str, float], ref: dict[str, float], cfg: FeederTrainConfig) -> tuple[float, float]:
     """(hot-side comfort beyond deadband + ``comfort_slack_deg_h`` (°C·h), net energy beyond
     deadband + ``energy_slack_pct`` (%)); each 0 when within its limit."""
@@ -499,8 +525,6 @@ def check_config(cfg: FeederTrainConfig) -> None:
     for key, allowed in choices.items():
         if getattr(cfg, key) not in allowed:
             raise ValueError(f"{key} must be one of {', '.join(allowed)}, got {getattr(cfg, key)!r}")
-    from gridhvac_env.constants import LAYOUTS
-
     layouts = layouts_of(cfg)
     if not layouts or len(set(layouts)) != len(layouts) or not set(layouts) <= set(LAYOUTS):
         raise ValueError(f"layout must be one or more of {', '.join(LAYOUTS)} joined by '+', got {cfg.layout!r}")
@@ -565,8 +589,6 @@ def fit_feeder_policy(cfg: FeederTrainConfig, seed: int, cpu_budget_s: float, ma
     sens = ([nominal_sensitivity(c, cfg, rng) for c in cores] if cfg.grid_loss == "linear"
             else [None] * len(cores))
     ref = validate(deadband_act, val_cores, cfg, seed)
-    from gridhvac_env.agents.dpc.coord_train import agent_actor
-
     peer = validate(agent_actor(PEER_AGENT, seed), val_cores, cfg, seed)
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
     sched = (torch.optim.lr_scheduler.LambdaLR(opt, lambda k: 0.5 ** (k / cfg.lr_half_life))
